@@ -1,0 +1,42 @@
+# Two commands do all set-up on a fresh Debian 12 machine (no ROS install needed):
+#   make demo   - set up, then run the main job on the built-in default
+#   make test   - set up, then run the whole test suite
+# Both are idempotent: the venv is rebuilt only when constraints.txt/requirements.txt/setup.py change.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+SYSTEM_STAMP := $(VENV)/.system
+export MUJOCO_GL ?= egl
+export PYOPENGL_PLATFORM ?= egl
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+
+.PHONY: setup test demo clean-venv lint bench
+
+setup: $(STAMP)
+
+$(SYSTEM_STAMP): scripts/setup_system.sh
+	@bash scripts/setup_system.sh
+	@mkdir -p $(VENV) && touch $@
+
+$(STAMP): $(SYSTEM_STAMP) constraints.txt requirements.txt setup.py package.xml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --disable-pip-version-check -c constraints.txt -r requirements.txt
+	$(BIN)/python -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
+	@touch $@
+
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+demo: $(STAMP)
+	$(BIN)/semantic-vtr demo
+
+bench: $(STAMP)
+	$(BIN)/semantic-vtr bench all --json
+
+lint: $(STAMP)
+	$(BIN)/python -m flake8 semantic_vtr test || true
+
+clean-venv:
+	rm -rf $(VENV)

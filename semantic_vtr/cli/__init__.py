@@ -1,0 +1,1 @@
+"""The ``semantic-vtr`` command line."""

@@ -1,0 +1,46 @@
+"""``semantic-vtr bag info|play``."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest='bag_command', metavar='ACTION')
+    info = sub.add_parser('info', help='topics, types, counts, duration and rates of a bag')
+    info.add_argument('bag', help='.mcap file or rosbag2 directory')
+    info.add_argument('--json', action='store_true', help='print JSON')
+    info.set_defaults(func=_info)
+    play = sub.add_parser('play', help='publish a bag on DDS with its original timing')
+    play.add_argument('bag')
+    play.add_argument('--topics', nargs='*', default=[], help='topics to play (default all)')
+    play.add_argument('--rate', type=float, default=1.0)
+    play.add_argument('--start-offset', type=float, default=0.0, help='[s]')
+    play.add_argument('--loop', action='store_true')
+    play.add_argument('--no-clock', action='store_true', help='do not publish /clock')
+    play.set_defaults(func=_play)
+
+
+def _info(args: argparse.Namespace) -> int:
+    from semantic_vtr.io.bag import read_info
+    info = read_info(args.bag)
+    if args.json:
+        json.dump(info.to_dict(), sys.stdout, indent=1)
+        sys.stdout.write('\n')
+    else:
+        sys.stdout.write(info.format() + '\n')
+    return 0
+
+
+def _play(args: argparse.Namespace) -> int:
+    from semantic_vtr.nodes import bag_player
+    ros_args = ['--ros-args', '-p', f'bag:={args.bag}', '-p', f'rate:={args.rate}',
+                '-p', f'start_offset_s:={args.start_offset}', '-p',
+                f'loop:={"true" if args.loop else "false"}', '-p',
+                f'publish_clock:={"false" if args.no_clock else "true"}',
+                '-p', 'shutdown_when_done:=true']
+    if args.topics:
+        ros_args += ['-p', f'topics:=[{",".join(args.topics)}]']
+    bag_player.main(ros_args)
+    return 0

@@ -1,0 +1,61 @@
+"""``semantic-vtr``: one command line for bags, maps, the simulator, offline runs and benchmarks.
+
+Each sub-command lives in its own module under :mod:`semantic_vtr.cli` and registers itself in
+:data:`COMMANDS`. Known errors are printed on one line and give exit code 1 (2 for usage errors).
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+
+from semantic_vtr import __version__
+from semantic_vtr.errors import SemanticVtrError
+
+__all__ = ['main', 'COMMANDS']
+
+# sub-command -> (module that defines ``add_arguments(parser)``, help). The modules import their
+# heavy dependencies (rclpy, OpenCV, MuJoCo) inside the handlers, so ``--help`` stays fast.
+COMMANDS: dict[str, tuple[str, str]] = {
+    'bag': ('semantic_vtr.cli.bag_cmd', 'inspect and play MCAP bags'),
+    'map': ('semantic_vtr.cli.map_cmd', 'validate and show teach-map files'),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='semantic-vtr', description='Monocular semantic visual teach and repeat.')
+    parser.add_argument('--version', action='version', version=f'semantic-vtr {__version__}')
+    parser.add_argument('-v', '--verbose', action='store_true', help='debug logging')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND')
+    for name, (module, help_text) in COMMANDS.items():
+        cmd = sub.add_parser(name, help=help_text, description=help_text)
+        cmd.set_defaults(_module=module)
+        importlib.import_module(module).add_arguments(cmd)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format='%(levelname)s %(name)s: %(message)s')
+    if not getattr(args, 'command', None):
+        parser.print_help()
+        return 2
+    handler = getattr(args, 'func', None)
+    if handler is None:
+        parser.parse_args([args.command, '--help'])
+        return 2
+    try:
+        return int(handler(args) or 0)
+    except SemanticVtrError as err:
+        print(f'semantic-vtr {args.command}: error: {err}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

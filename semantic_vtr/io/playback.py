@@ -1,0 +1,46 @@
+"""Playback timing for bag replay (no ROS): when each message is due on the wall clock."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ['PlaybackSchedule']
+
+
+@dataclass(frozen=True)
+class PlaybackSchedule:
+    """Maps bag log times to wall-clock delays from the start of playback.
+
+    Args:
+        bag_start_ns: log time of the first message of the bag.
+        rate: playback speed factor (> 0; 2.0 plays twice as fast).
+        start_offset_s: skip this much bag time from the start.
+
+    >>> s = PlaybackSchedule(bag_start_ns=1_000_000_000, rate=2.0, start_offset_s=1.0)
+    >>> s.first_ns
+    2000000000
+    >>> s.delay_s(4_000_000_000)
+    1.0
+    """
+
+    bag_start_ns: int
+    rate: float = 1.0
+    start_offset_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.rate > 0.0:
+            raise ValueError(f'playback rate must be > 0, got {self.rate}')
+        if self.start_offset_s < 0.0:
+            raise ValueError(f'start offset must be >= 0, got {self.start_offset_s}')
+
+    @property
+    def first_ns(self) -> int:
+        """Log time of the first message that is played."""
+        return self.bag_start_ns + int(round(self.start_offset_s * 1e9))
+
+    def delay_s(self, log_time_ns: int) -> float:
+        """Seconds after playback start at which a message of this log time is due."""
+        return max(0.0, (log_time_ns - self.first_ns) / 1e9 / self.rate)
+
+    def bag_time_ns(self, elapsed_wall_s: float) -> int:
+        """Bag time reached after ``elapsed_wall_s`` of playback (for ``/clock``)."""
+        return self.first_ns + int(elapsed_wall_s * self.rate * 1e9)

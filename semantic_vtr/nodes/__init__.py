@@ -1,0 +1,1 @@
+"""Thin rclpy nodes: each converts messages and parameters and calls its core."""

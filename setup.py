@@ -1,0 +1,33 @@
+"""ament_python package for semantic visual teach and repeat."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'semantic_vtr'
+
+NODES = {
+    'bag_player': 'semantic_vtr.nodes.bag_player:main',
+}
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(include=[PACKAGE, f'{PACKAGE}.*']),
+    package_data={PACKAGE: ['py.typed']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        (f'share/{PACKAGE}/config', glob('config/*.yaml') + glob('config/*.txt')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='semantic_vtr maintainers',
+    maintainer_email='maintainers@semantic-vtr.invalid',
+    description='Monocular semantic visual teach and repeat (ROS 2 Jazzy).',
+    license='Apache-2.0',
+    python_requires='>=3.10',
+    entry_points={
+        'console_scripts': [f'{name} = {target}' for name, target in NODES.items()]
+        + ['semantic-vtr = semantic_vtr.cli.main:main'],
+    },
+)
