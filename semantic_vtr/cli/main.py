@@ -20,6 +20,7 @@ __all__ = ['main', 'COMMANDS']
 COMMANDS: dict[str, tuple[str, str]] = {
     'bag': ('semantic_vtr.cli.bag_cmd', 'inspect and play MCAP bags'),
     'map': ('semantic_vtr.cli.map_cmd', 'validate and show teach-map files'),
+    'sim': ('semantic_vtr.cli.sim_cmd', 'the simulated TurtleBot2 world: assets, record, plot'),
 }
 
 

@@ -67,6 +67,7 @@ class BagInfo:
     storage: str
     size_bytes: int
     topics: dict[str, TopicInfo] = field(default_factory=dict)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
 
     @property
     def message_count(self) -> int:
@@ -95,6 +96,7 @@ class BagInfo:
             'topics': [{'name': t.name, 'type': t.typename, 'count': t.count,
                         'rate_hz': round(t.rate_hz, 3), 'duration_s': round(t.duration_s, 6)}
                        for t in sorted(self.topics.values(), key=lambda t: t.name)],
+            'metadata': self.metadata,
         }
 
     def format(self) -> str:
@@ -221,6 +223,10 @@ class BagWriter:
                                  publish_time=int(log_time_ns), sequence=self.count)
         self.count += 1
 
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """An MCAP metadata record (string key/values: scenario, start pose, seed...)."""
+        self._writer.add_metadata(name=name, data={str(k): str(v) for k, v in data.items()})
+
     def close(self) -> Path:
         """Finish the file and move it into place."""
         if not self._closed:
@@ -272,7 +278,7 @@ class BagReader:
     # -------------------------------------------------------------- mcap
     def _scan_mcap(self) -> BagInfo:
         from mcap.exceptions import McapError
-        from mcap.records import Channel, Footer, Message, Schema
+        from mcap.records import Channel, Footer, Message, Metadata, Schema
         from mcap.stream_reader import StreamReader
         info = BagInfo(self.path, 'mcap', self.path.stat().st_size)
         schemas: dict[int, str] = {}
@@ -308,6 +314,8 @@ class BagReader:
                         if record.log_time < last:
                             self._ordered = False
                         last = max(last, record.log_time)
+                    elif isinstance(record, Metadata):
+                        info.metadata[record.name] = dict(record.metadata)
                     elif isinstance(record, Footer):
                         saw_footer = True
         except BagError:

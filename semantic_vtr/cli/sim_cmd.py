@@ -1,0 +1,131 @@
+"""``semantic-vtr sim assets|record|plot|render``: the simulated world."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+import sys
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest='sim_command', metavar='ACTION')
+    assets = sub.add_parser('assets', help='convert the furniture models and textures (cached)')
+    assets.add_argument('--scenario', default=None, help='only the models of this scenario')
+    assets.set_defaults(func=_assets)
+    rec = sub.add_parser('record', help='record the teach drive and repeat starts as MCAP bags')
+    rec.add_argument('scenario', help='scenario YAML (e.g. config/scenario_lab.yaml) or name')
+    rec.add_argument('--out', required=True, help='output directory')
+    rec.add_argument('--runs', nargs='*', default=None,
+                     help='run names (teach fwd01 bwd01 moved_fwd01 ...; default all)')
+    rec.add_argument('--seed', type=int, default=None)
+    rec.add_argument('--prefix', default=None, help='bag name prefix (default: scenario name)')
+    rec.add_argument('--json', action='store_true')
+    rec.set_defaults(func=_record)
+    plot = sub.add_parser('plot', help='top-down plot of the room, objects, teach path, starts')
+    plot.add_argument('scenario')
+    plot.add_argument('--out', required=True, help='PNG path')
+    plot.set_defaults(func=_plot)
+    render = sub.add_parser('render', help='render the robot camera at a pose')
+    render.add_argument('scenario')
+    render.add_argument('--pose', nargs=3, type=float, metavar=('X', 'Y', 'YAW_DEG'),
+                        default=(0.0, 0.0, 0.0))
+    render.add_argument('--out', required=True, help='PNG path')
+    render.add_argument('--boxes', action='store_true', help='draw ground-truth boxes')
+    render.set_defaults(func=_render)
+
+
+def resolve_scenario(name: str) -> Path:
+    """A scenario path, or a name of ``config/scenario_<name>.yaml``."""
+    p = Path(name)
+    if p.is_file():
+        return p
+    from semantic_vtr.share import config_path
+    return config_path(f'scenario_{name}.yaml' if not name.endswith('.yaml') else name)
+
+
+def _assets(args: argparse.Namespace) -> int:
+    from semantic_vtr.share import config_path
+    from semantic_vtr.sim.assets import ensure_assets, load_model_specs
+    from semantic_vtr.sim.world import default_cache_dir
+    specs = load_model_specs(config_path('sim_models.yaml'))
+    keys = None
+    if args.scenario:
+        from semantic_vtr.sim.scenario import load_scenario
+        keys = sorted({o.model for o in load_scenario(resolve_scenario(args.scenario)).objects})
+    models = ensure_assets(specs, default_cache_dir(), keys)
+    sys.stdout.write(f'{len(models)} furniture models ready in {default_cache_dir()}/assets\n')
+    return 0
+
+
+def _record(args: argparse.Namespace) -> int:
+    from semantic_vtr.io.sim_recorder import plan_runs, record_run
+    from semantic_vtr.sim.scenario import load_scenario
+    from semantic_vtr.sim.world import SimWorld
+    scenario = load_scenario(resolve_scenario(args.scenario))
+    runs = plan_runs(scenario, args.runs)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    prefix = args.prefix or scenario.name
+    world = SimWorld(scenario)
+    summaries = []
+    try:
+        for run in runs:
+            summaries.append(record_run(scenario, run, out / f'{prefix}_{run.name}.mcap',
+                                        seed=args.seed, world=world))
+            if not args.json:
+                s = summaries[-1]
+                sys.stdout.write(f"{s['bag']}: {s['frames']} frames, {s['duration_s']} s, "
+                                 f"{s['distance_m']} m, {int(s['size_bytes']) / 1e6:.2f} MB\n")
+    finally:
+        world.close()
+    if args.json:
+        json.dump(summaries, sys.stdout, indent=1)
+        sys.stdout.write('\n')
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from semantic_vtr.plotting import plot_top_down
+    from semantic_vtr.share import config_path
+    from semantic_vtr.sim.assets import load_model_specs
+    from semantic_vtr.sim.scenario import load_scenario
+    sc = load_scenario(resolve_scenario(args.scenario))
+    specs = load_model_specs(config_path('sim_models.yaml'))
+    sx, sy = sc.room_size
+    poses = [(s.name, s.x, s.y, s.yaw_rad, 'tab:green') for s in sc.forward_starts]
+    poses += [(s.name, s.x, s.y, s.yaw_rad, 'tab:red') for s in sc.backward_starts]
+    wp = sc.teach_waypoints
+    poses.append(('teach start', wp[0][0], wp[0][1], sc.teach_start_yaw_rad, 'tab:blue'))
+    out = plot_top_down(args.out, objects=[(specs[o.model].label, np.array([o.x, o.y]))
+                                           for o in sc.objects],
+                        paths=[('teach route', np.array(wp), 'tab:blue')], poses=poses,
+                        title=f'scenario {sc.name}: {len(sc.objects)} objects, teach route '
+                              f'{sc.teach_path_length:.1f} m',
+                        extent=(-sx / 2, sx / 2, -sy / 2, sy / 2))
+    sys.stdout.write(f'{out}\n')
+    return 0
+
+
+def _render(args: argparse.Namespace) -> int:
+    import cv2
+
+    from semantic_vtr.sim.scenario import load_scenario
+    from semantic_vtr.sim.world import SimWorld
+    sc = load_scenario(resolve_scenario(args.scenario))
+    world = SimWorld(sc, segmentation=args.boxes)
+    x, y, yaw = args.pose
+    world.set_robot_pose(x, y, math.radians(yaw))
+    img = world.render_rgb()
+    if args.boxes:
+        for b in world.ground_truth_boxes():
+            cv2.rectangle(img, (int(b.x_min), int(b.y_min)), (int(b.x_max), int(b.y_max)),
+                          (0, 255, 0) if not b.truncated else (0, 165, 255), 1)
+            cv2.putText(img, b.label, (int(b.x_min), int(b.y_min) + 12),
+                        cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 255, 0), 1)
+    world.close()
+    cv2.imwrite(args.out, img)
+    sys.stdout.write(f'{args.out}\n')
+    return 0

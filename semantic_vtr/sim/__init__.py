@@ -1,0 +1,1 @@
+"""The simulated TurtleBot2 world (MuJoCo rendering on the CPU). No ROS in here."""

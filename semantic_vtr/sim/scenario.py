@@ -1,0 +1,179 @@
+"""Scenario files (``config/scenario_*.yaml``): the room, its objects, the camera, the robot and
+the paper's protocol (teach route, forward / backward repeat starts, moved-object variants).
+
+New rooms are data, not code. Angles in the YAML are in degrees (``*_deg``), lengths in metres.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+import math
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from semantic_vtr.errors import ConfigError
+
+__all__ = ['ObjectPlacement', 'CameraConfig', 'RobotConfig', 'StartPose', 'Scenario',
+           'load_scenario']
+
+
+@dataclass(frozen=True)
+class ObjectPlacement:
+    """One object of the room: a catalogue model at a pose (its front faces ``yaw_rad``)."""
+
+    name: str
+    model: str
+    x: float
+    y: float
+    yaw_rad: float = 0.0
+    z: float = 0.0
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    width: int = 640
+    height: int = 360
+    fx: float = 264.5  # ZED2 intrinsics scaled to 640x360 (the paper's camera)
+    height_m: float = 0.45  # optical centre above the floor
+    forward_m: float = 0.10  # optical centre ahead of base_link
+    pitch_rad: float = 0.0  # positive: looking down
+    rate_hz: float = 10.0
+    jpeg_quality: int = 85
+    noise_sigma: float = 0.0  # additive Gaussian pixel noise [grey levels]
+    blur_px: float = 0.0  # Gaussian blur sigma [px]
+    exposure: float = 1.0  # brightness gain
+
+    @property
+    def fovy_rad(self) -> float:
+        return 2.0 * math.atan2(self.height / 2.0, self.fx)
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Kobuki limits and odometry error model."""
+
+    max_linear_mps: float = 0.7
+    max_angular_rps: float = math.pi  # 180 deg/s
+    max_linear_accel: float = 1.0  # [m/s^2]
+    max_angular_accel: float = 6.0  # [rad/s^2]
+    cmd_timeout_s: float = 0.6
+    physics_hz: float = 100.0
+    odom_rate_hz: float = 50.0
+    odom_linear_noise: float = 0.02  # relative std of measured speed
+    odom_angular_noise: float = 0.03  # relative std of measured turn rate
+    odom_linear_scale: float = 1.01  # systematic wheel-radius error
+    odom_angular_bias_rps: float = 0.004  # gyro-like yaw drift
+
+
+@dataclass(frozen=True)
+class StartPose:
+    name: str
+    x: float
+    y: float
+    yaw_rad: float
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A simulated world and its protocol."""
+
+    name: str
+    room_size: tuple[float, float]  # [m] along x, y; the room spans +-size/2 around the origin
+    wall_height: float
+    texture_seed: int
+    objects: tuple[ObjectPlacement, ...]
+    teach_waypoints: tuple[tuple[float, float], ...]
+    teach_start_yaw_rad: float
+    forward_starts: tuple[StartPose, ...] = ()
+    backward_starts: tuple[StartPose, ...] = ()
+    moved_objects: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    teach_speed_mps: float = 0.3
+    seed: int = 0
+    path: Path | None = None
+
+    def with_moved_objects(self) -> Scenario:
+        """The variant with the ``moved_objects`` at their new places."""
+        objs = []
+        for o in self.objects:
+            if o.name in self.moved_objects:
+                x, y, yaw = self.moved_objects[o.name]
+                o = replace(o, x=x, y=y, yaw_rad=yaw)
+            objs.append(o)
+        return replace(self, objects=tuple(objs), name=f'{self.name}_moved')
+
+    @property
+    def teach_path_length(self) -> float:
+        pts = self.teach_waypoints
+        return sum(math.dist(a, b) for a, b in zip(pts, pts[1:]))
+
+
+def _f(d: dict[str, Any], key: str, default: Any = None) -> float:
+    if key not in d:
+        if default is None:
+            raise ConfigError(f'missing {key!r}')
+        return float(default)
+    return float(d[key])
+
+
+def _start(name: str, v: Any) -> StartPose:
+    x, y, yaw = (float(t) for t in v)
+    return StartPose(name, x, y, math.radians(yaw))
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load and validate a scenario YAML file."""
+    p = Path(path)
+    try:
+        doc = yaml.safe_load(p.read_text())
+    except (OSError, yaml.YAMLError) as err:
+        raise ConfigError(f'{p}: cannot read scenario: {err}') from err
+    try:
+        room = doc['room']
+        sx, sy = (float(v) for v in room['size'])
+        objects = []
+        names = set()
+        for o in doc['objects']:
+            name = str(o['name'])
+            if name in names:
+                raise ConfigError(f'duplicate object name {name!r}')
+            names.add(name)
+            x, y = float(o['x']), float(o['y'])
+            if not (abs(x) < sx / 2 and abs(y) < sy / 2):
+                raise ConfigError(f'object {name!r} at ({x}, {y}) is outside the room')
+            objects.append(ObjectPlacement(name, str(o['model']), x, y,
+                                           math.radians(float(o.get('yaw_deg', 0.0))),
+                                           float(o.get('z', 0.0))))
+        teach = doc['teach']
+        waypoints = tuple((float(a), float(b)) for a, b in teach['waypoints'])
+        if len(waypoints) < 2:
+            raise ConfigError('teach.waypoints needs at least two points')
+        cam = CameraConfig(**{k: (math.radians(v) if k == 'pitch_deg' else v)
+                              for k, v in doc.get('camera', {}).items() if k != 'pitch_deg'},
+                           pitch_rad=math.radians(float(doc.get('camera', {}).get('pitch_deg',
+                                                                                  0.0))))
+        robot = RobotConfig(**doc.get('robot', {}))
+        repeat = doc.get('repeat', {})
+        moved = {str(k): (float(v[0]), float(v[1]), math.radians(float(v[2])))
+                 for k, v in (doc.get('moved_objects') or {}).items()}
+        unknown = set(moved) - names
+        if unknown:
+            raise ConfigError(f'moved_objects names unknown objects {sorted(unknown)}')
+        return Scenario(
+            name=str(doc.get('name', p.stem)), room_size=(sx, sy),
+            wall_height=_f(room, 'wall_height', 2.8), texture_seed=int(room.get('texture_seed', 1)),
+            objects=tuple(objects), teach_waypoints=waypoints,
+            teach_start_yaw_rad=math.radians(float(teach.get('start_yaw_deg', 0.0))),
+            forward_starts=tuple(_start(f'fwd{i + 1:02d}', v)
+                                 for i, v in enumerate(repeat.get('forward', []))),
+            backward_starts=tuple(_start(f'bwd{i + 1:02d}', v)
+                                  for i, v in enumerate(repeat.get('backward', []))),
+            moved_objects=moved, camera=cam, robot=robot,
+            teach_speed_mps=float(teach.get('speed_mps', 0.3)), seed=int(doc.get('seed', 0)),
+            path=p)
+    except ConfigError as err:
+        raise ConfigError(f'{p}: {err}') from err
+    except (KeyError, TypeError, ValueError) as err:
+        raise ConfigError(f'{p}: invalid scenario ({type(err).__name__}: {err})') from err

@@ -1,0 +1,135 @@
+"""The closed-loop simulator without DDS: world + Kobuki base + odometry + sensor timing.
+
+:class:`Simulator` advances physics at ``robot.physics_hz`` and produces a :class:`SensorFrame`
+whenever a camera frame is due (``camera.rate_hz``), and odometry samples at
+``robot.odom_rate_hz``. The ``turtlebot_sim`` node, the bag recorder and the closed-loop repeat
+benchmark all drive this same class.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from semantic_vtr.core.camera import PinholeCamera
+from semantic_vtr.sim.robot import BaseState, KobukiBase, WheelOdometry
+from semantic_vtr.sim.scenario import Scenario
+from semantic_vtr.sim.world import GroundTruthBox, SimWorld
+
+__all__ = ['SensorFrame', 'OdometrySample', 'Simulator']
+
+
+@dataclass(frozen=True)
+class OdometrySample:
+    stamp_ns: int
+    x: float
+    y: float
+    yaw: float
+    v: float
+    w: float
+
+
+@dataclass
+class SensorFrame:
+    """What the robot's sensors give at one camera instant."""
+
+    stamp_ns: int
+    image_bgr: NDArray[np.uint8]
+    true_pose: tuple[float, float, float]  # base_link in world: x, y, yaw
+    odometry: OdometrySample
+    boxes: list[GroundTruthBox] = field(default_factory=list)
+
+
+class Simulator:
+    """Steps the robot and renders the camera; deterministic for a seed.
+
+    Args:
+        scenario: the world.
+        start: initial base pose (x, y, yaw) in the world.
+        seed: odometry and image-noise seed.
+        ground_truth: run the segmentation pass for ground-truth boxes on each frame.
+        world: reuse an existing :class:`SimWorld` (its objects stay where they are).
+    """
+
+    def __init__(self, scenario: Scenario, start: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                 seed: int = 0, ground_truth: bool = True, world: SimWorld | None = None,
+                 cache_dir: Path | None = None, start_time_ns: int = 1_000_000_000) -> None:
+        self.scenario = scenario
+        self.world = world or SimWorld(scenario, cache_dir=cache_dir, segmentation=ground_truth)
+        self.ground_truth = ground_truth
+        self.base = KobukiBase(scenario.robot, *start)
+        self.odom = WheelOdometry(scenario.robot, seed=seed)
+        self.rng = np.random.default_rng(seed + 1)
+        self.dt_ns = int(round(1e9 / scenario.robot.physics_hz))
+        self.camera_period_ns = int(round(1e9 / scenario.camera.rate_hz))
+        self.odom_period_ns = int(round(1e9 / scenario.robot.odom_rate_hz))
+        self.time_ns = start_time_ns
+        self._next_camera_ns = start_time_ns
+        self._next_odom_ns = start_time_ns
+        self.odom_samples: list[OdometrySample] = []
+        self.distance_m = 0.0
+
+    @property
+    def camera(self) -> PinholeCamera:
+        return self.world.camera
+
+    @property
+    def state(self) -> BaseState:
+        return self.base.state
+
+    @property
+    def time_s(self) -> float:
+        return self.time_ns / 1e9
+
+    def command(self, v: float, w: float) -> None:
+        """Send a ``cmd_vel`` (clamped to the Kobuki limits; times out after 0.6 s)."""
+        self.base.command(v, w, self.time_s)
+
+    def _odometry_sample(self) -> OdometrySample:
+        o = self.odom
+        return OdometrySample(self.time_ns, o.x, o.y, o.yaw, o.v, o.w)
+
+    def step(self) -> None:
+        """One physics step."""
+        dt = self.dt_ns / 1e9
+        x0, y0 = self.base.state.x, self.base.state.y
+        s = self.base.step(dt, self.time_s)
+        self.odom.update(s.v, s.w, dt)
+        self.distance_m += math.hypot(s.x - x0, s.y - y0)
+        self.time_ns += self.dt_ns
+
+    def advance_to_next_frame(self) -> SensorFrame:
+        """Step until the next camera instant, collecting odometry on the way, and render."""
+        while self.time_ns < self._next_camera_ns:
+            self.step()
+            if self.time_ns >= self._next_odom_ns:
+                self.odom_samples.append(self._odometry_sample())
+                self._next_odom_ns += self.odom_period_ns
+        self._next_camera_ns += self.camera_period_ns
+        return self.render()
+
+    def render(self) -> SensorFrame:
+        s = self.base.state
+        self.world.set_robot_pose(s.x, s.y, s.yaw)
+        image = self.world.render_rgb(self.rng)
+        boxes = self.world.ground_truth_boxes() if self.ground_truth else []
+        return SensorFrame(self.time_ns, image, (s.x, s.y, s.yaw), self._odometry_sample(),
+                           boxes)
+
+    def pop_odometry(self) -> list[OdometrySample]:
+        out, self.odom_samples = self.odom_samples, []
+        return out
+
+    def reset(self, start: tuple[float, float, float], seed: int | None = None) -> None:
+        """Put the robot at ``start`` (odometry restarts at its origin)."""
+        self.base = KobukiBase(self.scenario.robot, *start)
+        self.odom = WheelOdometry(self.scenario.robot,
+                                  seed=self.odom.rng.integers(1 << 31) if seed is None else seed)
+        self.odom_samples = []
+        self.distance_m = 0.0
+
+    def close(self) -> None:
+        self.world.close()
