@@ -1,5 +1,5 @@
 # The default simulated world: a lab of 8 x 6 m like the paper's, 19 objects of the indoor
-# classes (6 chairs, 3 plants, 3 TVs, 3 bottles, 2 couches, a teddy bear, a laptop, a clock).
+# classes (6 chairs, 3 plants, 3 TVs, 3 bottles, a couch, a teddy bear, a laptop, a clock).
 # Poses: x, y [m] (room centred on the origin, x east, y north), yaw_deg = where the front faces.
 name: lab
 seed: 7
@@ -10,11 +10,11 @@ objects:
   # south wall, facing north
   - {name: chair_s1,    model: chair2,        x: -2.6, y: -2.55, yaw_deg: 90}
   - {name: plant_s,     model: plant,         x: -1.1, y: -2.55, yaw_deg: 90}
-  - {name: sofa_s,      model: sofa2,         x:  0.6, y: -2.45, yaw_deg: 90}
+  - {name: tv_s,        model: wall_flat_tv,  x:  0.6, y: -2.92, yaw_deg: 90, z: 0.65}
   - {name: chair_s2,    model: chair,         x:  2.1, y: -2.55, yaw_deg: 100}
   - {name: bottle_s,    model: red_wine,      x:  3.0, y: -2.65, yaw_deg: 90}
   # east wall, facing west
-  - {name: tv_e,        model: tv,            x:  3.65, y: -1.2, yaw_deg: 180}
+  - {name: tv_e,        model: wall_flat_tv,  x:  3.92, y: -1.2, yaw_deg: 180, z: 0.65}
   - {name: sofa_e,      model: burlap_sofa,   x:  3.45, y:  0.5, yaw_deg: 180}
   - {name: teddy_e,     model: teddy_bear,    x:  3.6,  y:  1.9, yaw_deg: 200}
   # north wall, facing south
@@ -31,6 +31,11 @@ objects:
   # middle of the room
   - {name: chair_m,     model: chair,         x:  0.3, y:  0.0, yaw_deg: -90}
   - {name: bottle_m,    model: red_wine,      x: -0.9, y:  0.1, yaw_deg: 0}
+props:
+  # scenery that is not a map object: the TV cabinet and a shelf
+  - {x: 3.7, y: -1.2, size: [0.45, 1.1, 0.45], yaw_deg: 0}
+  - {x: 0.6, y: -2.75, size: [1.1, 0.45, 0.45], yaw_deg: 0}
+  - {x: -3.8, y: -1.1, size: [0.35, 1.0, 1.2], yaw_deg: 0, rgba: [0.6, 0.6, 0.62, 1]}
 teach:
   # 9.2 m with three turns; the scripted operator drives it at speed_mps on ground truth
   start_yaw_deg: 0

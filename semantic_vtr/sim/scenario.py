@@ -14,7 +14,7 @@ import yaml
 
 from semantic_vtr.errors import ConfigError
 
-__all__ = ['ObjectPlacement', 'CameraConfig', 'RobotConfig', 'StartPose', 'Scenario',
+__all__ = ['ObjectPlacement', 'Prop', 'CameraConfig', 'RobotConfig', 'StartPose', 'Scenario',
            'load_scenario']
 
 
@@ -28,6 +28,18 @@ class ObjectPlacement:
     y: float
     yaw_rad: float = 0.0
     z: float = 0.0
+
+
+@dataclass(frozen=True)
+class Prop:
+    """A plain box of furniture (cabinet, table top, shelf): scenery, never a map object."""
+
+    x: float
+    y: float
+    size: tuple[float, float, float]  # [m] along its x, y, z
+    yaw_rad: float = 0.0
+    z: float = 0.0  # base height
+    rgba: tuple[float, float, float, float] = (0.45, 0.33, 0.22, 1.0)
 
 
 @dataclass(frozen=True)
@@ -88,6 +100,7 @@ class Scenario:
     forward_starts: tuple[StartPose, ...] = ()
     backward_starts: tuple[StartPose, ...] = ()
     moved_objects: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    props: tuple[Prop, ...] = ()
     camera: CameraConfig = field(default_factory=CameraConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
     teach_speed_mps: float = 0.3
@@ -146,14 +159,18 @@ def load_scenario(path: str | Path) -> Scenario:
             objects.append(ObjectPlacement(name, str(o['model']), x, y,
                                            math.radians(float(o.get('yaw_deg', 0.0))),
                                            float(o.get('z', 0.0))))
+        props = tuple(Prop(float(p['x']), float(p['y']),
+                           tuple(float(v) for v in p['size']),  # type: ignore[arg-type]
+                           math.radians(float(p.get('yaw_deg', 0.0))), float(p.get('z', 0.0)),
+                           tuple(float(v) for v in p.get('rgba', (0.45, 0.33, 0.22, 1.0))))
+                      for p in doc.get('props', []) or [])
         teach = doc['teach']
         waypoints = tuple((float(a), float(b)) for a, b in teach['waypoints'])
         if len(waypoints) < 2:
             raise ConfigError('teach.waypoints needs at least two points')
-        cam = CameraConfig(**{k: (math.radians(v) if k == 'pitch_deg' else v)
-                              for k, v in doc.get('camera', {}).items() if k != 'pitch_deg'},
-                           pitch_rad=math.radians(float(doc.get('camera', {}).get('pitch_deg',
-                                                                                  0.0))))
+        cam_doc = dict(doc.get('camera', {}) or {})
+        pitch_deg = float(cam_doc.pop('pitch_deg', 0.0))
+        cam = CameraConfig(**cam_doc, pitch_rad=math.radians(pitch_deg))
         robot = RobotConfig(**doc.get('robot', {}))
         repeat = doc.get('repeat', {})
         moved = {str(k): (float(v[0]), float(v[1]), math.radians(float(v[2])))
@@ -170,7 +187,7 @@ def load_scenario(path: str | Path) -> Scenario:
                                  for i, v in enumerate(repeat.get('forward', []))),
             backward_starts=tuple(_start(f'bwd{i + 1:02d}', v)
                                   for i, v in enumerate(repeat.get('backward', []))),
-            moved_objects=moved, camera=cam, robot=robot,
+            moved_objects=moved, props=props, camera=cam, robot=robot,
             teach_speed_mps=float(teach.get('speed_mps', 0.3)), seed=int(doc.get('seed', 0)),
             path=p)
     except ConfigError as err:

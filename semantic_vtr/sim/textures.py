@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ['wall_texture', 'floor_texture', 'ceiling_texture', 'write_textures']
+__all__ = ['wall_texture', 'floor_texture', 'tile_texture', 'ceiling_texture', 'write_textures']
 
 
 def _noise(rng: np.random.Generator, h: int, w: int, scale: int) -> NDArray[np.float32]:
@@ -23,14 +23,14 @@ def _noise(rng: np.random.Generator, h: int, w: int, scale: int) -> NDArray[np.f
 def wall_texture(seed: int, width: int = 1024, height: int = 384) -> NDArray[np.uint8]:
     """A plaster wall with framed posters and shapes, BGR uint8 ``(height, width, 3)``."""
     rng = np.random.default_rng(seed)
-    base = np.array(rng.uniform(150, 215, 3), dtype=np.float32)
+    base = np.array(rng.uniform(200, 240, 3), dtype=np.float32)
     img = np.clip(base + 10.0 * _noise(rng, height, width, 8)[..., None], 0, 255)
     img = img.astype(np.uint8)
     n_posters = int(rng.integers(4, 7))
     xs = np.linspace(0, width, n_posters + 1)
     for i in range(n_posters):
         pw = int((xs[i + 1] - xs[i]) * rng.uniform(0.55, 0.8))
-        ph = int(height * rng.uniform(0.35, 0.6))
+        ph = int(height * rng.uniform(0.3, 0.5))
         x0 = int(xs[i] + rng.uniform(0.05, 0.4) * (xs[i + 1] - xs[i] - pw))
         y0 = int(rng.uniform(0.08, 0.5) * (height - ph))
         bg = tuple(int(c) for c in rng.integers(20, 235, 3))
@@ -78,6 +78,29 @@ def floor_texture(seed: int, size: int = 1024) -> NDArray[np.uint8]:
     return out
 
 
+def tile_texture(seed: int, size: int = 1024) -> NDArray[np.uint8]:
+    """Speckled grey-blue vinyl tiles with grout lines, BGR uint8 ``(size, size, 3)``."""
+    rng = np.random.default_rng(seed)
+    n = 4
+    step = size // n
+    img = np.zeros((size, size, 3), np.float32)
+    for i in range(n):
+        for j in range(n):
+            tone = np.array([150, 140, 128], np.float32) * rng.uniform(0.85, 1.1)
+            img[i * step:(i + 1) * step, j * step:(j + 1) * step] = tone
+    img += 22.0 * _noise(rng, size, size, 2)[..., None]
+    img += 10.0 * _noise(rng, size, size, 24)[..., None]
+    out = np.clip(img, 0, 255).astype(np.uint8)
+    dots = rng.uniform(0, size, size=(600, 2)).astype(int)
+    for x, y in dots:
+        shade = int(rng.uniform(40, 230))
+        cv2.circle(out, (int(x), int(y)), int(rng.integers(1, 4)), (shade, shade, shade), -1)
+    for k in range(0, size + 1, step):
+        cv2.line(out, (k, 0), (k, size), (70, 70, 70), 4)
+        cv2.line(out, (0, k), (size, k), (70, 70, 70), 4)
+    return out
+
+
 def ceiling_texture(seed: int, size: int = 256) -> NDArray[np.uint8]:
     rng = np.random.default_rng(seed)
     img = np.clip(225 + 6 * _noise(rng, size, size, 4)[..., None], 0, 255).astype(np.uint8)
@@ -92,7 +115,7 @@ def write_textures(out_dir: Path, seed: int) -> dict[str, Path]:
     """Write the room's textures as PNG files (cached: kept when already present)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     makers = {
-        'floor': lambda: floor_texture(seed),
+        'floor': lambda: tile_texture(seed),
         'ceiling': lambda: ceiling_texture(seed + 1),
         'wall_north': lambda: wall_texture(seed + 11),
         'wall_south': lambda: wall_texture(seed + 12),

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 import math
 import os
 from pathlib import Path
-from typing import Any
 from xml.sax.saxutils import quoteattr
 
 import cv2
@@ -55,10 +54,6 @@ class GroundTruthBox:
     truncated: bool  # touches the image border
     visible_fraction: float  # visible-box area / projected 3D bounding-box area (occlusion proxy)
     distance_m: float
-
-    @property
-    def area_fraction(self) -> float:
-        return 0.0  # filled by callers that know the image size
 
 
 def camera_model(scenario: Scenario) -> PinholeCamera:
@@ -261,6 +256,22 @@ class SimWorld:
                 visible_fraction, float(np.linalg.norm(centre_cam))))
         return boxes
 
+    def silhouette_pixels(self, indices: list[int]) -> dict[int, int]:
+        """Pixels each object would cover with every other object removed (one segmentation
+        render per object; for occlusion statistics in benchmarks, not per frame)."""
+        saved = self.data.mocap_pos.copy()
+        out = {}
+        try:
+            for i in indices:
+                for j, mid in enumerate(self._object_mocap):
+                    self.data.mocap_pos[mid][2] = saved[mid][2] if j == i else -100.0
+                self._update()
+                out[i] = int((self.render_object_ids() == i).sum())
+        finally:
+            self.data.mocap_pos[:] = saved
+            self._update()
+        return out
+
     def close(self) -> None:
         self._rgb.close()
         if self._seg is not None:
@@ -274,7 +285,7 @@ class SimWorld:
         tex = {k: quoteattr(str(v)) for k, v in self.textures.items()}
         assets = [
             f'<texture name="t_floor" type="2d" file={tex["floor"]}/>',
-            f'<material name="m_floor" texture="t_floor" texrepeat="{sx / 2:.2f} {sy / 2:.2f}"'
+            f'<material name="m_floor" texture="t_floor" texrepeat="{sx / 2.4:.2f} {sy / 2.4:.2f}"'
             ' texuniform="false" specular="0.1" shininess="0.1"/>',
             f'<texture name="t_ceiling" type="2d" file={tex["ceiling"]}/>',
             f'<material name="m_ceiling" texture="t_ceiling" texrepeat="{sx:.1f} {sy:.1f}"/>',
@@ -282,7 +293,7 @@ class SimWorld:
         for wall in ('north', 'south', 'east', 'west'):
             assets.append(f'<texture name="t_{wall}" type="2d" file={tex["wall_" + wall]}/>')
             assets.append(f'<material name="m_{wall}" texture="t_{wall}" texrepeat="1 1" '
-                          'specular="0.05"/>')
+                          'specular="0.05" emission="0.35"/>')
         for key, model in self.models.items():
             for j, part in enumerate(model.parts):
                 mesh = quoteattr(str(model.directory / part['mesh']))
@@ -316,6 +327,12 @@ class SimWorld:
                     'diffuse="0.45 0.45 0.45" castshadow="false"/>')
         body.append(f'<light name="lamp" pos="0 0 {wh - 0.1}" dir="0 0 -1" '
                     'diffuse="0.35 0.35 0.33" castshadow="false" attenuation="1 0.05 0"/>')
+        for k, pr in enumerate(sc.props):
+            sx_, sy_, sz_ = pr.size
+            body.append(f'<geom name="prop_{k}" type="box" size="{sx_ / 2} {sy_ / 2} {sz_ / 2}" '
+                        f'pos="{pr.x} {pr.y} {pr.z + sz_ / 2}" quat="{_quat_wxyz_yaw(pr.yaw_rad)}" '
+                        f'rgba="{" ".join(f"{c:.3f}" for c in pr.rgba)}" contype="0" '
+                        'conaffinity="0"/>')
         for i, o in enumerate(sc.objects):
             model = self.models[o.model]
             geoms = ''.join(
@@ -338,13 +355,10 @@ class SimWorld:
             '<mujoco model="semantic_vtr_room">'
             '<compiler angle="radian" inertiafromgeom="false"/>'
             '<option gravity="0 0 0"/>'
-            '<visual><headlight ambient="0.45 0.45 0.45" diffuse="0.35 0.35 0.35" '
+            '<visual><headlight ambient="0.6 0.6 0.6" diffuse="0.4 0.4 0.4" '
             'specular="0.05 0.05 0.05"/><quality shadowsize="0"/>'
             f'<global offwidth="{max(cam.width, 640)}" offheight="{max(cam.height, 480)}"/>'
             '<map znear="0.02" zfar="30"/></visual>'
             f'<asset>{"".join(assets)}</asset>'
             f'<worldbody>{"".join(body)}</worldbody></mujoco>')
 
-
-def world_from_args(scenario: Scenario, **kwargs: Any) -> SimWorld:
-    return SimWorld(scenario, **kwargs)

@@ -1,0 +1,1 @@
+"""Benchmarks: scripts that print measured figures (``semantic-vtr bench ...``). Never in tests."""
