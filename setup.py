@@ -7,6 +7,8 @@ PACKAGE = 'semantic_vtr'
 
 NODES = {
     'bag_player': 'semantic_vtr.nodes.bag_player:main',
+    'turtlebot_sim': 'semantic_vtr.nodes.turtlebot_sim:main',
+    'detector': 'semantic_vtr.nodes.detector:main',
 }
 
 setup(

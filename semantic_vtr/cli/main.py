@@ -21,6 +21,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'bag': ('semantic_vtr.cli.bag_cmd', 'inspect and play MCAP bags'),
     'map': ('semantic_vtr.cli.map_cmd', 'validate and show teach-map files'),
     'sim': ('semantic_vtr.cli.sim_cmd', 'the simulated TurtleBot2 world: assets, record, plot'),
+    'detect': ('semantic_vtr.cli.detect_cmd', 'run the ONNX detector on image files'),
+    'bench': ('semantic_vtr.cli.bench_cmd', 'benchmarks that print measured figures (JSON)'),
 }
 
 

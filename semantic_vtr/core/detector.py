@@ -220,6 +220,9 @@ class Detector:
         self.model_name = path.name
         self.timing = Timing()
         self._grids: NDArray[np.float32] | None = None
+        self._tensor: NDArray[np.float32] | None = None
+        self._canvas: NDArray[np.uint8] | None = None
+        self._canvas_key: tuple[int, int] | None = None
 
     # ------------------------------------------------------------------ layout
     def _resolve_layout(self, layout: str, shape: list[int], path: Path) -> str:
@@ -257,6 +260,8 @@ class Detector:
 
     # ------------------------------------------------------------------ stages
     def preprocess(self, image_bgr: NDArray[np.uint8]) -> _Prepared:
+        """Resize / letterbox into a reused canvas, then one cast into the reused input tensor
+        (HWC uint8 -> CHW float32, scaled and channel-ordered as the layout expects)."""
         img = np.asarray(image_bgr)
         if img.ndim == 2:
             img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
@@ -268,17 +273,32 @@ class Detector:
             raise ModelError(f'detector needs uint8 images, got {img.dtype}')
         ih, iw = self.input_hw
         h, w = img.shape[:2]
+        if self._tensor is None:
+            self._tensor = np.empty((1, 3, ih, iw), dtype=np.float32)
+            self._canvas = np.full((ih, iw, 3), 114, dtype=np.uint8)
+        tensor, canvas = self._tensor, self._canvas
+        assert canvas is not None
         if self.layout == 'fastestdet':
-            x = cv2.resize(img, (iw, ih), interpolation=cv2.INTER_LINEAR)
-            tensor = x.transpose(2, 0, 1)[None].astype(np.float32) * (1.0 / 255.0)
+            cv2.resize(img, (iw, ih), dst=canvas, interpolation=cv2.INTER_LINEAR)
+            np.multiply(canvas.transpose(2, 0, 1), np.float32(1.0 / 255.0), out=tensor[0],
+                        casting='unsafe')
             return _Prepared(tensor, iw / w, ih / h, (0.0, 0.0))
+        r = min(ih / h, iw / w)
+        nh, nw = int(round(h * r)), int(round(w * r))
         centre = self.layout != 'yolox'
-        x, r, pad = letterbox(img, (ih, iw), centre=centre)
-        if self.layout == 'yolox':
-            tensor = x.transpose(2, 0, 1)[None].astype(np.float32)
-        else:
-            tensor = x[:, :, ::-1].transpose(2, 0, 1)[None].astype(np.float32) * (1.0 / 255.0)
-        return _Prepared(np.ascontiguousarray(tensor), r, r, pad)
+        dx = (iw - nw) // 2 if centre else 0
+        dy = (ih - nh) // 2 if centre else 0
+        if self._canvas_key != (h, w):  # new image size: repaint the padding
+            canvas[:] = 114
+            self._canvas_key = (h, w)
+        cv2.resize(img, (nw, nh), dst=canvas[dy:dy + nh, dx:dx + nw],
+                   interpolation=cv2.INTER_LINEAR)
+        chw = canvas.transpose(2, 0, 1)
+        if self.layout == 'yolox':  # BGR, 0..255
+            np.copyto(tensor[0], chw, casting='unsafe')
+        else:  # ultralytics: RGB, 0..1
+            np.multiply(chw[::-1], np.float32(1.0 / 255.0), out=tensor[0], casting='unsafe')
+        return _Prepared(tensor, r, r, (float(dx), float(dy)))
 
     def _yolox_grids(self, n: int) -> NDArray[np.float32]:
         if self._grids is None or len(self._grids) != n:
@@ -292,39 +312,49 @@ class Detector:
 
     def decode(self, out: NDArray[np.float32]) -> tuple[NDArray[np.float64], NDArray[np.float64],
                                                        NDArray[np.int64]]:
-        """Raw output -> boxes ``(N, 4)`` x1 y1 x2 y2 in input pixels, scores, class ids."""
-        if self.layout == 'yolox':
+        """Raw output -> boxes ``(N, 4)`` x1 y1 x2 y2 in input pixels, scores, class ids.
+
+        Rows are first filtered on an upper bound of their score (objectness, or the best class
+        score), so that the full per-class work runs on a handful of candidates only.
+        """
+        thr = self.config.score_threshold
+        if self.layout in ('yolox', 'yolov5'):
             pred = out[0]
-            g = self._yolox_grids(len(pred))
-            cx = (pred[:, 0] + g[:, 0]) * g[:, 2]
-            cy = (pred[:, 1] + g[:, 1]) * g[:, 2]
-            bw = np.exp(np.minimum(pred[:, 2], 20.0)) * g[:, 2]
-            bh = np.exp(np.minimum(pred[:, 3], 20.0)) * g[:, 2]
+            rows = np.flatnonzero(pred[:, 4] >= thr)
+            pred = pred[rows]
             cls_scores = pred[:, 5:] * pred[:, 4:5]
-        elif self.layout == 'yolov5':
-            pred = out[0]
-            cx, cy, bw, bh = pred[:, 0], pred[:, 1], pred[:, 2], pred[:, 3]
-            cls_scores = pred[:, 5:] * pred[:, 4:5]
+            if self.layout == 'yolox':
+                g = self._yolox_grids(len(out[0]))[rows]
+                cx = (pred[:, 0] + g[:, 0]) * g[:, 2]
+                cy = (pred[:, 1] + g[:, 1]) * g[:, 2]
+                bw = np.exp(np.minimum(pred[:, 2], 20.0)) * g[:, 2]
+                bh = np.exp(np.minimum(pred[:, 3], 20.0)) * g[:, 2]
+            else:
+                cx, cy, bw, bh = pred[:, 0], pred[:, 1], pred[:, 2], pred[:, 3]
         elif self.layout == 'yolov8':
-            pred = out[0].T
+            scores_cn = out[0][4:]
+            rows = np.flatnonzero(scores_cn.max(axis=0) >= thr)
+            pred = out[0][:, rows].T
             cx, cy, bw, bh = pred[:, 0], pred[:, 1], pred[:, 2], pred[:, 3]
             cls_scores = pred[:, 4:]
         else:  # fastestdet [1, 5 + C, H, W]
-            pred = out[0]
-            c, gh, gw = pred.shape
-            flat = pred.reshape(c, -1).T
-            gy, gx = np.divmod(np.arange(gh * gw), gw)
+            c, gh, gw = out[0].shape
+            flat = out[0].reshape(c, -1)
+            obj = np.clip(flat[0], 0.0, 1.0)
+            rows = np.flatnonzero(obj ** 0.6 >= thr)  # class probabilities are <= 1
+            f = flat[:, rows].T
+            gy, gx = np.divmod(rows, gw)
             ih, iw = self.input_hw
-            cx = (gx + np.tanh(flat[:, 1])) / gw * iw
-            cy = (gy + np.tanh(flat[:, 2])) / gh * ih
-            bw = 1.0 / (1.0 + np.exp(-flat[:, 3])) * iw
-            bh = 1.0 / (1.0 + np.exp(-flat[:, 4])) * ih
-            obj = np.clip(flat[:, 0:1], 0.0, 1.0)
-            cls_scores = (obj ** 0.6) * (np.clip(flat[:, 5:], 0.0, 1.0) ** 0.4)
+            cx = (gx + np.tanh(f[:, 1])) / gw * iw
+            cy = (gy + np.tanh(f[:, 2])) / gh * ih
+            bw = 1.0 / (1.0 + np.exp(-f[:, 3])) * iw
+            bh = 1.0 / (1.0 + np.exp(-f[:, 4])) * ih
+            cls_scores = (obj[rows, None] ** 0.6) * (np.clip(f[:, 5:], 0.0, 1.0) ** 0.4)
         cls_scores = np.where(self._keep[None, :], cls_scores, 0.0)
-        class_ids = np.argmax(cls_scores, axis=1)
+        class_ids = np.argmax(cls_scores, axis=1) if len(cls_scores) else \
+            np.zeros(0, dtype=np.int64)
         scores = cls_scores[np.arange(len(class_ids)), class_ids]
-        sel = scores >= self.config.score_threshold
+        sel = scores >= thr
         boxes = np.stack([cx - bw / 2, cy - bh / 2, cx + bw / 2, cy + bh / 2], axis=1)[sel]
         return boxes.astype(np.float64), scores[sel].astype(np.float64), class_ids[sel]
 

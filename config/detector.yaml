@@ -1,0 +1,14 @@
+# detector: YOLO-style ONNX detector (ros2 run semantic_vtr detector --ros-args --params-file
+# config/detector.yaml -p model_path:=/path/to/model.onnx)
+detector:
+  ros__parameters:
+    model_path: ""             # empty: $SEMANTIC_VTR_MODEL or ../shared/models/yolox_nano/yolox_nano.onnx
+    layout: auto               # auto | yolox | yolov5 | yolov8 | fastestdet
+    score_threshold: 0.3
+    nms_iou: 0.45
+    num_threads: 1
+    class_names_file: ""       # empty: config/coco80.txt
+    class_filter_file: ""      # empty: config/indoor_classes.yaml; "none": keep every class
+    compressed: false          # subscribe camera/image_raw/compressed instead of camera/image_raw
+    publish_debug_image: false
+    autostart: true

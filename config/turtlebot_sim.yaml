@@ -1,0 +1,11 @@
+# turtlebot_sim: the simulated TurtleBot2 (ros2 run semantic_vtr turtlebot_sim --ros-args
+# --params-file config/turtlebot_sim.yaml); run the rest of the graph with use_sim_time:=true
+turtlebot_sim:
+  ros__parameters:
+    scenario: lab              # config/scenario_<name>.yaml or a path
+    start: teach               # teach | fwd01..fwd10 | bwd01..bwd07 | moved_fwd01.. | "x,y,yaw_deg"
+    real_time_factor: 1.0      # 0: as fast as possible
+    compressed: false          # publish camera/image_raw/compressed (JPEG) instead of raw bgr8
+    ground_truth_detections: true
+    seed: 0
+    camera_frame_id: camera_optical_frame

@@ -1,0 +1,66 @@
+"""``semantic-vtr bench NAME [--json]``: benchmarks that print measured figures.
+
+Figures and the commands that produced them are kept in ``docs/benchmarks.md``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any, Callable
+
+BENCHES: dict[str, str] = {
+    'sim': 'render rates and the real detector recall on rendered views',
+    'detector': 'detector latency (both models, 1/2 threads) and agreement with reference boxes',
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('name', choices=sorted(BENCHES) + ['all'], help='which benchmark')
+    parser.add_argument('--json', action='store_true', help='print JSON (default: also JSON)')
+    parser.add_argument('--quick', action='store_true', help='fewer samples (a smoke run)')
+    parser.add_argument('--full', action='store_true', help='the whole protocol (repeat)')
+    parser.add_argument('--scenario', default='lab')
+    parser.set_defaults(func=run)
+
+
+def _sim(args: argparse.Namespace) -> dict[str, Any]:
+    from semantic_vtr.bench.paths import model_file
+    from semantic_vtr.bench.sim_bench import detector_recall, render_rates, sample_free_poses
+    from semantic_vtr.cli.sim_cmd import resolve_scenario
+    from semantic_vtr.core.detector import Detector, DetectorConfig, load_class_names
+    from semantic_vtr.share import config_path
+    from semantic_vtr.sim.scenario import load_scenario
+    from semantic_vtr.sim.world import SimWorld
+    sc = load_scenario(resolve_scenario(args.scenario))
+    world = SimWorld(sc)
+    try:
+        poses = sample_free_poses(sc, 30 if args.quick else 150, seed=1)
+        det = Detector(DetectorConfig(str(model_file('yolox_nano')),
+                                      class_names=load_class_names(config_path('coco80.txt'))))
+        return {'scenario': sc.name, 'image': [sc.camera.width, sc.camera.height],
+                'render': render_rates(world, poses[:40]),
+                'detector_yolox_nano': detector_recall(world, det, poses)}
+    finally:
+        world.close()
+
+
+def _detector(args: argparse.Namespace) -> dict[str, Any]:
+    from semantic_vtr.bench import detector_bench
+    return detector_bench.run(repeats=10 if args.quick else 30)
+
+
+RUNNERS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
+    'sim': _sim, 'detector': _detector,
+}
+
+
+def run(args: argparse.Namespace) -> int:
+    import os
+    os.environ.setdefault('MUJOCO_GL', 'egl')
+    names = sorted(RUNNERS) if args.name == 'all' else [args.name]
+    result = {n: RUNNERS[n](args) for n in names}
+    doc = result[names[0]] if len(names) == 1 else result
+    json.dump(doc, sys.stdout, indent=1)
+    sys.stdout.write('\n')
+    return 0

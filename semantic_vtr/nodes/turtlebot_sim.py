@@ -1,0 +1,148 @@
+"""``turtlebot_sim``: the simulated TurtleBot2 in its rendered room, on DDS.
+
+Subscribes ``cmd_vel`` (geometry_msgs/Twist). Publishes ``camera/image_raw`` (bgr8 Image) or
+``camera/image_raw/compressed`` (JPEG), ``camera/camera_info``, ``odom`` (nav_msgs/Odometry),
+``ground_truth/pose`` (PoseStamped of base_link in ``world``), ``ground_truth/detections``
+(detection JSON from the segmentation pass) and ``/clock`` (sim time: run the graph with
+``use_sim_time:=true``). ``real_time_factor`` paces the simulation; a machine that renders
+slower than that runs slower than real time instead of dropping frames.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from typing import Any
+
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
+from std_msgs.msg import String
+
+from semantic_vtr import conversions as cv
+from semantic_vtr.errors import ConfigError, SemanticVtrError
+from semantic_vtr.io.sim_recorder import odometry_msg, plan_runs, true_pose_msg
+from semantic_vtr.nodes.common import declare, reliable_qos, run_node, sensor_qos
+from semantic_vtr.sim.detections import ground_truth_detections
+from semantic_vtr.sim.scenario import load_scenario
+from semantic_vtr.sim.simulator import Simulator
+
+__all__ = ['TurtlebotSim', 'main']
+
+
+class TurtlebotSim(Node):
+    """Runs :class:`~semantic_vtr.sim.simulator.Simulator` and publishes its sensors."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('turtlebot_sim', **kwargs)
+        scenario = declare(self, 'scenario', 'lab',
+                           'Scenario name (config/scenario_<name>.yaml) or YAML path.')
+        start = declare(self, 'start', 'teach',
+                        "Start pose: a run name of the scenario ('teach', 'fwd01', 'bwd03', "
+                        "'moved_fwd01') or 'x,y,yaw_deg' in the world [m, m, deg].")
+        self.rtf = declare(self, 'real_time_factor', 1.0,
+                           'Target sim speed relative to the wall clock (0: as fast as possible).',
+                           float_range=(0.0, 100.0))
+        self.compressed = declare(self, 'compressed', False,
+                                  'Publish camera/image_raw/compressed (JPEG) instead of raw.')
+        self.publish_gt = declare(self, 'ground_truth_detections', True,
+                                  'Run the segmentation pass and publish ground-truth boxes.')
+        seed = declare(self, 'seed', 0, 'Odometry and image-noise seed.', int_range=(0, 2**31 - 1))
+        self.camera_frame = declare(self, 'camera_frame_id', 'camera_optical_frame',
+                                    'frame_id of the images and camera_info.')
+        from semantic_vtr.cli.sim_cmd import resolve_scenario
+        sc = load_scenario(resolve_scenario(scenario))
+        pose, moved = self._start_pose(sc, start)
+        if moved:
+            sc = sc.with_moved_objects()
+        self.sim = Simulator(sc, start=pose, seed=seed, ground_truth=self.publish_gt)
+        self._lock = threading.Lock()
+        img_qos = sensor_qos()
+        if self.compressed:
+            self.pub_image = self.create_publisher(CompressedImage, 'camera/image_raw/compressed',
+                                                   img_qos)
+        else:
+            self.pub_image = self.create_publisher(Image, 'camera/image_raw', img_qos)
+        self.pub_info = self.create_publisher(CameraInfo, 'camera/camera_info', img_qos)
+        self.pub_odom = self.create_publisher(Odometry, 'odom', reliable_qos(50))
+        self.pub_gt = self.create_publisher(PoseStamped, 'ground_truth/pose', reliable_qos(10))
+        self.pub_dets = self.create_publisher(String, 'ground_truth/detections', reliable_qos(10))
+        self.pub_clock = self.create_publisher(Clock, '/clock', 10)
+        self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, reliable_qos(10))
+        self.frames = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name='turtlebot_sim', daemon=True)
+        self._thread.start()
+        self.get_logger().info(f'simulating {sc.name} from ({pose[0]:.2f}, {pose[1]:.2f}, '
+                               f'{math.degrees(pose[2]):.0f} deg)')
+
+    @staticmethod
+    def _start_pose(sc: Any, start: str) -> tuple[tuple[float, float, float], bool]:
+        if ',' in start:
+            try:
+                x, y, yaw = (float(v) for v in start.split(','))
+            except ValueError as err:
+                raise ConfigError(f"start must be a run name or 'x,y,yaw_deg', got {start!r}") \
+                    from err
+            return (x, y, math.radians(yaw)), False
+        run = plan_runs(sc, [start])[0]
+        return run.start, run.moved
+
+    def _on_cmd_vel(self, msg: Twist) -> None:
+        with self._lock:
+            self.sim.command(float(msg.linear.x), float(msg.angular.z))
+
+    def _loop(self) -> None:
+        wall0 = time.monotonic()
+        sim0 = self.sim.time_s
+        try:
+            while not self._stop.is_set():
+                with self._lock:
+                    frame = self.sim.advance_to_next_frame()
+                    odom = self.sim.pop_odometry()
+                for sample in odom:
+                    self.pub_clock.publish(Clock(clock=cv.ns_to_stamp(sample.stamp_ns)))
+                    self.pub_odom.publish(odometry_msg(sample))
+                t = frame.stamp_ns
+                self.pub_clock.publish(Clock(clock=cv.ns_to_stamp(t)))
+                if self.compressed:
+                    self.pub_image.publish(cv.numpy_to_compressed(
+                        frame.image_bgr, 'jpeg', t, self.camera_frame,
+                        self.sim.scenario.camera.jpeg_quality))
+                else:
+                    self.pub_image.publish(cv.numpy_to_image(frame.image_bgr, 'bgr8', t,
+                                                             self.camera_frame))
+                self.pub_info.publish(cv.camera_to_camera_info(self.sim.camera, t,
+                                                               self.camera_frame))
+                self.pub_gt.publish(true_pose_msg(t, *frame.true_pose))
+                if self.publish_gt:
+                    dets = ground_truth_detections(frame.boxes, t, self.sim.camera.width,
+                                                   self.sim.camera.height, self.camera_frame)
+                    self.pub_dets.publish(cv.detections_to_msg(dets))
+                self.frames += 1
+                if self.rtf > 0:
+                    ahead = (self.sim.time_s - sim0) / self.rtf - (time.monotonic() - wall0)
+                    if ahead > 0:
+                        self._stop.wait(ahead)
+        except SemanticVtrError as err:
+            self.get_logger().error(f'simulation stopped: {err}')
+        except Exception as err:  # the context went away under the thread at shutdown
+            if not self._stop.is_set():
+                self.get_logger().error(f'simulation failed: {type(err).__name__}: {err}')
+
+    def destroy_node(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+        self.sim.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(TurtlebotSim, args)
+
+
+if __name__ == '__main__':
+    main()
