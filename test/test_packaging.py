@@ -39,14 +39,18 @@ def test_package_xml_declares_dependencies():
         assert dep in deps, dep
 
 
-def test_config_files_are_keyed_by_node():
-    for path in (REPO / 'config').glob('*.yaml'):
+def test_node_config_files_are_keyed_by_node():
+    """config/<node>.yaml holds '<node>: ros__parameters:' with every declared parameter."""
+    nodes = sorted(p.stem for p in (REPO / 'semantic_vtr' / 'nodes').glob('*.py')
+                   if p.stem not in ('__init__', 'common'))
+    for name in nodes:
+        path = REPO / 'config' / f'{name}.yaml'
+        assert path.is_file(), f'{name} has no config/{name}.yaml'
         doc = yaml.safe_load(path.read_text())
-        assert isinstance(doc, dict), path
-        if path.stem.startswith(('scenario', 'classes')):
-            continue
-        for node, body in doc.items():
-            assert 'ros__parameters' in body, f'{path}: {node}'
+        assert list(doc) == [name] and 'ros__parameters' in doc[name], path
+        declared = set(re.findall(r"declare\(\s*self,\s*'(\w+)'",
+                                  (REPO / 'semantic_vtr' / 'nodes' / f'{name}.py').read_text()))
+        assert declared == set(doc[name]['ros__parameters']), f'{path} vs the node'
 
 
 def test_core_never_imports_ros():

@@ -23,6 +23,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'sim': ('semantic_vtr.cli.sim_cmd', 'the simulated TurtleBot2 world: assets, record, plot'),
     'detect': ('semantic_vtr.cli.detect_cmd', 'run the ONNX detector on image files'),
     'bench': ('semantic_vtr.cli.bench_cmd', 'benchmarks that print measured figures (JSON)'),
+    'demo': ('semantic_vtr.cli.demo_cmd', 'the main job: run the pipeline in the simulator'),
 }
 
 

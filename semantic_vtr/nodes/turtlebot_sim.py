@@ -57,7 +57,12 @@ class TurtlebotSim(Node):
         pose, moved = self._start_pose(sc, start)
         if moved:
             sc = sc.with_moved_objects()
-        self.sim = Simulator(sc, start=pose, seed=seed, ground_truth=self.publish_gt)
+        self.scenario, self._start, self._seed = sc, pose, seed
+        # the OpenGL context of the renderer belongs to the thread that creates it: the
+        # simulation thread builds the Simulator and is the only one that renders
+        self.sim: Simulator | None = None
+        self.ready = threading.Event()
+        self._pending_cmd: tuple[float, float] | None = None
         self._lock = threading.Lock()
         img_qos = sensor_qos()
         if self.compressed:
@@ -92,16 +97,36 @@ class TurtlebotSim(Node):
 
     def _on_cmd_vel(self, msg: Twist) -> None:
         with self._lock:
-            self.sim.command(float(msg.linear.x), float(msg.angular.z))
+            if self.sim is None:
+                self._pending_cmd = (float(msg.linear.x), float(msg.angular.z))
+            else:
+                self.sim.command(float(msg.linear.x), float(msg.angular.z))
 
     def _loop(self) -> None:
+        try:
+            sim = Simulator(self.scenario, start=self._start, seed=self._seed,
+                            ground_truth=self.publish_gt)
+        except Exception as err:  # a broken scenario or missing assets: say why, publish nothing
+            self.get_logger().error(f'cannot start the simulation: {type(err).__name__}: {err}')
+            return
+        with self._lock:
+            self.sim = sim
+            if self._pending_cmd is not None:
+                sim.command(*self._pending_cmd)
+        self.ready.set()
+        try:
+            self._run(sim)
+        finally:
+            sim.close()
+
+    def _run(self, sim: Simulator) -> None:
         wall0 = time.monotonic()
-        sim0 = self.sim.time_s
+        sim0 = sim.time_s
         try:
             while not self._stop.is_set():
                 with self._lock:
-                    frame = self.sim.advance_to_next_frame()
-                    odom = self.sim.pop_odometry()
+                    frame = sim.advance_to_next_frame()
+                    odom = sim.pop_odometry()
                 for sample in odom:
                     self.pub_clock.publish(Clock(clock=cv.ns_to_stamp(sample.stamp_ns)))
                     self.pub_odom.publish(odometry_msg(sample))
@@ -110,20 +135,20 @@ class TurtlebotSim(Node):
                 if self.compressed:
                     self.pub_image.publish(cv.numpy_to_compressed(
                         frame.image_bgr, 'jpeg', t, self.camera_frame,
-                        self.sim.scenario.camera.jpeg_quality))
+                        sim.scenario.camera.jpeg_quality))
                 else:
                     self.pub_image.publish(cv.numpy_to_image(frame.image_bgr, 'bgr8', t,
                                                              self.camera_frame))
-                self.pub_info.publish(cv.camera_to_camera_info(self.sim.camera, t,
+                self.pub_info.publish(cv.camera_to_camera_info(sim.camera, t,
                                                                self.camera_frame))
                 self.pub_gt.publish(true_pose_msg(t, *frame.true_pose))
                 if self.publish_gt:
-                    dets = ground_truth_detections(frame.boxes, t, self.sim.camera.width,
-                                                   self.sim.camera.height, self.camera_frame)
+                    dets = ground_truth_detections(frame.boxes, t, sim.camera.width,
+                                                   sim.camera.height, self.camera_frame)
                     self.pub_dets.publish(cv.detections_to_msg(dets))
                 self.frames += 1
                 if self.rtf > 0:
-                    ahead = (self.sim.time_s - sim0) / self.rtf - (time.monotonic() - wall0)
+                    ahead = (sim.time_s - sim0) / self.rtf - (time.monotonic() - wall0)
                     if ahead > 0:
                         self._stop.wait(ahead)
         except SemanticVtrError as err:
@@ -136,7 +161,6 @@ class TurtlebotSim(Node):
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
-        self.sim.close()
         super().destroy_node()
 
 

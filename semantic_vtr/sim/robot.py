@@ -36,11 +36,15 @@ class KobukiBase:
     """Unicycle with velocity/acceleration limits and a command timeout.
 
     >>> base = KobukiBase(RobotConfig())
-    >>> base.command(5.0, 0.0, now_s=0.0)
     >>> for k in range(200):
-    ...     base.step(0.01, now_s=k * 0.01)
+    ...     base.command(5.0, 0.0, now_s=k * 0.01)
+    ...     _ = base.step(0.01, now_s=k * 0.01)
     >>> round(base.state.v, 3)  # clamped to 0.7 m/s
     0.7
+    >>> for k in range(200, 400):  # no command: after the 0.6 s timeout the base brakes
+    ...     _ = base.step(0.01, now_s=k * 0.01)
+    >>> base.state.v
+    0.0
     """
 
     def __init__(self, config: RobotConfig, x: float = 0.0, y: float = 0.0,

@@ -156,6 +156,17 @@ class SimWorld:
         R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
         return local @ R.T + np.array([pos[0], pos[1], pos[2]])
 
+    def object_vertices(self, index: int) -> NDArray[np.float64]:
+        """World coordinates of every mesh vertex of the object, ``(V, 3)``."""
+        m, d = self.model, self.data
+        out = []
+        for g in np.flatnonzero(self._geom_to_object == index):
+            mesh = m.geom_dataid[g]
+            adr, num = m.mesh_vertadr[mesh], m.mesh_vertnum[mesh]
+            local = m.mesh_vert[adr:adr + num].astype(np.float64)
+            out.append(local @ d.geom_xmat[g].reshape(3, 3).T + d.geom_xpos[g])
+        return np.concatenate(out) if out else np.zeros((0, 3))
+
     def move_object(self, index: int, x: float, y: float, yaw_rad: float) -> None:
         mid = self._object_mocap[index]
         self.data.mocap_pos[mid][:2] = (x, y)

@@ -1,0 +1,184 @@
+"""The simulated world: Kobuki kinematics, odometry, determinism, camera model, boxes, recall."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from semantic_vtr.sim.robot import KobukiBase, WheelOdometry
+from semantic_vtr.sim.scenario import load_scenario, RobotConfig
+from semantic_vtr.errors import ConfigError
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope='module')
+def short():
+    return load_scenario(REPO / 'config' / 'scenario_short.yaml')
+
+
+@pytest.fixture(scope='module')
+def world(short):
+    from semantic_vtr.sim.world import SimWorld
+    w = SimWorld(short)
+    yield w
+    w.close()
+
+
+def test_kinematics_limits_and_acceleration():
+    cfg = RobotConfig()
+    base = KobukiBase(cfg)
+    base.command(2.0, 10.0, now_s=0.0)
+    assert base.target(0.0) == (pytest.approx(0.7), pytest.approx(math.pi))
+    base.step(0.01, 0.0)
+    assert base.state.v == pytest.approx(cfg.max_linear_accel * 0.01)
+    assert base.state.w == pytest.approx(cfg.max_angular_accel * 0.01)
+    t = 0.0
+    for _ in range(100):
+        base.command(2.0, 10.0, t)
+        base.step(0.01, t)
+        t += 0.01
+    assert base.state.v == pytest.approx(0.7) and base.state.w == pytest.approx(math.pi)
+
+
+def test_exact_arc_integration():
+    base = KobukiBase(RobotConfig(max_linear_accel=1e9, max_angular_accel=1e9))
+    t = 0.0
+    # a quarter circle of radius 1 m: v = 0.5 m/s, w = 0.5 rad/s for pi seconds
+    while t < math.pi - 1e-9:
+        base.command(0.5, 0.5, t)
+        base.step(0.001, t)
+        t += 0.001
+    assert base.state.x == pytest.approx(1.0, abs=2e-3)
+    assert base.state.y == pytest.approx(1.0, abs=2e-3)
+    assert base.state.yaw == pytest.approx(math.pi / 2, abs=2e-3)
+
+
+def test_cmd_vel_timeout_stops_the_base():
+    cfg = RobotConfig()
+    base = KobukiBase(cfg)
+    base.command(0.3, 0.0, now_s=0.0)
+    t = 0.0
+    while t < 0.5:
+        base.step(0.01, t)
+        t += 0.01
+    assert base.state.v == pytest.approx(0.3)
+    while t < 2.0:  # no new command: stop after 0.6 s
+        base.step(0.01, t)
+        t += 0.01
+    assert base.state.v == 0.0
+    base.command(float('nan'), 1.0, now_s=t)
+    assert base.target(t) == (0.0, 0.0)
+
+
+def test_odometry_noise_statistics():
+    cfg = RobotConfig(odom_linear_noise=0.05, odom_angular_noise=0.0, odom_linear_scale=1.02,
+                      odom_angular_bias_rps=0.01)
+    odom = WheelOdometry(cfg, seed=3)
+    speeds = []
+    for _ in range(20000):
+        odom.update(0.5, 0.0, 0.01)
+        speeds.append(odom.v)
+    speeds = np.array(speeds)
+    assert speeds.mean() == pytest.approx(0.5 * 1.02, rel=2e-3)
+    assert speeds.std() == pytest.approx(0.5 * 1.02 * 0.05, rel=0.05)
+    # a 100 m straight line: 2 % too long, and the bias turns it by 2 rad
+    assert odom.yaw == pytest.approx(20000 * 0.01 * 0.01, abs=0.05)
+    assert math.hypot(odom.x, odom.y) < 100 * 1.02
+
+
+def test_scenario_validation(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text((REPO / 'config' / 'scenario_short.yaml').read_text().replace(
+        'x:  2.0, y: -1.6', 'x:  9.0, y: -1.6'))
+    with pytest.raises(ConfigError, match='outside the room'):
+        load_scenario(bad)
+    with pytest.raises(ConfigError, match='cannot read'):
+        load_scenario(tmp_path / 'none.yaml')
+
+
+def test_lab_scenario_follows_the_protocol():
+    lab = load_scenario(REPO / 'config' / 'scenario_lab.yaml')
+    assert 15 <= len(lab.objects) <= 25
+    assert 6.0 <= lab.teach_path_length <= 10.0
+    assert len(lab.forward_starts) == 10 and len(lab.backward_starts) == 7
+    assert len(lab.moved_objects) == 5
+    from semantic_vtr.sim.assets import load_model_specs
+    specs = load_model_specs(REPO / 'config' / 'sim_models.yaml')
+    labels = [specs[o.model].label for o in lab.objects]
+    assert max(labels.count(lbl) for lbl in set(labels)) >= 3  # repeated labels
+    # dense teach path with its direction of travel
+    wp = np.array(lab.teach_waypoints)
+    pts, dirs = [], []
+    for a, b in zip(wp[:-1], wp[1:]):
+        for t in np.linspace(0, 1, 50, endpoint=False):
+            pts.append(a + t * (b - a))
+            dirs.append(math.atan2(*(b - a)[::-1]))
+    pts, dirs = np.array(pts), np.array(dirs)
+    large = 0
+    for s, reverse in [(s, False) for s in lab.forward_starts] + \
+            [(s, True) for s in lab.backward_starts]:
+        d = np.linalg.norm(pts - [s.x, s.y], axis=1)
+        assert 0.5 <= d.min() <= 4.0, s
+        travel = dirs[np.argmin(d)] + (math.pi if reverse else 0.0)
+        diff = abs((s.yaw_rad - travel + math.pi) % (2 * math.pi) - math.pi)
+        large += diff > math.pi / 2
+    assert large >= 12  # most of the 17 starts face more than 90 deg away, as in the paper
+
+
+def test_determinism(short):
+    from semantic_vtr.sim.simulator import Simulator
+    runs = []
+    for _ in range(2):
+        sim = Simulator(short, start=(-1.0, 0.0, 0.0), seed=5, ground_truth=False)
+        frames = []
+        for k in range(4):
+            sim.command(0.3, 0.2)
+            frames.append(sim.advance_to_next_frame())
+        runs.append(frames)
+        sim.close()
+    for a, b in zip(*runs):
+        assert a.stamp_ns == b.stamp_ns
+        assert a.true_pose == b.true_pose
+        assert a.odometry == b.odometry
+        np.testing.assert_array_equal(a.image_bgr, b.image_bgr)
+
+
+def test_camera_model_and_boxes_match_projected_geometry(world):
+    """Project every mesh vertex of each fully visible object with the published pinhole model:
+    its extent matches the segmentation box within 2 px."""
+    from semantic_vtr.conversions import camera_info_to_camera, camera_to_camera_info
+    cam = camera_info_to_camera(camera_to_camera_info(world.camera))  # through CameraInfo
+    checked = 0
+    for pose in [(-1.0, 0.0, 0.0), (0.0, 0.5, 0.6), (0.5, -0.3, -0.5), (-0.5, 0.0, 2.9)]:
+        world.set_robot_pose(*pose)
+        T_cam_world = np.linalg.inv(world.T_world_cam())
+        for b in world.ground_truth_boxes():
+            if b.truncated:
+                continue
+            alone = world.silhouette_pixels([b.object_index])[b.object_index]
+            if b.pixels < alone:  # partly occluded: its box is smaller than the projection
+                continue
+            v = world.object_vertices(b.object_index)
+            pc = v @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+            uv = cam.project(pc)
+            assert np.isfinite(uv).all()
+            lo, hi = uv.min(axis=0), uv.max(axis=0)
+            np.testing.assert_allclose([b.x_min, b.y_min], lo, atol=2.0)
+            np.testing.assert_allclose([b.x_max, b.y_max], hi + 1.0, atol=2.0)
+            checked += 1
+    assert checked >= 4
+
+
+def test_detector_recall_on_rendered_views(short, world, shared_dir):
+    from semantic_vtr.bench.sim_bench import detector_recall, sample_free_poses
+    from semantic_vtr.core.detector import Detector, DetectorConfig, load_class_names
+    det = Detector(DetectorConfig(str(shared_dir / 'models' / 'yolox_nano' / 'yolox_nano.onnx'),
+                                  class_names=load_class_names(REPO / 'config' / 'coco80.txt')))
+    res = detector_recall(world, det, sample_free_poses(short, 40, seed=4))
+    assert res['clean_boxes'] >= 30
+    # the benchmark (150 views of the lab) measures >= 70 %; 40 views: allow sampling noise
+    assert res['recall_clean'] >= 0.6, res
+    assert res['precision'] >= 0.6, res

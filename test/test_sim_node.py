@@ -1,0 +1,77 @@
+"""The turtlebot_sim node over DDS, and recording / replaying simulated bags."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from geometry_msgs.msg import Twist
+import numpy as np
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from semantic_vtr import conversions as cv
+from semantic_vtr.cli.main import main as cli_main
+from semantic_vtr.io.bag import BagReader, read_info
+from semantic_vtr.nodes.common import reliable_qos, sensor_qos
+from semantic_vtr.nodes.turtlebot_sim import TurtlebotSim
+from semantic_vtr.testing import GraphRunner, replay_bag, TopicCollector
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_sim_node_drives_and_publishes(ros_context):
+    with GraphRunner(ros_context, multi_threaded=True) as runner:
+        sim = runner.add(TurtlebotSim(context=ros_context, parameter_overrides=[
+            Parameter('scenario', value='short'), Parameter('start', value='0.0,0.0,90.0'),
+            Parameter('real_time_factor', value=0.0)]))
+        out = runner.add(TopicCollector({
+            'camera/image_raw': 'sensor_msgs/msg/Image',
+            'camera/camera_info': 'sensor_msgs/msg/CameraInfo',
+            'odom': 'nav_msgs/msg/Odometry', 'ground_truth/pose': 'geometry_msgs/msg/PoseStamped',
+            'ground_truth/detections': 'std_msgs/msg/String', '/clock': 'rosgraph_msgs/msg/Clock'},
+            context=ros_context, qos=sensor_qos(100)))
+        driver = runner.add(Node('driver', context=ros_context))
+        pub = driver.create_publisher(Twist, 'cmd_vel', reliable_qos())
+        cmd = Twist()
+        cmd.linear.x = 0.4
+        timer = driver.create_timer(0.05, lambda: pub.publish(cmd))
+        assert runner.spin_until(lambda: out.count('ground_truth/pose') >= 25, 60.0)
+        driver.destroy_timer(timer)
+        poses = out.on('ground_truth/pose')
+    assert sim.frames >= 25
+    first, last = poses[0].pose.position, poses[-1].pose.position
+    assert last.y - first.y > 0.2  # it drove north (yaw 90 deg)
+    assert abs(last.x - first.x) < 0.02
+    img = cv.image_to_numpy(out.on('camera/image_raw')[-1])
+    assert img.shape == (360, 640, 3) and img.std() > 10
+    info = cv.camera_info_to_camera(out.on('camera/camera_info')[-1])
+    assert info.fx == np.float64(info.fy) and abs(info.fx - 264.5) < 1.0
+    stamps = [cv.stamp_to_ns(m.clock) for m in out.on('/clock')]
+    assert stamps == sorted(stamps)
+    odom = out.on('odom')[-1]
+    assert odom.header.frame_id == 'odom' and odom.child_frame_id == 'base_link'
+    assert odom.twist.twist.linear.x > 0.2
+    dets = [cv.msg_to_detections(m) for m in out.on('ground_truth/detections')]
+    assert any(d.detections for d in dets)
+
+
+def test_record_cli_and_replay(tmp_path, capsys):
+    assert cli_main(['sim', 'record', 'short', '--out', str(tmp_path), '--runs', 'fwd01',
+                     '--json']) == 0
+    summary = json.loads(capsys.readouterr().out)
+    bag = Path(summary[0]['bag'])
+    info = read_info(bag)
+    assert info.metadata['semantic_vtr']['run'] == 'fwd01'
+    n_img = info.topics['/camera/image_raw/compressed'].count
+    assert n_img == summary[0]['frames'] > 40
+    assert info.topics['/odom'].rate_hz > 45
+    start = [float(info.metadata['semantic_vtr'][k]) for k in ('start_x', 'start_y',
+                                                                 'start_yaw_deg')]
+    first_pose = BagReader(bag).read_all(['/ground_truth/pose'])[0][2].pose
+    assert first_pose.position.x == np.float64(first_pose.position.x)
+    assert math.hypot(first_pose.position.x - start[0], first_pose.position.y - start[1]) < 0.05
+    got = replay_bag(bag, {'/camera/image_raw/compressed': 'sensor_msgs/msg/CompressedImage'},
+                     topics=['/camera/image_raw/compressed'], rate=20.0, raw=True)
+    sent = [m.data for m in BagReader(bag).messages(['/camera/image_raw/compressed'])]
+    assert [bytes(m.msg) for m in got] == sent
