@@ -12,6 +12,7 @@ from typing import Any, Callable
 BENCHES: dict[str, str] = {
     'sim': 'render rates and the real detector recall on rendered views',
     'detector': 'detector latency (both models, 1/2 threads) and agreement with reference boxes',
+    'reloc': 'relocalisation success (paper vs robust) on synthetic maps, and time per call',
 }
 
 
@@ -50,8 +51,13 @@ def _detector(args: argparse.Namespace) -> dict[str, Any]:
     return detector_bench.run(repeats=10 if args.quick else 30)
 
 
+def _reloc(args: argparse.Namespace) -> dict[str, Any]:
+    from semantic_vtr.bench import reloc_bench
+    return reloc_bench.run(trials=10 if args.quick else 50)
+
+
 RUNNERS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
-    'sim': _sim, 'detector': _detector,
+    'sim': _sim, 'detector': _detector, 'reloc': _reloc,
 }
 
 

@@ -1,0 +1,531 @@
+"""Object-based relocalisation: the 4-DoF similarity from the repeat map to the teach map.
+
+Both maps are gravity aligned (z up), so the transform is a scale ``s``, a yaw ``theta`` about z
+and a translation ``(tx, ty)`` in the horizontal plane, plus a vertical offset ``tz``:
+
+    p_teach = s * Rz(theta) @ p_repeat + t
+
+Two estimators:
+
+* :func:`relocalize_paper` -- the published best-pair method (Mahdavian, Yin, Chen): for every
+  pair of objects whose labels appear in both maps, a 2D frame with its y axis from object i to
+  object j; the scale from the pair lengths; the position errors of all objects in the pair
+  frames; the sum over the smallest half; the best pair wins. It is the baseline.
+* :func:`relocalize_robust` -- the project's estimator: two-correspondence hypotheses that allow
+  repeated labels, scored with a truncated (MSAC) cost over nearest same-label objects, exhaustive
+  or sampled within a budget, refined by a closed-form 2D Umeyama fit over a one-to-one
+  (Hungarian) assignment, with a confidence from the best versus the second-best *distinct*
+  hypothesis and minimum-evidence rules. :class:`Relocalizer` re-estimates as the repeat map
+  grows, with the previous estimate as a prior that is never locked in.
+
+Distances are in teach-map units; thresholds are relative to the teach map's size unless a
+metric scale is given.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+import enum
+import math
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from semantic_vtr.core.geometry import wrap_angle
+
+__all__ = ['RelocState', 'Similarity4', 'RelocalizationResult', 'RobustConfig',
+           'relocalize_paper', 'relocalize_robust', 'Relocalizer', 'ObjectSet']
+
+
+class RelocState(str, enum.Enum):
+    NOT_RELOCALISED = 'NOT_RELOCALISED'
+    RELOCALISED = 'RELOCALISED'
+    AMBIGUOUS = 'AMBIGUOUS'
+
+
+@dataclass(frozen=True)
+class Similarity4:
+    """``p_teach = scale * Rz(yaw) @ p_repeat + translation``."""
+
+    scale: float
+    yaw_rad: float
+    translation: tuple[float, float, float]
+
+    @property
+    def matrix(self) -> NDArray[np.float64]:
+        """4x4 homogeneous matrix (scale in the rotation block)."""
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        T = np.eye(4)
+        T[:3, :3] = self.scale * np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        T[:3, 3] = self.translation
+        return T
+
+    def apply(self, points: NDArray[np.floating]) -> NDArray[np.float64]:
+        """Transform repeat-map points ``(N, 3)`` into the teach map."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        T = self.matrix
+        return p @ T[:3, :3].T + T[:3, 3]
+
+    def apply_pose(self, T_repeat_cam: NDArray[np.floating]) -> NDArray[np.float64]:
+        """A rigid pose in the repeat map -> the same pose in the teach map (rotation kept
+        orthonormal, position scaled)."""
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        T = np.eye(4)
+        T[:3, :3] = Rz @ np.asarray(T_repeat_cam)[:3, :3]
+        T[:3, 3] = self.apply(np.asarray(T_repeat_cam)[:3, 3])[0]
+        return T
+
+    def inverse(self) -> Similarity4:
+        inv_s = 1.0 / self.scale
+        c, s = math.cos(-self.yaw_rad), math.sin(-self.yaw_rad)
+        t = np.asarray(self.translation)
+        ti = -inv_s * np.array([c * t[0] - s * t[1], s * t[0] + c * t[1], t[2]])
+        return Similarity4(inv_s, -self.yaw_rad, (float(ti[0]), float(ti[1]), float(ti[2])))
+
+
+@dataclass(frozen=True)
+class RelocalizationResult:
+    """What a relocalisation says, published on ``vtr/relocalization``."""
+
+    state: RelocState
+    reason: str
+    transform: Similarity4 | None = None
+    matches: tuple[tuple[int, int], ...] = ()  # (repeat object id, teach object id)
+    inliers: int = 0
+    residual_rms: float = float('nan')  # teach-map units
+    confidence: float = 0.0
+    second_best_inliers: int = 0
+    hypotheses: int = 0
+    method: str = 'robust'
+    yaw_std_rad: float = float('nan')  # predicted 1-sigma yaw error (residual and geometry)
+    position_std: float = float('nan')  # predicted 1-sigma error at the matched objects' centre
+
+    @property
+    def ok(self) -> bool:
+        return self.state == RelocState.RELOCALISED and self.transform is not None
+
+    def to_dict(self) -> dict[str, object]:
+        t = self.transform
+        return {
+            'state': self.state.value, 'reason': self.reason, 'method': self.method,
+            'scale': None if t is None else t.scale,
+            'yaw_rad': None if t is None else t.yaw_rad,
+            'translation': None if t is None else list(t.translation),
+            'matches': [list(m) for m in self.matches], 'inliers': self.inliers,
+            'residual_rms': None if not math.isfinite(self.residual_rms) else self.residual_rms,
+            'confidence': round(self.confidence, 4),
+            'second_best_inliers': self.second_best_inliers, 'hypotheses': self.hypotheses,
+            'yaw_std_rad': None if not math.isfinite(self.yaw_std_rad) else self.yaw_std_rad,
+            'position_std': None if not math.isfinite(self.position_std) else self.position_std,
+        }
+
+
+@dataclass(frozen=True)
+class ObjectSet:
+    """Objects of one map as arrays: ids ``(N,)``, labels ``(N,)``, positions ``(N, 3)``."""
+
+    ids: NDArray[np.int64]
+    labels: tuple[str, ...]
+    positions: NDArray[np.float64]
+
+    @classmethod
+    def from_objects(cls, objects: Sequence[object]) -> ObjectSet:
+        """From :class:`~semantic_vtr.core.schemas.MapObject` (anything with id/label/position)."""
+        ids = np.array([int(o.id) for o in objects], dtype=np.int64)  # type: ignore[attr-defined]
+        labels = tuple(str(o.label) for o in objects)  # type: ignore[attr-defined]
+        pos = np.array([o.position for o in objects], dtype=np.float64  # type: ignore[attr-defined]
+                       ).reshape(-1, 3)
+        return cls(ids, labels, pos)
+
+    def finite(self) -> tuple[ObjectSet, int]:
+        """Drop objects with non-finite positions; also return how many were dropped."""
+        good = np.isfinite(self.positions).all(axis=1)
+        if good.all():
+            return self, 0
+        idx = np.flatnonzero(good)
+        return ObjectSet(self.ids[idx], tuple(self.labels[i] for i in idx),
+                         self.positions[idx]), int((~good).sum())
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+
+def _scale_of(teach: ObjectSet) -> float:
+    """RMS distance of the teach objects to their centroid in the plane (map units)."""
+    xy = teach.positions[:, :2]
+    if len(xy) < 2:
+        return 1.0
+    r = float(np.sqrt(((xy - xy.mean(axis=0)) ** 2).sum(axis=1).mean()))
+    return r if r > 1e-9 else 1.0
+
+
+def _similarity_from_two(r: NDArray[np.float64], t: NDArray[np.float64]
+                         ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Closed-form 2D similarity from two point pairs, vectorised.
+
+    Args:
+        r: repeat points ``(H, 2, 2)`` (hypothesis, point a/b, xy).
+        t: teach points ``(H, 2, 2)``.
+
+    Returns:
+        ``(scale (H,), yaw (H,), translation (H, 2))``; NaN for degenerate pairs.
+    """
+    zr = (r[:, 1, 0] - r[:, 0, 0]) + 1j * (r[:, 1, 1] - r[:, 0, 1])
+    zt = (t[:, 1, 0] - t[:, 0, 0]) + 1j * (t[:, 1, 1] - t[:, 0, 1])
+    with np.errstate(divide='ignore', invalid='ignore'):
+        a = np.where(np.abs(zr) > 1e-12, zt / zr, np.nan)
+    scale = np.abs(a)
+    yaw = np.angle(a)
+    ra = r[:, 0, 0] + 1j * r[:, 0, 1]
+    ta = t[:, 0, 0] + 1j * t[:, 0, 1]
+    b = ta - a * ra
+    return scale, yaw, np.stack([b.real, b.imag], axis=1)
+
+
+def _umeyama_2d(src: NDArray[np.float64], dst: NDArray[np.float64]
+                ) -> tuple[float, float, NDArray[np.float64]]:
+    """Least-squares 2D similarity (scale, yaw, t) with ``dst ~ s R src + t``, no reflection."""
+    ms, md = src.mean(axis=0), dst.mean(axis=0)
+    a, b = src - ms, dst - md
+    var = float((a ** 2).sum())
+    # complex form: argmin |b - z a|^2 over complex z = s e^{i theta}
+    za = a[:, 0] + 1j * a[:, 1]
+    zb = b[:, 0] + 1j * b[:, 1]
+    z = complex((np.conj(za) * zb).sum() / var) if var > 1e-18 else 1.0 + 0j
+    s, yaw = abs(z), math.atan2(z.imag, z.real)
+    c, sn = math.cos(yaw), math.sin(yaw)
+    t = md - s * np.array([c * ms[0] - sn * ms[1], sn * ms[0] + c * ms[1]])
+    return s, yaw, t
+
+
+# ================================================================================ paper
+def relocalize_paper(teach: ObjectSet, repeat: ObjectSet) -> RelocalizationResult:
+    """The paper's best-pair algorithm, as published (the baseline).
+
+    For every pair of repeat objects (i, j) and every teach pair with the same labels, build the
+    pair frames (origin at object i, y axis from i to j, x = y x up), the scale
+    ``s_ij = |m_i m_j|_teach / |m_i m_j|_repeat``, express every object of both maps in its pair
+    frame, take each repeat object's position error to the same-label teach object (the nearest
+    one when a label repeats), sort the errors and sum the smallest half. The pair with the
+    smallest sum gives ``T* = T(teach <- pair) T(pair <- repeat)`` and ``s*``.
+
+    With unique labels (the paper's mapper policy) each label names one object per map and this
+    is exactly the published method; with repeated labels the label-only matching is ambiguous,
+    which is where the method is expected to break.
+    """
+    teach, _ = teach.finite()
+    repeat, dropped = repeat.finite()
+    common = sorted(set(teach.labels) & set(repeat.labels))
+    if len(common) < 2 and not any(repeat.labels.count(c) >= 2 and teach.labels.count(c) >= 2
+                                   for c in common):
+        return RelocalizationResult(RelocState.NOT_RELOCALISED,
+                                    f'fewer than two objects in common ({len(common)} shared '
+                                    f'label(s))', method='paper')
+    rl = np.array(repeat.labels, dtype=object)
+    tl = np.array(teach.labels, dtype=object)
+    same = rl[:, None] == tl[None, :]  # (Nr, Nt)
+    # hypotheses: (repeat i, repeat j, teach i', teach j') with matching labels
+    ri, rj = np.nonzero(~np.eye(len(repeat), dtype=bool))
+    hyp = []
+    for a, b in zip(ri, rj):
+        ta = np.flatnonzero(same[a])
+        tb = np.flatnonzero(same[b])
+        for x in ta:
+            for y in tb:
+                if x != y:
+                    hyp.append((a, b, x, y))
+    if not hyp:
+        return RelocalizationResult(RelocState.NOT_RELOCALISED, 'no object pair in common',
+                                    method='paper')
+    H = np.array(hyp, dtype=np.int64)
+    R, T = repeat.positions[:, :2], teach.positions[:, :2]
+    scale, yaw, trans = _similarity_from_two(np.stack([R[H[:, 0]], R[H[:, 1]]], axis=1),
+                                             np.stack([T[H[:, 2]], T[H[:, 3]]], axis=1))
+    valid = np.isfinite(scale) & (scale > 0)
+    # position error of every repeat object (with a label in the teach map) in the pair frame
+    d = np.sqrt(_nearest_same_label(scale, yaw, trans, R, T, same))  # (H, Nr)
+    has = same.any(axis=1)
+    d = d[:, has]
+    k = max(1, int(math.ceil(d.shape[1] / 2)))
+    err = np.sort(d, axis=1)[:, :k].sum(axis=1)
+    err[~valid] = np.inf
+    best = int(np.argmin(err))
+    if not math.isfinite(err[best]):
+        return RelocalizationResult(RelocState.NOT_RELOCALISED, 'all object pairs degenerate',
+                                    method='paper')
+    tz = float(np.median(teach.positions[H[best, 2:], 2] -
+                         scale[best] * repeat.positions[H[best, :2], 2]))
+    sim = Similarity4(float(scale[best]), float(wrap_angle(float(yaw[best]))),
+                      (float(trans[best, 0]), float(trans[best, 1]), tz))
+    res = d[best]
+    matches = ((int(repeat.ids[H[best, 0]]), int(teach.ids[H[best, 2]])),
+               (int(repeat.ids[H[best, 1]]), int(teach.ids[H[best, 3]])))
+    reason = 'best pair' + (f' ({dropped} non-finite objects ignored)' if dropped else '')
+    return RelocalizationResult(RelocState.RELOCALISED, reason, sim, matches, inliers=2,
+                                residual_rms=float(np.sqrt(np.mean(np.sort(res)[:k] ** 2))),
+                                confidence=1.0, hypotheses=len(H), method='paper')
+
+
+# ================================================================================ robust
+@dataclass(frozen=True)
+class RobustConfig:
+    """Settings of the robust estimator (``relocalizer`` node parameters)."""
+
+    inlier_threshold_rel: float = 0.08  # inlier distance as a fraction of the teach map's size
+    inlier_threshold_m: float | None = None  # absolute [teach units], overrides the relative one
+    min_inliers: int = 3
+    min_margin: int = 1  # best must explain this many more inliers than any distinct rival
+    max_hypotheses: int = 600  # exhaustive below this, sampled above
+    scale_range: tuple[float, float] = (0.05, 20.0)  # plausible repeat->teach scales
+    refine_iterations: int = 3
+    distinct_yaw_rad: float = math.radians(15.0)
+    min_spread_rel: float = 1.5  # inliers must span >= this many inlier thresholds
+    prior_bonus: float = 0.5  # inliers credited to the hypothesis agreeing with the prior
+    max_yaw_std_rad: float = math.radians(4.0)  # above: AMBIGUOUS (too little spread)
+    noise_floor_rel: float = 0.25  # assumed position noise >= this fraction of the threshold
+    seed: int = 0
+
+
+def _hypotheses(teach: ObjectSet, repeat: ObjectSet, cfg: RobustConfig,
+                rng: np.random.Generator) -> NDArray[np.int64]:
+    """Two-correspondence hypotheses ``(H, 4)``: repeat a, repeat b, teach a', teach b'.
+
+    Rare labels first: when the full set exceeds the budget, hypotheses are drawn with weights
+    that favour correspondences of labels with few instances (less ambiguous)."""
+    rl = np.array(repeat.labels, dtype=object)
+    tl = np.array(teach.labels, dtype=object)
+    ri, ti = np.nonzero(rl[:, None] == tl[None, :])  # candidate correspondences
+    if len(ri) < 2:
+        return np.zeros((0, 4), dtype=np.int64)
+    n = len(ri)
+    a, b = np.triu_indices(n, k=1)
+    ok = (ri[a] != ri[b]) & (ti[a] != ti[b])
+    a, b = a[ok], b[ok]
+    if len(a) > cfg.max_hypotheses:
+        counts = {lbl: teach.labels.count(lbl) * repeat.labels.count(lbl) for lbl in set(rl)}
+        w_c = np.array([1.0 / counts[rl[i]] for i in ri])
+        w = w_c[a] * w_c[b]
+        pick = rng.choice(len(a), size=cfg.max_hypotheses, replace=False, p=w / w.sum())
+        a, b = a[pick], b[pick]
+    return np.stack([ri[a], ri[b], ti[a], ti[b]], axis=1)
+
+
+def _nearest_same_label(sc: NDArray[np.float64], yaw: NDArray[np.float64],
+                        tr: NDArray[np.float64], R: NDArray[np.float64], T: NDArray[np.float64],
+                        same: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """Squared distance of every transformed repeat object to its nearest same-label teach
+    object, ``(H, Nr)`` (inf for objects whose label the teach map lacks).
+
+    Only same-label pairs are evaluated: the candidate list is sorted by repeat object so that a
+    segmented minimum (``minimum.reduceat``) gives the nearest one.
+    """
+    ri, ti = np.nonzero(same)  # sorted by ri
+    out = np.full((len(sc), len(R)), np.inf)
+    if len(ri) == 0:
+        return out
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    rx, ry = R[ri, 0][None, :], R[ri, 1][None, :]
+    dx = sc[:, None] * (c * rx - s * ry) + tr[:, 0:1] - T[ti, 0][None, :]
+    dy = sc[:, None] * (s * rx + c * ry) + tr[:, 1:2] - T[ti, 1][None, :]
+    d2 = dx * dx + dy * dy  # (H, C)
+    starts = np.flatnonzero(np.r_[True, ri[1:] != ri[:-1]])
+    out[:, ri[starts]] = np.minimum.reduceat(d2, starts, axis=1)
+    return out
+
+
+def _score(sc: NDArray[np.float64], yaw: NDArray[np.float64], tr: NDArray[np.float64],
+           R: NDArray[np.float64], T: NDArray[np.float64], same: NDArray[np.bool_], tau: float
+           ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """MSAC cost (H,) and inlier counts (H,) of hypotheses over nearest same-label objects."""
+    d2 = _nearest_same_label(sc, yaw, tr, R, T, same)
+    cost = np.minimum(d2, tau * tau).sum(axis=1)
+    inl = (d2 < tau * tau).sum(axis=1)
+    return cost, inl
+
+
+def _assign(q: NDArray[np.float64], T: NDArray[np.float64], same: NDArray[np.bool_], tau: float
+            ) -> list[tuple[int, int, float]]:
+    """One-to-one same-label assignment within ``tau`` (Hungarian): ``[(r, t, dist)]``."""
+    from scipy.optimize import linear_sum_assignment
+    d = np.linalg.norm(q[:, None, :] - T[None, :, :], axis=2)
+    big = 1e6
+    cost = np.where(same & (d < tau), d, big)
+    rows, cols = linear_sum_assignment(cost)
+    return [(int(r), int(c), float(d[r, c])) for r, c in zip(rows, cols) if cost[r, c] < big]
+
+
+def _distinct(a: tuple[float, float, NDArray[np.float64]], b: tuple[float, float,
+              NDArray[np.float64]], probe: NDArray[np.float64], tau: float,
+              yaw_tol: float) -> bool:
+    """Whether two transforms disagree (yaw, or where they put the repeat objects' centroid)."""
+    def put(t: tuple[float, float, NDArray[np.float64]]) -> NDArray[np.float64]:
+        s, y, tr = t
+        return s * np.array([math.cos(y) * probe[0] - math.sin(y) * probe[1],
+                             math.sin(y) * probe[0] + math.cos(y) * probe[1]]) + tr
+    dyaw = abs(float(wrap_angle(a[1] - b[1])))
+    return dyaw > yaw_tol or float(np.linalg.norm(put(a) - put(b))) > 2.0 * tau
+
+
+def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig | None = None,
+                      prior: Similarity4 | None = None) -> RelocalizationResult:
+    """The project's robust estimator (see the module docstring)."""
+    cfg = config or RobustConfig()
+    teach, _ = teach.finite()
+    repeat, dropped = repeat.finite()
+    note = f'; {dropped} non-finite repeat objects ignored' if dropped else ''
+    common = set(teach.labels) & set(repeat.labels)
+    n_possible = sum(min(teach.labels.count(c), repeat.labels.count(c)) for c in common)
+    if n_possible < 2:
+        return RelocalizationResult(RelocState.NOT_RELOCALISED,
+                                    f'fewer than two objects in common ({n_possible}){note}')
+    tau = cfg.inlier_threshold_m if cfg.inlier_threshold_m else \
+        cfg.inlier_threshold_rel * _scale_of(teach)
+    rng = np.random.default_rng(cfg.seed)
+    H = _hypotheses(teach, repeat, cfg, rng)
+    R, T = repeat.positions[:, :2], teach.positions[:, :2]
+    rl = np.array(repeat.labels, dtype=object)
+    tl = np.array(teach.labels, dtype=object)
+    same = rl[:, None] == tl[None, :]
+    if len(H):
+        sc, yaw, tr = _similarity_from_two(np.stack([R[H[:, 0]], R[H[:, 1]]], axis=1),
+                                           np.stack([T[H[:, 2]], T[H[:, 3]]], axis=1))
+    else:
+        sc, yaw, tr = np.zeros(0), np.zeros(0), np.zeros((0, 2))
+    if prior is not None:
+        sc = np.append(sc, prior.scale)
+        yaw = np.append(yaw, prior.yaw_rad)
+        tr = np.vstack([tr, np.asarray(prior.translation[:2])[None]])
+    lo, hi = cfg.scale_range
+    valid = np.isfinite(sc) & (sc >= lo) & (sc <= hi)
+    if not valid.any():
+        return RelocalizationResult(RelocState.NOT_RELOCALISED,
+                                    f'no hypothesis with a plausible scale (objects coincide or '
+                                    f'scale outside {lo}..{hi}){note}', hypotheses=len(sc))
+    sc, yaw, tr = sc[valid], yaw[valid], tr[valid]
+    cost, inl = _score(sc, yaw, tr, R, T, same, tau)
+    # refine the best few distinct hypotheses, then rank them
+    order = np.lexsort((cost, -inl))
+    probe = R.mean(axis=0)
+    refined: list[tuple[float, int, float, tuple[float, float, NDArray[np.float64]],
+                        list[tuple[int, int, float]]]] = []
+    for h in order[:40]:
+        cand = (float(sc[h]), float(yaw[h]), tr[h].copy())
+        if any(not _distinct(cand, r[3], probe, tau, cfg.distinct_yaw_rad) for r in refined):
+            continue
+        assignment: list[tuple[int, int, float]] = []
+        for _ in range(cfg.refine_iterations):
+            s_, y_, t_ = cand
+            c_, sn_ = math.cos(y_), math.sin(y_)
+            q = s_ * np.stack([c_ * R[:, 0] - sn_ * R[:, 1], sn_ * R[:, 0] + c_ * R[:, 1]],
+                              axis=1) + t_
+            assignment = _assign(q, T, same, tau)
+            if len(assignment) < 2:
+                break
+            src = R[[a[0] for a in assignment]]
+            dst = T[[a[1] for a in assignment]]
+            s_new, y_new, t_new = _umeyama_2d(src, dst)
+            if not (lo <= s_new <= hi):
+                break
+            cand = (s_new, y_new, t_new)
+        n_in = len(assignment)
+        rss = float(np.sum([a[2] ** 2 for a in assignment])) if assignment else float('inf')
+        is_prior = prior is not None and not _distinct(
+            cand, (prior.scale, prior.yaw_rad, np.asarray(prior.translation[:2])), probe, tau,
+            cfg.distinct_yaw_rad)
+        score = n_in - rss / (tau * tau * max(1, n_in)) * 0.5 + (cfg.prior_bonus if is_prior
+                                                                else 0.0)
+        refined.append((score, n_in, rss, cand, assignment))
+        if len(refined) >= 12:
+            break
+    refined.sort(key=lambda r: -r[0])
+    # merge refined results that converged onto the same transform
+    unique: list[tuple[float, int, float, tuple[float, float, NDArray[np.float64]],
+                       list[tuple[int, int, float]]]] = []
+    for r in refined:
+        if all(_distinct(r[3], u[3], probe, tau, cfg.distinct_yaw_rad) for u in unique):
+            unique.append(r)
+    best = unique[0]
+    second_inliers = unique[1][1] if len(unique) > 1 else 0
+    s_b, y_b, t_b = best[3]
+    assignment = best[4]
+    n_in = best[1]
+    matches = tuple((int(repeat.ids[a[0]]), int(teach.ids[a[1]])) for a in assignment)
+    if assignment:
+        rz = repeat.positions[[a[0] for a in assignment], 2]
+        tz_all = teach.positions[[a[1] for a in assignment], 2] - s_b * rz
+        tz = float(np.median(tz_all))
+    else:
+        tz = 0.0
+    sim = Similarity4(float(s_b), float(wrap_angle(y_b)), (float(t_b[0]), float(t_b[1]), tz))
+    rms = math.sqrt(best[2] / n_in) if n_in else float('nan')
+    margin = n_in - second_inliers
+    # predicted accuracy of the least-squares fit: sigma^2 / sum |p_i - centroid|^2 for the yaw
+    yaw_std = pos_std = float('nan')
+    if n_in >= 2:
+        pts = T[[a[1] for a in assignment]]
+        spread2 = float(((pts - pts.mean(axis=0)) ** 2).sum())
+        dof = max(1, 2 * n_in - 4)
+        sigma = max(math.sqrt(best[2] / dof) if n_in > 2 else 0.0, cfg.noise_floor_rel * tau)
+        yaw_std = sigma / math.sqrt(max(spread2, 1e-18))
+        pos_std = sigma / math.sqrt(n_in)
+    confidence = 0.0
+    if n_in >= cfg.min_inliers and math.isfinite(yaw_std):
+        confidence = float(np.clip(margin / max(1, n_in), 0.0, 1.0) *
+                           math.exp(-yaw_std / max(cfg.max_yaw_std_rad, 1e-9)))
+    common_kwargs = dict(transform=sim, matches=matches, inliers=n_in, residual_rms=rms,
+                         second_best_inliers=second_inliers, hypotheses=len(sc),
+                         yaw_std_rad=yaw_std, position_std=pos_std)
+    if n_in < cfg.min_inliers:
+        return RelocalizationResult(RelocState.NOT_RELOCALISED,
+                                    f'only {n_in} consistent objects (need {cfg.min_inliers})'
+                                    f'{note}', confidence=0.0, **common_kwargs)  # type: ignore
+    spread = float(np.ptp(T[[a[1] for a in assignment]], axis=0).max())
+    if spread < cfg.min_spread_rel * tau:
+        return RelocalizationResult(RelocState.NOT_RELOCALISED,
+                                    f'matched objects too close together (span {spread:.3g}, '
+                                    f'inlier threshold {tau:.3g}){note}', confidence=0.0,
+                                    **common_kwargs)  # type: ignore[arg-type]
+    if margin < cfg.min_margin:
+        return RelocalizationResult(RelocState.AMBIGUOUS,
+                                    f'a distinct transform explains {second_inliers} objects, as '
+                                    f'many as the best ({n_in}): symmetric or repetitive layout'
+                                    f'{note}', confidence=confidence,
+                                    **common_kwargs)  # type: ignore[arg-type]
+    if yaw_std > cfg.max_yaw_std_rad:
+        return RelocalizationResult(RelocState.AMBIGUOUS,
+                                    f'{n_in} objects agree but span too little for an accurate '
+                                    f'heading (predicted yaw error {math.degrees(yaw_std):.1f} '
+                                    f'deg){note}', confidence=confidence,
+                                    **common_kwargs)  # type: ignore[arg-type]
+    return RelocalizationResult(RelocState.RELOCALISED,
+                                f'{n_in} objects agree, next distinct transform explains '
+                                f'{second_inliers}{note}', confidence=confidence,
+                                **common_kwargs)  # type: ignore[arg-type]
+
+
+@dataclass
+class Relocalizer:
+    """Continuous relocalisation: re-estimate whenever the repeat map changes.
+
+    The last confident estimate is offered as an extra hypothesis with a small bonus (a prior),
+    so that equal evidence keeps the estimate stable, while more evidence for another transform
+    always wins (never locked in).
+    """
+
+    teach: ObjectSet
+    method: str = 'robust'
+    config: RobustConfig = field(default_factory=RobustConfig)
+    last: RelocalizationResult | None = None
+
+    def update(self, repeat: ObjectSet) -> RelocalizationResult:
+        if self.method == 'paper':
+            result = relocalize_paper(self.teach, repeat)
+        else:
+            prior = self.last.transform if self.last is not None and self.last.ok else None
+            result = relocalize_robust(self.teach, repeat, self.config, prior)
+        if result.ok:
+            self.last = result
+        elif self.last is not None and result.state == RelocState.NOT_RELOCALISED:
+            result = replace(result, reason=result.reason + ' (keeping no estimate)')
+        return result
