@@ -9,6 +9,7 @@ NODES = {
     'bag_player': 'semantic_vtr.nodes.bag_player:main',
     'turtlebot_sim': 'semantic_vtr.nodes.turtlebot_sim:main',
     'detector': 'semantic_vtr.nodes.detector:main',
+    'relocalizer': 'semantic_vtr.nodes.relocalizer:main',
 }
 
 setup(

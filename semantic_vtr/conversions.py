@@ -13,6 +13,7 @@ from builtin_interfaces.msg import Time
 import cv2
 from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
 import numpy as np
+from nav_msgs.msg import Path
 from numpy.typing import NDArray
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2, PointField
 from std_msgs.msg import Header, String
@@ -29,7 +30,7 @@ __all__ = [
     'camera_info_to_camera', 'camera_to_camera_info',
     'tracked_points_to_cloud', 'cloud_to_tracked_points',
     'detections_to_msg', 'msg_to_detections', 'semantic_map_to_msg', 'msg_to_semantic_map',
-    'pose_to_matrix', 'matrix_to_pose', 'pose_stamped',
+    'pose_to_matrix', 'matrix_to_pose', 'pose_stamped', 'keyframes_to_path',
 ]
 
 # encoding -> (numpy dtype, channels)
@@ -348,3 +349,16 @@ def matrix_to_pose(T: NDArray[np.floating]) -> Pose:
 
 def pose_stamped(T: NDArray[np.floating], stamp_ns: int, frame_id: str) -> PoseStamped:
     return PoseStamped(header=make_header(stamp_ns, frame_id), pose=matrix_to_pose(T))
+
+
+def keyframes_to_path(positions: NDArray[np.floating], orientations_xyzw: NDArray[np.floating],
+                      stamps_ns: list[int], frame_id: str, stamp_ns: int = 0) -> Path:
+    """Keyframe poses -> ``nav_msgs/Path``."""
+    msg = Path(header=make_header(stamp_ns, frame_id))
+    for p, q, t in zip(np.asarray(positions), np.asarray(orientations_xyzw), stamps_ns):
+        ps = PoseStamped(header=make_header(int(t), frame_id))
+        ps.pose.position = Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+        ps.pose.orientation = Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]),
+                                         w=float(q[3]))
+        msg.poses.append(ps)
+    return msg

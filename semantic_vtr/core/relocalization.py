@@ -26,12 +26,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 import enum
 import math
-from typing import Sequence
+from typing import Sequence, TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from semantic_vtr.core.geometry import wrap_angle
+
+if TYPE_CHECKING:
+    from semantic_vtr.core.schemas import RelocalizationMessage
 
 __all__ = ['RelocState', 'Similarity4', 'RelocalizationResult', 'RobustConfig',
            'relocalize_paper', 'relocalize_robust', 'Relocalizer', 'ObjectSet']
@@ -104,6 +107,18 @@ class RelocalizationResult:
     @property
     def ok(self) -> bool:
         return self.state == RelocState.RELOCALISED and self.transform is not None
+
+    def to_message(self, stamp_ns: int) -> 'RelocalizationMessage':
+        """The ``vtr/relocalization`` document of this result."""
+        from semantic_vtr.core.schemas import RelocalizationMessage
+        t = self.transform
+        finite = (lambda v: v if math.isfinite(v) else None)  # noqa: E731
+        return RelocalizationMessage(
+            stamp_ns=stamp_ns, state=self.state.value, reason=self.reason, method=self.method,
+            scale=None if t is None else t.scale, yaw_rad=None if t is None else t.yaw_rad,
+            translation=None if t is None else t.translation, inliers=self.inliers,
+            confidence=float(self.confidence), matches=self.matches,
+            residual_rms=finite(self.residual_rms), yaw_std_rad=finite(self.yaw_std_rad))
 
     def to_dict(self) -> dict[str, object]:
         t = self.transform

@@ -20,6 +20,7 @@ from semantic_vtr.errors import SchemaError
 __all__ = [
     'DETECTIONS_SCHEMA', 'DETECTIONS_VERSION', 'SEMANTIC_MAP_SCHEMA', 'SEMANTIC_MAP_VERSION',
     'BoundingBox', 'Detection', 'DetectionArray', 'MapObject', 'SemanticMapMessage',
+    'RelocalizationMessage', 'RELOCALIZATION_SCHEMA',
 ]
 
 DETECTIONS_SCHEMA = 'semantic_vtr/detections'
@@ -243,3 +244,72 @@ class SemanticMapMessage:
     @classmethod
     def from_json(cls, text: str | bytes) -> SemanticMapMessage:
         return cls.from_dict(_loads(text, 'semantic_map'))
+
+
+RELOCALIZATION_SCHEMA = 'semantic_vtr/relocalization'
+RELOCALIZATION_VERSION = 1
+_RELOC_STATES = ('NOT_RELOCALISED', 'RELOCALISED', 'AMBIGUOUS')
+
+
+@dataclass(frozen=True)
+class RelocalizationMessage:
+    """``vtr/relocalization``: the relocaliser's state and transform (repeat -> teach map)."""
+
+    stamp_ns: int
+    state: str
+    reason: str
+    method: str = 'robust'
+    scale: float | None = None
+    yaw_rad: float | None = None
+    translation: tuple[float, float, float] | None = None
+    inliers: int = 0
+    confidence: float = 0.0
+    matches: tuple[tuple[int, int], ...] = ()
+    residual_rms: float | None = None
+    yaw_std_rad: float | None = None
+    frame_id: str = 'teach_map'
+    child_frame_id: str = 'slam_map'
+
+    def to_dict(self) -> dict[str, Any]:
+        return {'schema': RELOCALIZATION_SCHEMA, 'version': RELOCALIZATION_VERSION,
+                'header': _header_to_dict(self.stamp_ns, self.frame_id),
+                'child_frame_id': self.child_frame_id, 'state': self.state,
+                'reason': self.reason, 'method': self.method, 'scale': self.scale,
+                'yaw_rad': self.yaw_rad,
+                'translation': None if self.translation is None else list(self.translation),
+                'inliers': self.inliers, 'confidence': self.confidence,
+                'matches': [list(m) for m in self.matches], 'residual_rms': self.residual_rms,
+                'yaw_std_rad': self.yaw_std_rad}
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), separators=(',', ':'))
+
+    @classmethod
+    def from_json(cls, text: str | bytes) -> RelocalizationMessage:
+        doc = _loads(text, 'relocalization')
+        _check_schema(doc, RELOCALIZATION_SCHEMA, RELOCALIZATION_VERSION)
+        stamp_ns, frame_id = _header_from_dict(require(doc, 'header', ''), 'header')
+        state = as_str(require(doc, 'state', ''), 'state')
+        if state not in _RELOC_STATES:
+            raise SchemaError(f'state: expected one of {_RELOC_STATES}, got {state!r}')
+        has_t = doc.get('scale') is not None
+        if state == 'RELOCALISED' and not has_t:
+            raise SchemaError('scale: a RELOCALISED message needs a transform')
+        opt = doc.get('residual_rms')
+        ystd = doc.get('yaw_std_rad')
+        return cls(
+            stamp_ns=stamp_ns, state=state, reason=as_str(doc.get('reason', ''), 'reason'),
+            method=as_str(doc.get('method', 'robust'), 'method'),
+            scale=as_float(doc['scale'], 'scale', min_value=1e-12) if has_t else None,
+            yaw_rad=as_float(require(doc, 'yaw_rad', ''), 'yaw_rad') if has_t else None,
+            translation=as_vector(require(doc, 'translation', ''), 3, 'translation')  # type: ignore[arg-type]
+            if has_t else None,
+            inliers=as_int(doc.get('inliers', 0), 'inliers', min_value=0),
+            confidence=as_float(doc.get('confidence', 0.0), 'confidence', min_value=0.0,
+                                max_value=1.0),
+            matches=tuple((as_int(m[0], f'matches[{i}][0]'), as_int(m[1], f'matches[{i}][1]'))
+                          for i, m in enumerate(as_list(doc.get('matches', []), 'matches'))),
+            residual_rms=None if opt is None else as_float(opt, 'residual_rms'),
+            yaw_std_rad=None if ystd is None else as_float(ystd, 'yaw_std_rad'),
+            frame_id=frame_id,
+            child_frame_id=as_str(doc.get('child_frame_id', 'slam_map'), 'child_frame_id'))

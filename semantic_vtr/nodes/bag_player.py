@@ -139,14 +139,7 @@ class BagPlayer(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    def make() -> BagPlayer:
-        return BagPlayer()
-    try:
-        run_node(make, args)
-    except BagError as err:
-        import sys
-        print(f'bag_player: {err}', file=sys.stderr)  # noqa: T201 - before a logger exists
-        raise SystemExit(1) from err
+    run_node(BagPlayer, args)
 
 
 if __name__ == '__main__':

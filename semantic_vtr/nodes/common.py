@@ -56,10 +56,15 @@ def latched_qos() -> QoSProfile:
 def run_node(factory: Callable[[], Node | Sequence[Node]], args: list[str] | None = None,
              num_threads: int = 1) -> None:
     """The Jazzy ``main()`` body: init, spin until Ctrl-C or shutdown, clean up."""
+    from semantic_vtr.errors import SemanticVtrError
     rclpy.init(args=args)
     nodes: list[Node] = []
     try:
-        made = factory()
+        try:
+            made = factory()
+        except SemanticVtrError as err:  # bad parameters, a missing map or bag: say so, exit 1
+            rclpy.logging.get_logger('semantic_vtr').fatal(str(err))
+            raise SystemExit(1) from err
         nodes = list(made) if isinstance(made, Sequence) else [made]
         if num_threads > 1 or len(nodes) > 1:
             executor = MultiThreadedExecutor(num_threads=max(num_threads, 2))

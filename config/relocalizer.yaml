@@ -1,0 +1,10 @@
+# relocalizer: repeat semantic map -> teach map (ros2 run semantic_vtr relocalizer --ros-args
+# --params-file config/relocalizer.yaml -p teach_map:=route.json)
+relocalizer:
+  ros__parameters:
+    teach_map: ""               # the teach-map file written by the mapper in teach mode
+    method: robust              # robust | paper (the published best-pair baseline)
+    inlier_threshold_rel: 0.08  # inlier distance as a fraction of the teach map's size
+    min_inliers: 3
+    max_hypotheses: 600
+    teach_frame_id: teach_map

@@ -1,0 +1,100 @@
+"""``relocalizer``: the live repeat semantic map against the teach map (4-DoF similarity).
+
+Subscribes ``semantic_map`` (the mapper's live repeat map, JSON, transient-local) and
+``slam/pose`` (PoseStamped in ``slam_map``). Publishes ``vtr/relocalization`` (JSON: state,
+reason, transform, matches, inliers, residual, confidence; transient-local), ``vtr/pose`` (the
+camera pose in ``teach_map``, stamped with the SLAM pose stamp; only while RELOCALISED) and
+``vtr/teach_path`` (nav_msgs/Path of the teach keyframes, transient-local).
+
+Re-estimates on every new map (continuous relocalisation, the previous estimate as a prior).
+"""
+from __future__ import annotations
+
+from typing import Any
+
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from semantic_vtr import conversions as cv
+from semantic_vtr.core.relocalization import (ObjectSet, RelocalizationResult, Relocalizer,
+                                              RelocState, RobustConfig)
+from semantic_vtr.core.teach_map import TeachMap
+from semantic_vtr.errors import ConfigError, ConversionError, SchemaError
+from semantic_vtr.nodes.common import declare, latched_qos, reliable_qos, run_node
+
+__all__ = ['RelocalizerNode', 'main']
+
+
+class RelocalizerNode(Node):
+    """Thin wrapper around :class:`~semantic_vtr.core.relocalization.Relocalizer`."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('relocalizer', **kwargs)
+        path = declare(self, 'teach_map', '', 'Teach-map file (required).')
+        method = declare(self, 'method', 'robust', "'robust' (default) or 'paper' (baseline).")
+        cfg = RobustConfig(
+            inlier_threshold_rel=declare(self, 'inlier_threshold_rel', 0.08,
+                                         'Inlier distance / teach-map size [-].',
+                                         float_range=(0.001, 1.0)),
+            min_inliers=declare(self, 'min_inliers', 3, 'Objects that must agree.',
+                                int_range=(2, 100)),
+            max_hypotheses=declare(self, 'max_hypotheses', 600,
+                                   'Hypothesis budget (exhaustive below it).',
+                                   int_range=(10, 100000)))
+        self.map_frame = declare(self, 'teach_frame_id', 'teach_map', 'Frame of vtr/pose.')
+        if not path:
+            raise ConfigError('parameter teach_map is empty: give the teach-map file')
+        if method not in ('robust', 'paper'):
+            raise ConfigError(f"parameter method must be 'robust' or 'paper', got {method!r}")
+        self.teach_map = TeachMap.load(path)
+        self.core = Relocalizer(ObjectSet.from_objects(self.teach_map.objects), method, cfg)
+        self.result: RelocalizationResult | None = None
+        self.pub_result = self.create_publisher(String, 'vtr/relocalization', latched_qos())
+        self.pub_pose = self.create_publisher(PoseStamped, 'vtr/pose', reliable_qos())
+        self.pub_path = self.create_publisher(Path, 'vtr/teach_path', latched_qos())
+        group = MutuallyExclusiveCallbackGroup()
+        self.create_subscription(String, 'semantic_map', self._on_map, latched_qos(),
+                                 callback_group=group)
+        self.create_subscription(PoseStamped, 'slam/pose', self._on_pose, reliable_qos())
+        kf = self.teach_map.keyframes
+        self.pub_path.publish(cv.keyframes_to_path(
+            self.teach_map.keyframe_positions, [k.orientation_xyzw for k in kf],
+            [k.stamp_ns for k in kf], self.map_frame))
+        self.get_logger().info(f'teach map {path}: {len(self.teach_map.objects)} objects, '
+                               f'{len(kf)} keyframes; method {method}')
+
+    def _on_map(self, msg: String) -> None:
+        try:
+            live = cv.msg_to_semantic_map(msg)
+        except SchemaError as err:
+            self.get_logger().error(f'dropped a semantic map: {err}', throttle_duration_sec=2.0)
+            return
+        result = self.core.update(ObjectSet.from_objects(live.objects))
+        self.result = result
+        self.pub_result.publish(String(data=result.to_message(live.stamp_ns).to_json()))
+        if result.state != RelocState.RELOCALISED:
+            self.get_logger().info(f'{result.state.value}: {result.reason}',
+                                   throttle_duration_sec=2.0)
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        if self.result is None or not self.result.ok or self.result.transform is None:
+            return
+        try:
+            T = cv.pose_to_matrix(msg.pose)
+        except ConversionError as err:
+            self.get_logger().error(f'dropped a SLAM pose: {err}', throttle_duration_sec=2.0)
+            return
+        T_teach = self.result.transform.apply_pose(T)
+        self.pub_pose.publish(cv.pose_stamped(T_teach, cv.stamp_to_ns(msg.header.stamp),
+                                              self.map_frame))
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(RelocalizerNode, args)
+
+
+if __name__ == '__main__':
+    main()

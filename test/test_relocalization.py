@@ -1,0 +1,194 @@
+"""Relocalisation: exact recovery, robustness, the paper's behaviour, degenerate inputs."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from semantic_vtr.bench.synthetic_maps import evaluate, make_case
+from semantic_vtr.cli.main import main as cli_main
+from semantic_vtr.core.relocalization import (ObjectSet, relocalize_paper, relocalize_robust,
+                                              Relocalizer, RelocState, RobustConfig, Similarity4)
+from semantic_vtr.core.schemas import MapObject, RelocalizationMessage
+from semantic_vtr.core.teach_map import Keyframe, TeachMap
+from semantic_vtr.core.geometry import wrap_angle
+
+METHODS = [relocalize_paper, relocalize_robust]
+
+
+def objects(labels, positions, id0=0):
+    return ObjectSet(np.arange(len(labels)) + id0, tuple(labels),
+                     np.asarray(positions, dtype=float))
+
+
+@pytest.mark.parametrize('method', METHODS, ids=lambda m: m.__name__)
+@pytest.mark.parametrize('seed', range(6))
+def test_exact_recovery_noise_free(method, seed):
+    rng = np.random.default_rng(seed)
+    labels = ['chair', 'tv', 'plant', 'bottle', 'couch', 'clock', 'laptop', 'chair', 'plant']
+    teach_pos = np.c_[rng.uniform(-4, 4, 9), rng.uniform(-3, 3, 9), rng.uniform(0, 1.5, 9)]
+    yaw = rng.choice([-math.pi + 1e-3, math.pi - 1e-3, rng.uniform(-math.pi, math.pi)])
+    scale = float(np.exp(rng.uniform(np.log(0.2), np.log(5.0))))
+    truth = Similarity4(scale, float(yaw), tuple(rng.uniform(-5, 5, 3)))
+    rep = truth.inverse().apply(teach_pos)
+    perm = rng.permutation(9)
+    res = method(objects(labels, teach_pos), objects([labels[i] for i in perm], rep[perm], 100))
+    assert res.ok, res.reason
+    t = res.transform
+    assert t.scale == pytest.approx(scale, rel=1e-6)
+    assert abs(wrap_angle(t.yaw_rad - yaw)) < 1e-6
+    np.testing.assert_allclose(t.translation, truth.translation, atol=1e-6)
+    np.testing.assert_allclose(t.apply(rep), teach_pos, atol=1e-6)
+
+
+@pytest.mark.parametrize('moved', [0.0, 0.3])
+def test_robust_with_moved_objects_and_any_heading(moved):
+    rng = np.random.default_rng(11)
+    for heading in (0, 90, 180):
+        for _ in range(8):
+            case = make_case(rng, n_objects=20, heading_deg=heading, moved_fraction=moved)
+            ev = evaluate(case, relocalize_robust(case.teach, case.repeat))
+            assert ev['success'], (heading, ev)
+
+
+def test_robust_beats_paper_when_most_objects_moved():
+    rng = np.random.default_rng(5)
+    wins = {'paper': 0, 'robust': 0}
+    for _ in range(25):
+        case = make_case(rng, n_objects=20, moved_fraction=0.7)
+        wins['paper'] += evaluate(case, relocalize_paper(case.teach, case.repeat))['success']
+        wins['robust'] += evaluate(case, relocalize_robust(case.teach, case.repeat))['success']
+    assert wins['robust'] >= 23  # the benchmark: 98 %
+    assert wins['robust'] - wins['paper'] >= 4, wins  # the smallest-half sum breaks past 50 %
+
+
+def test_paper_method_with_unique_labels_tolerates_less_than_half_moved():
+    rng = np.random.default_rng(2)
+    labels = [f'class{i}' for i in range(10)]
+    teach_pos = np.c_[rng.uniform(-4, 4, 10), rng.uniform(-3, 3, 10), np.zeros(10)]
+    truth = Similarity4(2.0, 1.0, (0.5, -0.5, 0.0))
+    rep = truth.inverse().apply(teach_pos)
+    rep[:4, :2] += rng.uniform(2, 4, (4, 2))  # 40 % moved far away
+    res = relocalize_paper(objects(labels, teach_pos), objects(labels, rep, 50))
+    assert res.ok
+    assert res.transform.scale == pytest.approx(2.0, rel=1e-6)
+    assert abs(res.transform.yaw_rad - 1.0) < 1e-6
+
+
+def test_robust_refuses_too_little_evidence():
+    teach = objects(['chair', 'tv', 'plant'], [[0, 0, 0], [2, 0, 0], [0, 2, 0]])
+    for method in METHODS:
+        res = method(teach, objects(['chair'], [[1, 1, 0]]))
+        assert res.state == RelocState.NOT_RELOCALISED and 'fewer than two' in res.reason
+        res = method(teach, objects(['sofa', 'bed'], [[1, 1, 0], [2, 2, 0]]))
+        assert res.state == RelocState.NOT_RELOCALISED
+    two = relocalize_robust(teach, objects(['chair', 'tv'], [[0, 0, 0], [1, 0, 0]]))
+    assert two.state == RelocState.NOT_RELOCALISED and 'need 3' in two.reason
+
+
+def test_empty_and_non_finite_maps():
+    teach = objects(['chair', 'tv', 'plant', 'cup'], [[0, 0, 0], [2, 0, 0], [0, 2, 0], [3, 3, 0]])
+    empty = objects([], np.zeros((0, 3)))
+    for method in METHODS:
+        assert method(teach, empty).state == RelocState.NOT_RELOCALISED
+        assert method(empty, teach).state == RelocState.NOT_RELOCALISED
+    bad = objects(['chair', 'tv', 'plant', 'cup'],
+                  [[0, 0, 0], [np.nan, 0, 0], [0, np.inf, 0], [3, 3, 0]])
+    res = relocalize_robust(teach, bad)
+    assert res.state == RelocState.NOT_RELOCALISED and 'non-finite' in res.reason
+    good = objects(['chair', 'tv', 'plant', 'cup', 'vase'],
+                   [[0, 0, 0], [2, 0, 0], [0, 2, 0], [3, 3, 0], [np.nan, 1, 1]])
+    teach5 = objects(['chair', 'tv', 'plant', 'cup', 'vase'],
+                     [[0, 0, 0], [2, 0, 0], [0, 2, 0], [3, 3, 0], [1, 1, 1]])
+    res = relocalize_robust(teach5, good)
+    assert res.ok and '1 non-finite' in res.reason
+
+
+def test_coincident_objects():
+    teach = objects(['chair', 'tv', 'plant'], [[0, 0, 0], [2, 0, 0], [0, 2, 0]])
+    same_spot = objects(['chair', 'tv', 'plant'], [[1, 1, 0], [1, 1, 0], [1, 1, 0]])
+    for method in METHODS:
+        res = method(teach, same_spot)
+        assert res.state == RelocState.NOT_RELOCALISED, (method.__name__, res)
+
+
+def test_mirror_symmetric_collinear_layout_is_ambiguous():
+    """chair - tv - chair on a line: the flipped assignment explains the map just as well."""
+    teach = objects(['chair', 'tv', 'chair', 'plant'],
+                    [[0, 0, 0], [1, 0, 0], [2, 0, 0], [5, 4, 0]])
+    rep = objects(['chair', 'tv', 'chair'], [[0, 0, 0], [0, 1, 0], [0, 2, 0]], 10)
+    res = relocalize_robust(teach, rep)
+    assert res.state == RelocState.AMBIGUOUS, res
+    assert 'symmetric' in res.reason
+    assert not res.ok
+
+
+def test_continuous_relocalisation_prior_is_not_a_lock():
+    rng = np.random.default_rng(3)
+    case = make_case(rng, n_objects=16, repeated_share=0.4)
+    reloc = Relocalizer(case.teach)
+    first = reloc.update(case.repeat)
+    assert first.ok and evaluate(case, first)['success']
+    # the same evidence again: the same answer
+    again = reloc.update(case.repeat)
+    assert again.ok and abs(again.transform.yaw_rad - first.transform.yaw_rad) < 1e-9
+    # the world changes: the repeat map now says something else, and it wins
+    other = Similarity4(1.0, 2.0, (1.0, 1.0, 0.0))
+    moved = ObjectSet(case.repeat.ids, case.repeat.labels, other.apply(case.repeat.positions))
+    new = reloc.update(moved)
+    assert new.ok
+    expected = case.truth.matrix @ other.inverse().matrix
+    assert abs(wrap_angle(new.transform.yaw_rad - math.atan2(expected[1, 0], expected[0, 0]))) \
+        < math.radians(3)
+
+
+def test_message_roundtrip():
+    rng = np.random.default_rng(8)
+    case = make_case(rng)
+    res = relocalize_robust(case.teach, case.repeat, RobustConfig())
+    msg = RelocalizationMessage.from_json(res.to_message(123).to_json())
+    assert msg.state == 'RELOCALISED' and msg.scale == pytest.approx(res.transform.scale)
+    assert msg.matches == res.matches
+    bad = json.loads(res.to_message(1).to_json())
+    bad['scale'] = None
+    with pytest.raises(Exception, match='needs a transform'):
+        RelocalizationMessage.from_json(json.dumps(bad))
+
+
+def _save(path, objs):
+    TeachMap(objects=tuple(MapObject(int(i), lbl, 0, tuple(p)) for i, lbl, p in
+                           zip(objs.ids, objs.labels, objs.positions)),
+             keyframes=(Keyframe(0, (0.0, 0.0, 0.0)),)).save(path)
+
+
+def test_cli_exit_codes(tmp_path, capsys):
+    rng = np.random.default_rng(4)
+    case = make_case(rng, n_objects=12)
+    _save(tmp_path / 'teach.json', case.teach)
+    _save(tmp_path / 'repeat.json', case.repeat)
+    assert cli_main(['relocalize', str(tmp_path / 'teach.json'), str(tmp_path / 'repeat.json'),
+                     '--json']) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc['state'] == 'RELOCALISED'
+    assert doc['scale'] == pytest.approx(case.truth.scale, rel=0.05)
+    few = ObjectSet(case.repeat.ids[:2], case.repeat.labels[:2], case.repeat.positions[:2])
+    _save(tmp_path / 'few.json', few)
+    assert cli_main(['relocalize', str(tmp_path / 'teach.json'), str(tmp_path / 'few.json')]) \
+        == 3
+    assert 'NOT_RELOCALISED' in capsys.readouterr().out
+    assert cli_main(['relocalize', str(tmp_path / 'teach.json'), str(tmp_path / 'nope.json')]) \
+        == 1
+
+
+def test_time_per_call_is_small():
+    import time
+    rng = np.random.default_rng(0)
+    case = make_case(rng, n_objects=30)
+    relocalize_robust(case.teach, case.repeat)
+    t0 = time.perf_counter()
+    for _ in range(5):
+        relocalize_robust(case.teach, case.repeat)
+    # the benchmark measures ~2.4 ms; a generous bound that still catches a blow-up
+    assert (time.perf_counter() - t0) / 5 < 0.1
