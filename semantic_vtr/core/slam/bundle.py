@@ -1,0 +1,83 @@
+"""Windowed bundle adjustment: keyframe poses and map points, scipy least_squares (sparse)."""
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import least_squares
+from scipy.sparse import lil_matrix
+from scipy.spatial.transform import Rotation
+
+__all__ = ['bundle_adjust']
+
+
+def bundle_adjust(K: NDArray[np.float64], poses_cw: list[NDArray[np.float64]],
+                  fixed: list[bool], points: NDArray[np.float64], obs_kf: NDArray[np.int64],
+                  obs_pt: NDArray[np.int64], obs_uv: NDArray[np.float64], max_nfev: int = 15,
+                  huber_px: float = 2.0) -> tuple[list[NDArray[np.float64]], NDArray[np.float64],
+                                                  NDArray[np.float64]]:
+    """Refine world->camera poses (4x4) and points ``(P, 3)`` from observations.
+
+    Args:
+        K: intrinsics.
+        poses_cw: one 4x4 world->camera transform per keyframe of the window.
+        fixed: which poses stay fixed (gauge).
+        points: initial points.
+        obs_kf, obs_pt, obs_uv: per observation: keyframe index, point index, pixel.
+
+    Returns:
+        Refined poses, refined points and the final per-observation reprojection error [px].
+    """
+    n_kf, n_pt = len(poses_cw), len(points)
+    free = [i for i in range(n_kf) if not fixed[i]]
+    slot = {k: j for j, k in enumerate(free)}
+    rv0 = [Rotation.from_matrix(T[:3, :3]).as_rotvec() for T in poses_cw]
+    x0 = np.concatenate([np.concatenate([rv0[k], poses_cw[k][:3, 3]]) for k in free] +
+                        [points.reshape(-1)]) if free else points.reshape(-1).copy()
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    fixed_R = {k: poses_cw[k][:3, :3] for k in range(n_kf) if fixed[k]}
+    fixed_t = {k: poses_cw[k][:3, 3] for k in range(n_kf) if fixed[k]}
+    n_pose = 6 * len(free)
+
+    def unpack(x: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                                NDArray[np.float64]]:
+        Rs = np.empty((n_kf, 3, 3))
+        ts = np.empty((n_kf, 3))
+        if free:
+            p = x[:n_pose].reshape(-1, 6)
+            Rf = Rotation.from_rotvec(p[:, :3]).as_matrix()
+            for j, k in enumerate(free):
+                Rs[k], ts[k] = Rf[j], p[j, 3:]
+        for k in fixed_R:
+            Rs[k], ts[k] = fixed_R[k], fixed_t[k]
+        return Rs, ts, x[n_pose:].reshape(-1, 3)
+
+    def residuals(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        Rs, ts, X = unpack(x)
+        pc = np.einsum('nij,nj->ni', Rs[obs_kf], X[obs_pt]) + ts[obs_kf]
+        z = np.maximum(pc[:, 2], 1e-6)
+        r = np.empty((len(obs_kf), 2))
+        r[:, 0] = fx * pc[:, 0] / z + cx - obs_uv[:, 0]
+        r[:, 1] = fy * pc[:, 1] / z + cy - obs_uv[:, 1]
+        return r.reshape(-1)
+
+    m = 2 * len(obs_kf)
+    A = lil_matrix((m, len(x0)), dtype=np.int8)
+    rows = np.arange(len(obs_kf))
+    for j, k in enumerate(free):
+        sel = rows[obs_kf == k]
+        for c in range(6):
+            A[2 * sel, 6 * j + c] = 1
+            A[2 * sel + 1, 6 * j + c] = 1
+    for c in range(3):
+        A[2 * rows, n_pose + 3 * obs_pt + c] = 1
+        A[2 * rows + 1, n_pose + 3 * obs_pt + c] = 1
+    res = least_squares(residuals, x0, jac_sparsity=A, method='trf', loss='huber',
+                        f_scale=huber_px, max_nfev=max_nfev, x_scale='jac')
+    Rs, ts, X = unpack(res.x)
+    out = []
+    for k in range(n_kf):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = Rs[k], ts[k]
+        out.append(T)
+    err = np.linalg.norm(residuals(res.x).reshape(-1, 2), axis=1)
+    return out, X, err

@@ -1,0 +1,579 @@
+"""Monocular SLAM front-end: KLT tracking, two-view initialisation, PnP tracking, keyframes,
+triangulation, windowed bundle adjustment, culling, relocalisation after tracking loss.
+
+Internally poses are world->camera transforms ``T_cw`` in the first camera's optical frame
+(``c0``). Outputs are expressed in ``slam_map``: gravity aligned (z up, x along the first
+camera's forward direction, origin at the first camera centre), using the configured camera
+pitch (a level camera on a ground robot: pitch 0). The scale is arbitrary (median scene depth of
+the initialisation = 1) until wheel odometry gives metres per map unit.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import enum
+import logging
+import math
+import time
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from semantic_vtr.core.camera import PinholeCamera
+from semantic_vtr.core.slam.bundle import bundle_adjust
+
+__all__ = ['SlamState', 'SlamConfig', 'SlamFrame', 'MonoSlam', 'T_map_c0']
+
+LOG = logging.getLogger(__name__)
+
+
+class SlamState(str, enum.Enum):
+    INITIALISING = 'INITIALISING'
+    TRACKING = 'TRACKING'
+    LOST = 'LOST'
+    RELOCALISED = 'RELOCALISED'
+
+
+@dataclass(frozen=True)
+class SlamConfig:
+    """Front-end settings (``slam_frontend`` parameters)."""
+
+    max_features: int = 500
+    min_feature_distance_px: int = 12
+    feature_quality: float = 0.005
+    klt_window_px: int = 21
+    klt_levels: int = 3
+    klt_fb_max_px: float = 1.0  # forward-backward consistency
+    init_min_parallax_px: float = 14.0  # median flow from the reference frame
+    init_min_points: int = 60
+    init_max_frames: int = 60  # give the reference frame up after this many frames
+    init_min_parallax_deg: float = 1.0
+    homography_ratio: float = 0.45  # prefer H above this score share (ORB-SLAM rule)
+    pnp_reprojection_px: float = 3.0
+    min_tracking_inliers: int = 20
+    keyframe_max_frames: int = 12
+    keyframe_min_ratio: float = 0.65  # tracked map points vs the last keyframe
+    keyframe_translation_rel: float = 0.08  # baseline / median depth
+    keyframe_rotation_deg: float = 12.0
+    triangulation_min_parallax_deg: float = 1.0
+    max_reprojection_px: float = 2.5
+    ba_window: int = 7
+    ba_fixed: int = 2
+    ba_max_nfev: int = 12
+    lost_frames_before_reset: int = 50
+    relocalisation_keyframes: int = 30
+    camera_pitch_rad: float = 0.0  # positive: looking down
+
+
+@dataclass
+class SlamFrame:
+    """The front-end's answer for one image."""
+
+    stamp_ns: int
+    state: SlamState
+    T_map_cam: NDArray[np.float64] | None  # camera optical frame in slam_map (4x4)
+    points_xyz: NDArray[np.float64]  # tracked map points in slam_map (N, 3)
+    points_uv: NDArray[np.float64]  # their pixels in this image (N, 2)
+    point_ids: NDArray[np.int64]  # (N,)
+    inliers: int = 0
+    keyframe: bool = False
+    message: str = ''
+    latency_ms: float = 0.0
+
+
+def T_map_c0(pitch_rad: float) -> NDArray[np.float64]:  # noqa: N802
+    """slam_map <- first camera optical frame (x fwd, y left, z up <- x right, y down, z fwd)."""
+    R = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
+    pitch = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    T = np.eye(4)
+    T[:3, :3] = pitch @ R
+    return T
+
+
+@dataclass
+class _Keyframe:
+    index: int
+    stamp_ns: int
+    T_cw: NDArray[np.float64]
+    obs_ids: NDArray[np.int64]
+    obs_uv: NDArray[np.float64]
+    kp_uv: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
+    kp_ids: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    descriptors: NDArray[np.uint8] | None = None
+    odom_xy: tuple[float, float] | None = None
+
+
+def _inv(T: NDArray[np.float64]) -> NDArray[np.float64]:
+    Ti = np.eye(4)
+    Ti[:3, :3] = T[:3, :3].T
+    Ti[:3, 3] = -T[:3, :3].T @ T[:3, 3]
+    return Ti
+
+
+class MonoSlam:
+    """Feed it gray images in time order with :meth:`process`."""
+
+    def __init__(self, camera: PinholeCamera, config: SlamConfig | None = None) -> None:
+        self.cfg = config or SlamConfig()
+        self.camera = camera
+        self.K = camera.K
+        self.T_map_c0 = T_map_c0(self.cfg.camera_pitch_rad)
+        self._orb = cv2.ORB_create(nfeatures=1000)
+        self._matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        self.state = SlamState.INITIALISING
+        self.prev_gray: NDArray[np.uint8] | None = None
+        self.pts = np.zeros((0, 2), np.float32)  # current track positions
+        self.mp = np.zeros(0, np.int64)  # map point id per track (-1: none)
+        self.kf_of = np.zeros(0, np.int64)  # keyframe where the track started (-1: reference)
+        self.uv0 = np.zeros((0, 2), np.float32)  # track position at that keyframe / reference
+        self.map_xyz = np.zeros((0, 3))
+        self.map_alive = np.zeros(0, bool)
+        self.map_nobs = np.zeros(0, np.int64)
+        self.keyframes: list[_Keyframe] = []
+        self.T_cw = np.eye(4)
+        self.velocity = np.eye(4)  # T_cw(k) @ inv(T_cw(k-1))
+        self.frames_since_kf = 0
+        self.ref_gray: NDArray[np.uint8] | None = None
+        self.ref_frames = 0
+        self.lost_frames = 0
+        self.frame_index = 0
+        self.last_kf_tracked = 0
+        self.median_depth = 1.0
+        self.last_odom: tuple[float, float] | None = None
+        self.metric_scale: float | None = None
+
+    # ------------------------------------------------------------------ features
+    def _detect(self, gray: NDArray[np.uint8], existing: NDArray[np.float32], n: int
+                ) -> NDArray[np.float32]:
+        if n <= 0:
+            return np.zeros((0, 2), np.float32)
+        mask = np.full(gray.shape, 255, np.uint8)
+        r = self.cfg.min_feature_distance_px
+        for x, y in existing.astype(int):
+            cv2.circle(mask, (int(x), int(y)), r, 0, -1)
+        corners = cv2.goodFeaturesToTrack(gray, maxCorners=n, qualityLevel=self.cfg.feature_quality,
+                                          minDistance=r, mask=mask, blockSize=7)
+        return np.zeros((0, 2), np.float32) if corners is None else corners.reshape(-1, 2)
+
+    def _track(self, gray: NDArray[np.uint8]) -> NDArray[np.bool_]:
+        """KLT from the previous image with a forward-backward check; updates self.pts."""
+        if len(self.pts) == 0 or self.prev_gray is None:
+            return np.zeros(0, bool)
+        p0 = self.pts.reshape(-1, 1, 2)
+        lk = dict(winSize=(self.cfg.klt_window_px, self.cfg.klt_window_px),
+                  maxLevel=self.cfg.klt_levels,
+                  criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.03))
+        p1, st, _ = cv2.calcOpticalFlowPyrLK(self.prev_gray, gray, p0, None, **lk)
+        pb, st2, _ = cv2.calcOpticalFlowPyrLK(gray, self.prev_gray, p1, None, **lk)
+        fb = np.linalg.norm((pb - p0).reshape(-1, 2), axis=1)
+        h, w = gray.shape
+        p1 = p1.reshape(-1, 2)
+        ok = (st.reshape(-1) == 1) & (st2.reshape(-1) == 1) & (fb < self.cfg.klt_fb_max_px) & \
+            (p1[:, 0] >= 0) & (p1[:, 1] >= 0) & (p1[:, 0] < w) & (p1[:, 1] < h)
+        self.pts = p1
+        return ok
+
+    def _keep(self, ok: NDArray[np.bool_]) -> None:
+        self.pts, self.mp, self.kf_of, self.uv0 = (self.pts[ok], self.mp[ok], self.kf_of[ok],
+                                                   self.uv0[ok])
+
+    def _add_tracks(self, new: NDArray[np.float32], kf: int) -> None:
+        self.pts = np.vstack([self.pts, new]).astype(np.float32)
+        self.mp = np.concatenate([self.mp, np.full(len(new), -1, np.int64)])
+        self.kf_of = np.concatenate([self.kf_of, np.full(len(new), kf, np.int64)])
+        self.uv0 = np.vstack([self.uv0, new]).astype(np.float32)
+
+    def _new_points(self, xyz: NDArray[np.float64]) -> NDArray[np.int64]:
+        start = len(self.map_xyz)
+        self.map_xyz = np.vstack([self.map_xyz, xyz])
+        self.map_alive = np.concatenate([self.map_alive, np.ones(len(xyz), bool)])
+        self.map_nobs = np.concatenate([self.map_nobs, np.full(len(xyz), 2, np.int64)])
+        return np.arange(start, start + len(xyz), dtype=np.int64)
+
+    # ------------------------------------------------------------------ geometry helpers
+    def _project(self, T_cw: NDArray[np.float64], X: NDArray[np.float64]
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        pc = X @ T_cw[:3, :3].T + T_cw[:3, 3]
+        z = pc[:, 2]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            uv = np.stack([self.K[0, 0] * pc[:, 0] / z + self.K[0, 2],
+                           self.K[1, 1] * pc[:, 1] / z + self.K[1, 2]], axis=1)
+        return uv, z
+
+    def _triangulate(self, T1: NDArray[np.float64], T2: NDArray[np.float64],
+                     uv1: NDArray[np.float64], uv2: NDArray[np.float64]
+                     ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """Points from two views with cheirality, parallax and reprojection checks."""
+        if len(uv1) == 0:
+            return np.zeros((0, 3)), np.zeros(0, bool)
+        P1 = self.K @ T1[:3]
+        P2 = self.K @ T2[:3]
+        Xh = cv2.triangulatePoints(P1, P2, uv1.T.astype(np.float64), uv2.T.astype(np.float64))
+        with np.errstate(divide='ignore', invalid='ignore'):
+            X = (Xh[:3] / Xh[3]).T
+        good = np.isfinite(X).all(axis=1)
+        X[~good] = 0.0
+        p1, z1 = self._project(T1, X)
+        p2, z2 = self._project(T2, X)
+        e1 = np.linalg.norm(p1 - uv1, axis=1)
+        e2 = np.linalg.norm(p2 - uv2, axis=1)
+        c1 = _inv(T1)[:3, 3]
+        c2 = _inv(T2)[:3, 3]
+        r1, r2 = X - c1, X - c2
+        cosang = (r1 * r2).sum(1) / np.maximum(np.linalg.norm(r1, axis=1) *
+                                               np.linalg.norm(r2, axis=1), 1e-12)
+        par = np.degrees(np.arccos(np.clip(cosang, -1.0, 1.0)))
+        good &= (z1 > 0) & (z2 > 0) & (e1 < self.cfg.max_reprojection_px) & \
+            (e2 < self.cfg.max_reprojection_px) & (par > self.cfg.triangulation_min_parallax_deg)
+        good &= (z1 < 50.0 * self.median_depth) & (z2 < 50.0 * self.median_depth)
+        return X, good
+
+    # ------------------------------------------------------------------ public
+    def process(self, gray: NDArray[np.uint8], stamp_ns: int,
+                odom_xy: tuple[float, float] | None = None) -> SlamFrame:
+        """One image (uint8 gray, the camera's size). ``odom_xy``: wheel odometry position at
+        this stamp (for the metric scale)."""
+        t0 = time.perf_counter()
+        if gray.ndim != 2 or gray.dtype != np.uint8:
+            raise ValueError(f'MonoSlam needs uint8 gray images, got {gray.dtype} {gray.shape}')
+        self.frame_index += 1
+        if odom_xy is not None:
+            self.last_odom = odom_xy
+        if self.state == SlamState.INITIALISING:
+            out = self._initialise(gray, stamp_ns)
+        elif self.state == SlamState.LOST:
+            out = self._relocalise(gray, stamp_ns)
+        else:
+            out = self._track_frame(gray, stamp_ns)
+        self.prev_gray = gray
+        out.latency_ms = (time.perf_counter() - t0) * 1e3
+        return out
+
+    def _empty(self, stamp_ns: int, msg: str) -> SlamFrame:
+        return SlamFrame(stamp_ns, self.state, None, np.zeros((0, 3)), np.zeros((0, 2)),
+                         np.zeros(0, np.int64), message=msg)
+
+    # ------------------------------------------------------------------ initialisation
+    def _initialise(self, gray: NDArray[np.uint8], stamp_ns: int) -> SlamFrame:
+        cfg = self.cfg
+        if self.ref_gray is None or len(self.pts) < cfg.init_min_points or \
+                self.ref_frames > cfg.init_max_frames:
+            self.ref_gray = gray
+            self.ref_stamp = stamp_ns
+            self.ref_odom = self.last_odom
+            self.pts = np.zeros((0, 2), np.float32)
+            self.mp = np.zeros(0, np.int64)
+            self.kf_of = np.zeros(0, np.int64)
+            self.uv0 = np.zeros((0, 2), np.float32)
+            self._add_tracks(self._detect(gray, self.pts, cfg.max_features), -1)
+            self.ref_frames = 0
+            return self._empty(stamp_ns, f'initialising: new reference frame '
+                                         f'({len(self.pts)} features)')
+        ok = self._track(gray)
+        self._keep(ok)
+        self.ref_frames += 1
+        if len(self.pts) < cfg.init_min_points:
+            return self._empty(stamp_ns, f'initialising: only {len(self.pts)} tracks')
+        flow = np.linalg.norm(self.pts - self.uv0, axis=1)
+        if np.median(flow) < cfg.init_min_parallax_px:
+            return self._empty(stamp_ns, f'initialising: parallax {np.median(flow):.1f} px')
+        p0, p1 = self.uv0.astype(np.float64), self.pts.astype(np.float64)
+        E, emask = cv2.findEssentialMat(p0, p1, self.K, cv2.RANSAC, 0.999, 1.0)
+        H, hmask = cv2.findHomography(p0, p1, cv2.RANSAC, 2.0)
+        if E is None or E.shape != (3, 3):
+            return self._empty(stamp_ns, 'initialising: no essential matrix')
+        s_e = int(emask.sum()) if emask is not None else 0
+        s_h = int(hmask.sum()) if hmask is not None else 0
+        if s_h / max(1, s_e + s_h) > cfg.homography_ratio and s_h > 0.9 * s_e:
+            # planar or rotation-dominated: wait for more translation rather than guess
+            return self._empty(stamp_ns, 'initialising: homography explains the motion '
+                                         '(rotation or plane), waiting for parallax')
+        n_good, R, t, pmask = cv2.recoverPose(E, p0, p1, self.K, mask=emask.copy())
+        T1 = np.eye(4)
+        T2 = np.eye(4)
+        T2[:3, :3], T2[:3, 3] = R, t.reshape(3)
+        inl = pmask.reshape(-1) > 0
+        X, good = self._triangulate(T1, T2, p0, p1)
+        good &= inl
+        if good.sum() < cfg.init_min_points:
+            return self._empty(stamp_ns, f'initialising: only {int(good.sum())} good points')
+        depth = X[good, 2]
+        med = float(np.median(depth))
+        X /= med
+        T2[:3, 3] /= med
+        # the two keyframes, the map, the tracks
+        ids = self._new_points(X[good])
+        self.keyframes = [
+            _Keyframe(0, self.ref_stamp, T1, ids.copy(), p0[good].copy(), odom_xy=self.ref_odom),
+            _Keyframe(1, stamp_ns, T2, ids.copy(), p1[good].copy(), odom_xy=self.last_odom)]
+        self.mp[:] = -1
+        self.mp[np.flatnonzero(good)] = ids
+        self.kf_of[:] = 1
+        self.uv0 = self.pts.copy()
+        self._keep(good | True)
+        self.T_cw = T2
+        self.velocity = T2.copy()
+        self.velocity[:3, 3] /= max(1, self.ref_frames)
+        self.median_depth = 1.0
+        self.state = SlamState.TRACKING
+        self.frames_since_kf = 0
+        self._describe_keyframe(self.keyframes[0], self.ref_gray)
+        self._describe_keyframe(self.keyframes[1], gray)
+        self._refill(gray, 1)
+        self.last_kf_tracked = int((self.mp >= 0).sum())
+        return self._output(stamp_ns, int(good.sum()), True,
+                            f'initialised: {int(good.sum())} points, E inliers {s_e}, '
+                            f'H inliers {s_h}')
+
+    # ------------------------------------------------------------------ tracking
+    def _pnp(self, uv: NDArray[np.float64], X: NDArray[np.float64], guess: NDArray[np.float64]
+             ) -> tuple[NDArray[np.float64] | None, NDArray[np.bool_]]:
+        if len(uv) < 6:
+            return None, np.zeros(len(uv), bool)
+        rvec, _ = cv2.Rodrigues(guess[:3, :3])
+        tvec = guess[:3, 3].reshape(3, 1).copy()
+        ok, rvec, tvec, inl = cv2.solvePnPRansac(
+            X.astype(np.float64), uv.astype(np.float64), self.K, None, rvec, tvec,
+            useExtrinsicGuess=True, iterationsCount=100,
+            reprojectionError=self.cfg.pnp_reprojection_px, confidence=0.999,
+            flags=cv2.SOLVEPNP_ITERATIVE)
+        mask = np.zeros(len(uv), bool)
+        if not ok or inl is None or len(inl) < 6:
+            return None, mask
+        mask[inl.reshape(-1)] = True
+        rvec, tvec = cv2.solvePnPRefineLM(X[mask], uv[mask], self.K, None, rvec, tvec)
+        T = np.eye(4)
+        T[:3, :3] = cv2.Rodrigues(rvec)[0]
+        T[:3, 3] = tvec.reshape(3)
+        return T, mask
+
+    def _track_frame(self, gray: NDArray[np.uint8], stamp_ns: int) -> SlamFrame:
+        cfg = self.cfg
+        ok = self._track(gray)
+        self._keep(ok)
+        has = self.mp >= 0
+        has[has] &= self.map_alive[self.mp[has]]
+        self.mp[(self.mp >= 0) & ~has] = -1
+        idx = np.flatnonzero(has)
+        guess = self.velocity @ self.T_cw
+        T, mask = self._pnp(self.pts[idx].astype(np.float64), self.map_xyz[self.mp[idx]], guess)
+        if T is None or mask.sum() < cfg.min_tracking_inliers:
+            self.state = SlamState.LOST
+            self.lost_frames = 0
+            return self._empty(stamp_ns, f'tracking lost: {int(mask.sum())} PnP inliers')
+        self.mp[idx[~mask]] = -1  # outliers lose their map point, keep the track
+        self.velocity = T @ _inv(self.T_cw)
+        self.T_cw = T
+        self.frames_since_kf += 1
+        n_in = int(mask.sum())
+        kf = self._need_keyframe(n_in)
+        if kf:
+            self._insert_keyframe(gray, stamp_ns)
+        state = self.state
+        out = self._output(stamp_ns, n_in, kf, f'tracking: {n_in} inliers')
+        if state == SlamState.RELOCALISED:
+            self.state = SlamState.TRACKING
+        return out
+
+    def _need_keyframe(self, n_tracked: int) -> bool:
+        cfg = self.cfg
+        last = self.keyframes[-1]
+        rel = self.T_cw @ _inv(last.T_cw)
+        baseline = float(np.linalg.norm(rel[:3, 3]))
+        angle = math.degrees(math.acos(np.clip((np.trace(rel[:3, :3]) - 1) / 2, -1, 1)))
+        return (self.frames_since_kf >= cfg.keyframe_max_frames or
+                n_tracked < cfg.keyframe_min_ratio * max(1, self.last_kf_tracked) or
+                baseline > cfg.keyframe_translation_rel * self.median_depth or
+                angle > cfg.keyframe_rotation_deg) and self.frames_since_kf >= 2
+
+    def _insert_keyframe(self, gray: NDArray[np.uint8], stamp_ns: int) -> None:
+        cfg = self.cfg
+        kf_index = len(self.keyframes)
+        tracked = np.flatnonzero(self.mp >= 0)
+        kf = _Keyframe(kf_index, stamp_ns, self.T_cw.copy(), self.mp[tracked].copy(),
+                       self.pts[tracked].astype(np.float64).copy(), odom_xy=self.last_odom)
+        self.map_nobs[self.mp[tracked]] += 1
+        # triangulate tracks without a map point against the keyframe where they started
+        cand = np.flatnonzero((self.mp < 0) & (self.kf_of >= 0) & (self.kf_of < kf_index))
+        new_ids = []
+        for src in np.unique(self.kf_of[cand]):
+            sel = cand[self.kf_of[cand] == src]
+            T1 = self.keyframes[int(src)].T_cw
+            X, good = self._triangulate(T1, self.T_cw, self.uv0[sel].astype(np.float64),
+                                        self.pts[sel].astype(np.float64))
+            if good.any():
+                ids = self._new_points(X[good])
+                self.mp[sel[good]] = ids
+                k1 = self.keyframes[int(src)]
+                k1.obs_ids = np.concatenate([k1.obs_ids, ids])
+                k1.obs_uv = np.vstack([k1.obs_uv, self.uv0[sel[good]].astype(np.float64)])
+                kf.obs_ids = np.concatenate([kf.obs_ids, ids])
+                kf.obs_uv = np.vstack([kf.obs_uv, self.pts[sel[good]].astype(np.float64)])
+                new_ids.append(ids)
+        # tracks that failed to triangulate for long are restarted from this keyframe
+        stale = (self.mp < 0) & (self.kf_of >= 0) & (kf_index - self.kf_of > 6)
+        self.kf_of[stale] = kf_index
+        self.uv0[stale] = self.pts[stale]
+        self.keyframes.append(kf)
+        self._local_ba()
+        self._cull()
+        pts_c = self.map_xyz[self.mp[self.mp >= 0]] @ self.T_cw[:3, :3].T + self.T_cw[:3, 3]
+        if len(pts_c):
+            self.median_depth = float(np.median(pts_c[:, 2]))
+        self._describe_keyframe(kf, gray)
+        self._refill(gray, kf_index)
+        self.frames_since_kf = 0
+        self.last_kf_tracked = int((self.mp >= 0).sum())
+        self._update_scale()
+        del cfg
+
+    def _refill(self, gray: NDArray[np.uint8], kf_index: int) -> None:
+        need = self.cfg.max_features - len(self.pts)
+        if need > 20:
+            self._add_tracks(self._detect(gray, self.pts, need), kf_index)
+
+    def _local_ba(self) -> None:
+        cfg = self.cfg
+        window = self.keyframes[-cfg.ba_window:]
+        if len(window) < 3:
+            return
+        kf_ids, pt_ids, uvs = [], [], []
+        for j, kf in enumerate(window):
+            alive = self.map_alive[kf.obs_ids]
+            kf_ids.append(np.full(int(alive.sum()), j))
+            pt_ids.append(kf.obs_ids[alive])
+            uvs.append(kf.obs_uv[alive])
+        obs_kf = np.concatenate(kf_ids)
+        obs_pid = np.concatenate(pt_ids)
+        obs_uv = np.vstack(uvs)
+        uniq, inv = np.unique(obs_pid, return_inverse=True)
+        counts = np.bincount(inv)
+        keep = counts[inv] >= 2  # points seen in at least two window keyframes
+        if keep.sum() < 30:
+            return
+        obs_kf, obs_uv = obs_kf[keep], obs_uv[keep]
+        uniq2, inv2 = np.unique(obs_pid[keep], return_inverse=True)
+        fixed = [j < min(cfg.ba_fixed, len(window) - 1) for j in range(len(window))]
+        poses, X, err = bundle_adjust(self.K, [k.T_cw for k in window], fixed,
+                                      self.map_xyz[uniq2], obs_kf, inv2, obs_uv,
+                                      max_nfev=cfg.ba_max_nfev)
+        for kf, T in zip(window, poses):
+            kf.T_cw = T
+        self.map_xyz[uniq2] = X
+        # points with a large error after BA are culled
+        bad = np.zeros(len(uniq2), bool)
+        np.logical_or.at(bad, inv2, err > 2.0 * cfg.max_reprojection_px)
+        self.map_alive[uniq2[bad]] = False
+        self.T_cw = window[-1].T_cw.copy()
+
+    def _cull(self) -> None:
+        """Points that only two keyframes saw and that nobody tracks any more are dropped."""
+        tracked = np.zeros(len(self.map_xyz), bool)
+        tracked[self.mp[self.mp >= 0]] = True
+        old = np.ones(len(self.map_xyz), bool)
+        for kf in self.keyframes[-3:]:
+            old[kf.obs_ids] = False
+        self.map_alive &= ~(old & ~tracked & (self.map_nobs <= 2))
+
+    def _describe_keyframe(self, kf: _Keyframe, gray: NDArray[np.uint8] | None) -> None:
+        """ORB descriptors at the keyframe's map-point observations (for relocalisation)."""
+        if gray is None or len(kf.obs_uv) == 0:
+            return
+        kps = [cv2.KeyPoint(float(u), float(v), 31) for u, v in kf.obs_uv]
+        kps, desc = self._orb.compute(gray, kps)
+        if desc is None:
+            return
+        uv = np.array([k.pt for k in kps]).reshape(-1, 2)
+        lookup = {(round(u, 2), round(v, 2)): i for i, (u, v) in enumerate(kf.obs_uv)}
+        ids = [kf.obs_ids[lookup.get((round(float(u), 2), round(float(v), 2)), 0)]
+               for u, v in uv]
+        kf.kp_uv, kf.kp_ids, kf.descriptors = uv, np.array(ids, np.int64), desc
+
+    # ------------------------------------------------------------------ relocalisation
+    def _relocalise(self, gray: NDArray[np.uint8], stamp_ns: int) -> SlamFrame:
+        cfg = self.cfg
+        self.lost_frames += 1
+        if self.lost_frames > cfg.lost_frames_before_reset:
+            LOG.warning('lost for %d frames: starting a new map', self.lost_frames)
+            self.reset()
+            return self._initialise(gray, stamp_ns)
+        kps, desc = self._orb.detectAndCompute(gray, None)
+        if desc is None or len(kps) < 20:
+            return self._empty(stamp_ns, 'lost: too few features to relocalise')
+        cand_uv, cand_ids = [], []
+        for kf in self.keyframes[-cfg.relocalisation_keyframes:][::-1]:
+            if kf.descriptors is None or len(kf.descriptors) < 10:
+                continue
+            pairs = self._matcher.knnMatch(kf.descriptors, desc, k=2)
+            for p in pairs:
+                if len(p) == 2 and p[0].distance < 0.75 * p[1].distance and p[0].distance < 64:
+                    pid = kf.kp_ids[p[0].queryIdx]
+                    if self.map_alive[pid]:
+                        cand_uv.append(kps[p[0].trainIdx].pt)
+                        cand_ids.append(pid)
+        if len(cand_ids) < cfg.min_tracking_inliers:
+            return self._empty(stamp_ns, f'lost: {len(cand_ids)} descriptor matches')
+        uv = np.array(cand_uv, np.float64)
+        ids = np.array(cand_ids, np.int64)
+        ok, rvec, tvec, inl = cv2.solvePnPRansac(
+            self.map_xyz[ids], uv, self.K, None, iterationsCount=300,
+            reprojectionError=cfg.pnp_reprojection_px + 1.0, confidence=0.999,
+            flags=cv2.SOLVEPNP_EPNP)
+        if not ok or inl is None or len(inl) < cfg.min_tracking_inliers:
+            return self._empty(stamp_ns, 'lost: relocalisation PnP failed')
+        inl = inl.reshape(-1)
+        T = np.eye(4)
+        rvec, tvec = cv2.solvePnPRefineLM(self.map_xyz[ids[inl]], uv[inl], self.K, None, rvec,
+                                          tvec)
+        T[:3, :3], T[:3, 3] = cv2.Rodrigues(rvec)[0], tvec.reshape(3)
+        # restart the tracks from the matched points (unique ids) plus fresh corners
+        _, first = np.unique(ids[inl], return_index=True)
+        sel = inl[first]
+        self.pts = uv[sel].astype(np.float32)
+        self.mp = ids[sel].copy()
+        self.kf_of = np.full(len(sel), len(self.keyframes) - 1, np.int64)
+        self.uv0 = self.pts.copy()
+        self.T_cw = T
+        self.velocity = np.eye(4)
+        self.state = SlamState.RELOCALISED
+        self.frames_since_kf = 0
+        self._refill(gray, len(self.keyframes) - 1)
+        self.kf_of[self.mp < 0] = -2  # new corners: no keyframe observation yet
+        self.last_kf_tracked = len(sel)
+        out = self._output(stamp_ns, len(sel), False, f'relocalised: {len(sel)} points')
+        self.kf_of[self.kf_of == -2] = len(self.keyframes) - 1
+        self.uv0[self.mp < 0] = self.pts[self.mp < 0]
+        return out
+
+    # ------------------------------------------------------------------ outputs
+    def _update_scale(self) -> None:
+        """Metres per map unit from keyframe baselines vs wheel-odometry displacements."""
+        ratios = []
+        kfs = [k for k in self.keyframes if k.odom_xy is not None]
+        for a, b in zip(kfs[:-1], kfs[1:]):
+            d_odom = math.dist(a.odom_xy, b.odom_xy)  # type: ignore[arg-type]
+            d_map = float(np.linalg.norm(_inv(a.T_cw)[:3, 3] - _inv(b.T_cw)[:3, 3]))
+            if d_odom > 0.05 and d_map > 1e-6:
+                ratios.append(d_odom / d_map)
+        if len(ratios) >= 3:
+            self.metric_scale = float(np.median(ratios))
+
+    def _output(self, stamp_ns: int, inliers: int, keyframe: bool, msg: str) -> SlamFrame:
+        T_map_cam = self.T_map_c0 @ _inv(self.T_cw)
+        sel = np.flatnonzero(self.mp >= 0)
+        ids = self.mp[sel]
+        alive = self.map_alive[ids]
+        sel, ids = sel[alive], ids[alive]
+        xyz = self.map_xyz[ids] @ self.T_map_c0[:3, :3].T
+        return SlamFrame(stamp_ns, self.state, T_map_cam, xyz, self.pts[sel].astype(np.float64),
+                         ids.copy(), inliers, keyframe, msg)
+
+    @property
+    def keyframe_poses_map(self) -> list[tuple[int, NDArray[np.float64]]]:
+        """``[(stamp_ns, T_map_cam)]`` of every keyframe."""
+        return [(k.stamp_ns, self.T_map_c0 @ _inv(k.T_cw)) for k in self.keyframes]
