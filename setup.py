@@ -10,6 +10,7 @@ NODES = {
     'turtlebot_sim': 'semantic_vtr.nodes.turtlebot_sim:main',
     'detector': 'semantic_vtr.nodes.detector:main',
     'relocalizer': 'semantic_vtr.nodes.relocalizer:main',
+    'slam_frontend': 'semantic_vtr.nodes.slam_frontend:main',
 }
 
 setup(

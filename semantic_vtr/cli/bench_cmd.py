@@ -13,6 +13,7 @@ BENCHES: dict[str, str] = {
     'sim': 'render rates and the real detector recall on rendered views',
     'detector': 'detector latency (both models, 1/2 threads) and agreement with reference boxes',
     'reloc': 'relocalisation success (paper vs robust) on synthetic maps, and time per call',
+    'slam': 'SLAM front-end: ATE, tracked ratio, latency on the bags; TUM real-image checks',
 }
 
 
@@ -56,8 +57,17 @@ def _reloc(args: argparse.Namespace) -> dict[str, Any]:
     return reloc_bench.run(trials=10 if args.quick else 50)
 
 
+def _slam(args: argparse.Namespace) -> dict[str, Any]:
+    from semantic_vtr.bench import slam_bench
+    from semantic_vtr.share import share_dir
+    bags = sorted((share_dir() / 'bags').glob('*.mcap'))
+    if args.quick:
+        bags = [b for b in bags if 'teach' in b.name]
+    return slam_bench.run(bags)
+
+
 RUNNERS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
-    'sim': _sim, 'detector': _detector, 'reloc': _reloc,
+    'sim': _sim, 'detector': _detector, 'reloc': _reloc, 'slam': _slam,
 }
 
 

@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'map': ('semantic_vtr.cli.map_cmd', 'validate and show teach-map files'),
     'sim': ('semantic_vtr.cli.sim_cmd', 'the simulated TurtleBot2 world: assets, record, plot'),
     'detect': ('semantic_vtr.cli.detect_cmd', 'run the ONNX detector on image files'),
+    'slam': ('semantic_vtr.cli.slam_cmd', 'run the monocular SLAM front-end on a bag (TUM out)'),
     'relocalize': ('semantic_vtr.cli.relocalize_cmd',
                    'relocalise a repeat object map against a teach map (exit 3: not relocalised)'),
     'bench': ('semantic_vtr.cli.bench_cmd', 'benchmarks that print measured figures (JSON)'),

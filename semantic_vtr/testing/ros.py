@@ -109,11 +109,11 @@ class GraphRunner:
         self.spin_until(lambda: False, duration_s)
 
     def close(self) -> None:
+        # let running callbacks finish before their nodes go away
+        self.executor.shutdown(timeout_sec=10.0)
         for node in reversed(self.nodes):
-            self.executor.remove_node(node)
             node.destroy_node()
         self.nodes.clear()
-        self.executor.shutdown()
 
     def __enter__(self) -> GraphRunner:
         return self

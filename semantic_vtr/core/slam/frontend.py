@@ -502,20 +502,35 @@ class MonoSlam:
             LOG.warning('lost for %d frames: starting a new map', self.lost_frames)
             self.reset()
             return self._initialise(gray, stamp_ns)
-        kps, desc = self._orb.detectAndCompute(gray, None)
+        # the same corners and descriptors as the keyframes: GFTT corners, ORB descriptors
+        corners = self._detect(gray, np.zeros((0, 2), np.float32), 3 * cfg.max_features)
+        kps, desc = self._orb.compute(gray, [cv2.KeyPoint(float(u), float(v), 31)
+                                             for u, v in corners])
         if desc is None or len(kps) < 20:
             return self._empty(stamp_ns, 'lost: too few features to relocalise')
+        kp_uv = np.array([k.pt for k in kps])
+        guided = self.lost_frames <= 20  # a short dropout: the camera is near its last pose
         cand_uv, cand_ids = [], []
+        seen: set[int] = set()
         for kf in self.keyframes[-cfg.relocalisation_keyframes:][::-1]:
             if kf.descriptors is None or len(kf.descriptors) < 10:
                 continue
             pairs = self._matcher.knnMatch(kf.descriptors, desc, k=2)
+            pred, z = (self._project(self.T_cw, self.map_xyz[kf.kp_ids]) if guided
+                       else (None, None))
             for p in pairs:
-                if len(p) == 2 and p[0].distance < 0.75 * p[1].distance and p[0].distance < 64:
-                    pid = kf.kp_ids[p[0].queryIdx]
-                    if self.map_alive[pid]:
-                        cand_uv.append(kps[p[0].trainIdx].pt)
-                        cand_ids.append(pid)
+                if len(p) < 2 or p[0].distance >= 0.8 * p[1].distance or p[0].distance > 70:
+                    continue
+                q = p[0].queryIdx
+                pid = int(kf.kp_ids[q])
+                if pid in seen or not self.map_alive[pid]:
+                    continue
+                uv_m = kp_uv[p[0].trainIdx]
+                if guided and (z[q] <= 0 or np.linalg.norm(pred[q] - uv_m) > 120.0):
+                    continue
+                seen.add(pid)
+                cand_uv.append(uv_m)
+                cand_ids.append(pid)
         if len(cand_ids) < cfg.min_tracking_inliers:
             return self._empty(stamp_ns, f'lost: {len(cand_ids)} descriptor matches')
         uv = np.array(cand_uv, np.float64)

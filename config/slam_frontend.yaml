@@ -1,0 +1,15 @@
+# slam_frontend: monocular SLAM (ros2 run semantic_vtr slam_frontend --ros-args
+# --params-file config/slam_frontend.yaml)
+slam_frontend:
+  ros__parameters:
+    compressed: false          # subscribe camera/image_raw/compressed instead of camera/image_raw
+    camera_pitch_deg: 0.0      # positive: looking down; 0 for a level camera on a ground robot
+    map_frame_id: slam_map
+    max_features: 500
+    # intrinsics when no camera_info is published (all zero: wait for camera_info)
+    fx: 0.0
+    fy: 0.0
+    cx: 0.0
+    cy: 0.0
+    width: 0
+    height: 0

@@ -1,0 +1,118 @@
+"""Sensor streams of a recorded bag for the offline (no DDS) pipelines: camera frames with the
+camera model, wheel odometry and ground truth, in time order."""
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+import logging
+import math
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from semantic_vtr import conversions as cv
+from semantic_vtr.core.camera import PinholeCamera
+from semantic_vtr.core.geometry import yaw_from_quat
+from semantic_vtr.errors import BagError, ConversionError
+from semantic_vtr.io.bag import BagReader, deserialize
+
+__all__ = ['CameraFrame', 'BagStreams', 'find_topic']
+
+LOG = logging.getLogger(__name__)
+
+
+@dataclass
+class CameraFrame:
+    stamp_ns: int
+    image_bgr: NDArray[np.uint8]
+    odom_xy: tuple[float, float] | None  # wheel odometry position at this stamp (interpolated)
+    true_pose: tuple[float, float, float] | None  # ground truth base x, y, yaw (simulator)
+
+
+def find_topic(reader: BagReader, candidates: tuple[str, ...]) -> str | None:
+    for c in candidates:
+        if c in reader.topics:
+            return c
+    return None
+
+
+class BagStreams:
+    """Reads a bag's camera, camera_info, odometry and ground truth.
+
+    Raises:
+        BagError: no image topic, or no camera_info and no fallback camera.
+    """
+
+    IMAGE_TOPICS = ('/camera/image_raw/compressed', '/camera/image_raw',
+                    'camera/image_raw/compressed', 'camera/image_raw')
+    INFO_TOPICS = ('/camera/camera_info', 'camera/camera_info')
+    ODOM_TOPICS = ('/odom', 'odom')
+    GT_TOPICS = ('/ground_truth/pose', 'ground_truth/pose')
+
+    def __init__(self, path: str | Path, camera: PinholeCamera | None = None) -> None:
+        self.reader = BagReader(path)
+        self.image_topic = find_topic(self.reader, self.IMAGE_TOPICS)
+        if self.image_topic is None:
+            raise BagError(f'{path}: no camera image topic (looked for '
+                           f'{", ".join(self.IMAGE_TOPICS)})')
+        self.info_topic = find_topic(self.reader, self.INFO_TOPICS)
+        self.odom_topic = find_topic(self.reader, self.ODOM_TOPICS)
+        self.gt_topic = find_topic(self.reader, self.GT_TOPICS)
+        self.camera = camera
+        if self.camera is None:
+            if self.info_topic is None:
+                raise BagError(f'{path}: no camera_info topic; give the camera intrinsics')
+            first = next(self.reader.messages([self.info_topic]))
+            try:
+                self.camera = cv.camera_info_to_camera(deserialize(first))
+            except ConversionError as err:
+                raise BagError(f'{path}: unusable camera_info: {err}') from err
+        self.odom = self._odometry()
+        self.metadata = self.reader.info.metadata.get('semantic_vtr', {})
+
+    def _odometry(self) -> NDArray[np.float64]:
+        if self.odom_topic is None:
+            return np.zeros((0, 3))
+        rows = [(t, m.pose.pose.position.x, m.pose.pose.position.y)
+                for _, t, m in self.reader.read_all([self.odom_topic])]
+        return np.array(rows, dtype=np.float64).reshape(-1, 3)
+
+    def odom_at(self, stamp_ns: int) -> tuple[float, float] | None:
+        o = self.odom
+        if len(o) < 2 or stamp_ns < o[0, 0] - 1e8 or stamp_ns > o[-1, 0] + 1e8:
+            return None
+        return (float(np.interp(stamp_ns, o[:, 0], o[:, 1])),
+                float(np.interp(stamp_ns, o[:, 0], o[:, 2])))
+
+    def frames(self) -> Iterator[CameraFrame]:
+        """Camera frames in time order (undecodable images are skipped with a log line)."""
+        topics = [self.image_topic] + ([self.gt_topic] if self.gt_topic else [])
+        last_gt: dict[int, tuple[float, float, float]] = {}
+        pending: list[tuple[int, NDArray[np.uint8]]] = []
+        for m in self.reader.messages(topics):
+            msg = deserialize(m)
+            if m.topic == self.gt_topic:
+                q = msg.pose.orientation
+                last_gt[cv.stamp_to_ns(msg.header.stamp)] = (
+                    msg.pose.position.x, msg.pose.position.y,
+                    yaw_from_quat([q.x, q.y, q.z, q.w]))
+                continue
+            try:
+                img = cv.any_image_to_bgr(msg)
+            except ConversionError as err:
+                LOG.error('skipping an image at %d: %s', m.log_time_ns, err)
+                continue
+            pending.append((cv.stamp_to_ns(msg.header.stamp), img))
+            # ground truth arrives with the same stamp; emit frames whose gt is known or late
+            while pending and (pending[0][0] in last_gt or len(pending) > 2 or not self.gt_topic):
+                t, im = pending.pop(0)
+                yield CameraFrame(t, im, self.odom_at(t), last_gt.pop(t, None))
+        for t, im in pending:
+            yield CameraFrame(t, im, self.odom_at(t), last_gt.pop(t, None))
+
+
+def camera_position_from_base(pose: tuple[float, float, float], forward_m: float
+                              ) -> tuple[float, float]:
+    x, y, yaw = pose
+    return x + forward_m * math.cos(yaw), y + forward_m * math.sin(yaw)

@@ -1,0 +1,161 @@
+"""The monocular SLAM front-end: accuracy on the simulator's teach bag, dropouts, bad input."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Image
+
+from semantic_vtr import conversions as cv
+from semantic_vtr.bench.trajectory import ate_sim3, path_length
+from semantic_vtr.cli.main import main as cli_main
+from semantic_vtr.core.slam import MonoSlam, SlamState
+from semantic_vtr.io.bag_sources import BagStreams, camera_position_from_base
+from semantic_vtr.io.offline_slam import run_slam
+from semantic_vtr.nodes.slam_frontend import SlamFrontendNode
+from semantic_vtr.testing import replay_bag
+
+BAGS = Path(__file__).resolve().parents[1] / 'bags'
+
+
+@pytest.fixture(scope='module')
+def teach_run():
+    return run_slam(BAGS / 'lab_teach.mcap')
+
+
+def test_teach_bag_accuracy(teach_run):
+    idx = teach_run.tracked()
+    first = next(i for i, f in enumerate(teach_run.frames) if f.T_map_cam is not None)
+    assert first <= 15  # initialises within 1.5 s of driving
+    after = teach_run.frames[first:]
+    assert sum(f.T_map_cam is not None for f in after) / len(after) >= 0.98
+    gt = np.array([teach_run.true_camera_xy[i] for i in idx])
+    rmse, scale, _ = ate_sim3(teach_run.positions()[:, :2], gt)
+    # measured 0.87 % of the 8.9 m path (docs/benchmarks.md); the issue's target is 1 %
+    assert rmse / path_length(gt) < 0.012
+    # z up: a level camera on a flat floor stays at one height
+    z = teach_run.positions()[:, 2] * scale
+    assert np.ptp(z) < 0.2  # measured 0.11 m of height drift over 8.9 m
+    # metric scale from wheel odometry agrees with the ground-truth alignment
+    assert teach_run.slam.metric_scale == pytest.approx(scale, rel=0.05)
+    for f in teach_run.frames:
+        if f.T_map_cam is not None:
+            assert np.isfinite(f.T_map_cam).all()
+            assert len(f.point_ids) == len(f.points_uv) == len(f.points_xyz)
+
+
+def test_tracked_points_reproject_onto_their_pixels(teach_run):
+    cam = BagStreams(BAGS / 'lab_teach.mcap').camera
+    errs = []
+    for f in teach_run.frames[50::25]:
+        T_cam_map = np.linalg.inv(f.T_map_cam)
+        pc = f.points_xyz @ T_cam_map[:3, :3].T + T_cam_map[:3, 3]
+        errs.append(np.linalg.norm(cam.project(pc) - f.points_uv, axis=1))
+    assert np.median(np.concatenate(errs)) < 1.5
+
+
+def _frames(bag, n=None):
+    s = BagStreams(bag)
+    out = [(f.stamp_ns, cv2.cvtColor(f.image_bgr, cv2.COLOR_BGR2GRAY)) for f in s.frames()]
+    return s.camera, out[:n]
+
+
+def test_dropout_keeps_the_map(tmp_path):
+    cam, frames = _frames(BAGS / 'lab_teach.mcap', 120)
+    slam = MonoSlam(cam)
+    states = []
+    n_kf_before = None
+    for k, (t, g) in enumerate(frames):
+        if 60 <= k < 66:
+            g = np.zeros_like(g)  # six black frames: the camera cable glitched
+        if k == 60:
+            n_kf_before = len(slam.keyframes)
+        out = slam.process(g, t)
+        states.append(out.state)
+        if out.T_map_cam is not None:
+            assert np.isfinite(out.T_map_cam).all()
+    assert SlamState.LOST in states[60:66]
+    assert SlamState.RELOCALISED in states[66:80]
+    assert states[-1] == SlamState.TRACKING
+    assert len(slam.keyframes) >= n_kf_before  # the same map continued, no restart
+
+
+def test_blur_and_saturation_do_not_break_it():
+    cam, frames = _frames(BAGS / 'lab_fwd01.mcap')
+    slam = MonoSlam(cam)
+    for k, (t, g) in enumerate(frames):
+        if 30 <= k < 34:
+            g = cv2.GaussianBlur(g, (0, 0), 6)
+        if k == 40:
+            g = np.full_like(g, 255)
+        out = slam.process(g, t)
+        if out.T_map_cam is not None:
+            assert np.isfinite(out.T_map_cam).all()
+    assert slam.state in (SlamState.TRACKING, SlamState.RELOCALISED, SlamState.LOST)
+    with pytest.raises(ValueError, match='gray'):
+        slam.process(np.zeros((360, 640, 3), np.uint8), 10**12)
+
+
+def test_offline_cli_writes_tum(tmp_path, capsys):
+    out = tmp_path / 't.tum'
+    assert cli_main(['slam', '--bag', str(BAGS / 'lab_bwd01.mcap'), '--out', str(out),
+                     '--json']) == 0
+    rows = np.loadtxt(out)
+    assert rows.shape[1] == 8 and len(rows) >= 55
+    np.testing.assert_allclose(np.linalg.norm(rows[:, 4:], axis=1), 1.0, atol=1e-6)
+
+
+def test_node_over_dds_on_a_repeat_bag():
+    got = replay_bag(BAGS / 'lab_fwd01.mcap',
+                     {'slam/pose': 'geometry_msgs/msg/PoseStamped',
+                      'slam/tracked_points': 'sensor_msgs/msg/PointCloud2',
+                      'slam/status': 'diagnostic_msgs/msg/DiagnosticArray'},
+                     nodes=[lambda ctx: SlamFrontendNode(context=ctx, parameter_overrides=[
+                         Parameter('compressed', value=True)])],
+                     topics=['/camera/image_raw/compressed', '/camera/camera_info', '/odom'],
+                     rate=1.0, timeout_s=30.0)
+    poses = [m.msg for m in got if m.topic == 'slam/pose']
+    clouds = [m.msg for m in got if m.topic == 'slam/tracked_points']
+    status = [m.msg.status[0] for m in got if m.topic == 'slam/status']
+    assert len(poses) >= 30  # 58 frames after initialising; a slow keyframe may drop some
+    assert all(p.header.frame_id == 'slam_map' for p in poses)
+    stamps = [cv.stamp_to_ns(p.header.stamp) for p in poses]
+    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+    xyz, uv, ids = cv.cloud_to_tracked_points(clouds[-1])
+    assert len(ids) > 50
+    assert any(s.message.startswith('TRACKING') for s in status)
+
+
+def test_node_bad_input(ros_context):
+    node = SlamFrontendNode(context=ros_context)
+    try:
+        img = cv.numpy_to_image(np.zeros((360, 640, 3), np.uint8), 'bgr8', 1_000, 'cam')
+        node._on_image(img)  # no camera_info yet
+        assert node.dropped == 1 and node.slam is None
+        info = cv.camera_to_camera_info(cv.camera_info_to_camera(
+            cv.camera_to_camera_info(BagStreams(BAGS / 'lab_fwd01.mcap').camera)))
+        bad_info = cv.camera_to_camera_info(BagStreams(BAGS / 'lab_fwd01.mcap').camera)
+        bad_info.k = [0.0] * 9
+        node._on_info(bad_info)  # zero focal length: reported, ignored
+        assert node.slam is None
+        node._on_info(info)
+        assert node.slam is not None
+        yuv = Image(height=360, width=640, encoding='yuv422', step=1280)
+        yuv.data = bytes(360 * 1280)
+        node._on_image(yuv)
+        assert node.dropped == 2
+        node._on_image(img)
+        node._on_image(img)  # the same stamp again
+        assert node.dropped == 3 and node.frames == 1
+        small = cv.numpy_to_image(np.zeros((100, 100, 3), np.uint8), 'bgr8', 5_000, 'cam')
+        node._on_image(small)
+        assert node.dropped == 4
+        for k in range(5):  # blank frames: no crash, no pose
+            node._on_image(cv.numpy_to_image(np.zeros((360, 640), np.uint8), 'mono8',
+                                             10_000 + k, 'cam'))
+        assert node.last is not None and node.last.T_map_cam is None
+    finally:
+        node.destroy_node()
