@@ -1,0 +1,347 @@
+"""The semantic mapper: detections lifted to 3D with the SLAM front-end's tracked points, fused
+over frames into object landmarks.
+
+Two ways of lifting a box (``lifting``):
+
+* ``paper`` -- the published rule: boxes touching the image border are dropped; the tracked
+  points inside the box that project closest to its upper-middle point (x = box centre,
+  y = box top), within a pixel threshold, are averaged. With ``fusion: paper`` the first
+  position of a label is kept and later observations within the distance threshold are ignored
+  (unique labels only, as the paper's map).
+* ``robust`` (default) -- the points inside the (slightly shrunk) box, a depth-consistency test
+  that rejects background points seen through the box (the nearest depth cluster is kept), the
+  median of the kept points; observations are fused into landmarks (running median, count,
+  spread), associated by label + 3D distance relative to the scene depth + reprojection into
+  the box, several instances per label, promoted after N sightings, culled when seen once or
+  inconsistent.
+
+Distances are in map units; the gate is relative to the median depth of the tracked points (a
+map statistic), so the mapper works at any monocular scale.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+import logging
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from semantic_vtr.core.camera import PinholeCamera
+from semantic_vtr.core.schemas import Detection, DetectionArray, MapObject
+
+__all__ = ['MapperConfig', 'Observation', 'Landmark', 'SemanticMapper', 'StampSync',
+           'lift_paper', 'lift_robust']
+
+LOG = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class MapperConfig:
+    lifting: str = 'robust'  # 'robust' | 'paper'
+    fusion: str = 'robust'  # 'robust' | 'paper'
+    unique_labels_only: bool = False
+    min_score: float = 0.3
+    paper_pixel_threshold: float = 30.0  # [px] around the upper-middle point
+    box_shrink: float = 0.1  # each side, as a fraction of the box size
+    min_points: int = 3
+    depth_cluster_ratio: float = 1.25  # points up to this times the near depth are the object
+    centre_depth_factor: float = 0.35  # object centre behind its visible front: x min(w, h)
+    upper_fraction: float = 0.7  # use the points in the upper part of the box
+    gate_rel: float = 0.35  # association gate / median scene depth
+    promote_after: int = 3
+    cull_after_frames: int = 40  # a landmark seen fewer than promote_after times by then goes
+    max_spread_rel: float = 0.3  # spread / median scene depth above this: inconsistent
+    max_observations: int = 60
+    max_detections_per_frame: int = 50
+
+
+@dataclass(frozen=True)
+class Observation:
+    label: str
+    class_id: int
+    position: NDArray[np.float64]  # map frame
+    n_points: int
+    stamp_ns: int
+    score: float
+    box: tuple[float, float, float, float]
+
+
+@dataclass
+class Landmark:
+    id: int
+    label: str
+    class_id: int
+    positions: deque[NDArray[np.float64]] = field(default_factory=lambda: deque(maxlen=60))
+    count: int = 0
+    first_frame: int = 0
+    last_frame: int = 0
+    frames: set[int] = field(default_factory=set)
+
+    @property
+    def estimate(self) -> NDArray[np.float64]:
+        return np.median(np.array(self.positions), axis=0)
+
+    @property
+    def spread(self) -> float:
+        p = np.array(self.positions)
+        return float(np.sqrt(((p - np.median(p, axis=0)) ** 2).sum(axis=1).mean())) \
+            if len(p) > 1 else 0.0
+
+
+def _inside(uv: NDArray[np.float64], box: tuple[float, float, float, float]) -> NDArray[np.bool_]:
+    x1, y1, x2, y2 = box
+    return (uv[:, 0] >= x1) & (uv[:, 0] <= x2) & (uv[:, 1] >= y1) & (uv[:, 1] <= y2)
+
+
+def lift_paper(det: Detection, xyz: NDArray[np.float64], uv: NDArray[np.float64],
+               cfg: MapperConfig) -> NDArray[np.float64] | None:
+    """The paper's lifting: mean of the points inside the box near its upper-middle point."""
+    if det.truncated:
+        return None
+    box = det.bbox.corners
+    inside = _inside(uv, box)
+    if not inside.any():
+        return None
+    top_mid = np.array([det.bbox.center_x, box[1]])
+    d = np.linalg.norm(uv[inside] - top_mid, axis=1)
+    near = d <= cfg.paper_pixel_threshold
+    if not near.any():
+        return None
+    return xyz[inside][near].mean(axis=0)
+
+
+def lift_robust(det: Detection, xyz: NDArray[np.float64], uv: NDArray[np.float64],
+                T_cam_map: NDArray[np.float64], cfg: MapperConfig, camera: PinholeCamera
+                ) -> tuple[NDArray[np.float64], int] | None:
+    """Points inside the shrunk box, the nearest depth cluster (background seen through the box
+    rejected), its median depth, and the object centre on the box-centre ray behind it."""
+    if det.truncated:
+        return None
+    x1, y1, x2, y2 = det.bbox.corners
+    sx, sy = cfg.box_shrink * (x2 - x1), cfg.box_shrink * (y2 - y1)
+    # the upper part of the box: its bottom holds the floor in front of and under the object
+    bottom = y1 + cfg.upper_fraction * (y2 - y1)
+    inside = _inside(uv, (x1 + sx, y1 + sy, x2 - sx, min(y2 - sy, bottom)))
+    if inside.sum() < cfg.min_points:
+        return None
+    pts = xyz[inside]
+    depth = pts @ T_cam_map[2, :3] + T_cam_map[2, 3]
+    ok = depth > 0
+    pts, depth = pts[ok], depth[ok]
+    if len(pts) < cfg.min_points:
+        return None
+    near = float(np.percentile(depth, 20))
+    keep = depth <= near * cfg.depth_cluster_ratio
+    if keep.sum() < cfg.min_points:
+        return None
+    # the object's centre: on the ray through the box centre, behind the visible front surface
+    # by a fraction of the object's smaller extent (so that views from opposite sides agree)
+    front = float(np.median(depth[keep]))
+    K = camera.K
+    w_m = (x2 - x1) * front / K[0, 0]
+    h_m = (y2 - y1) * front / K[1, 1]
+    d = front + cfg.centre_depth_factor * min(w_m, h_m)
+    ray = np.array([(det.bbox.center_x - K[0, 2]) / K[0, 0],
+                    (det.bbox.center_y - K[1, 2]) / K[1, 1], 1.0]) * d
+    T_map_cam = np.linalg.inv(T_cam_map)
+    return T_map_cam[:3, :3] @ ray + T_map_cam[:3, 3], int(keep.sum())
+
+
+class SemanticMapper:
+    """Fuses per-frame detections into object landmarks (see the module docstring)."""
+
+    def __init__(self, camera: PinholeCamera, config: MapperConfig | None = None) -> None:
+        self.cfg = config or MapperConfig()
+        if self.cfg.lifting not in ('robust', 'paper') or self.cfg.fusion not in ('robust',
+                                                                                  'paper'):
+            raise ValueError('lifting and fusion must be robust or paper')
+        self.camera = camera
+        self.landmarks: list[Landmark] = []
+        self._next_id = 0
+        self.frame = 0
+        self.scene_depth = 1.0
+        self.stats = {'frames': 0, 'detections': 0, 'lifted': 0, 'dropped_truncated': 0,
+                      'dropped_no_points': 0, 'dropped_bad_input': 0, 'culled': 0}
+
+    # ------------------------------------------------------------------ per frame
+    def update(self, T_map_cam: NDArray[np.float64], xyz: NDArray[np.float64],
+               uv: NDArray[np.float64], detections: DetectionArray) -> list[Observation]:
+        """One synchronised frame: camera pose, its tracked points, its detections."""
+        cfg = self.cfg
+        self.frame += 1
+        self.stats['frames'] += 1
+        T = np.asarray(T_map_cam, dtype=np.float64)
+        if T.shape != (4, 4) or not np.isfinite(T).all():
+            self.stats['dropped_bad_input'] += 1
+            LOG.warning('mapper: non-finite camera pose, frame dropped')
+            return []
+        xyz = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
+        uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+        good = np.isfinite(xyz).all(axis=1) & np.isfinite(uv).all(axis=1)
+        if not good.all():
+            self.stats['dropped_bad_input'] += int((~good).sum())
+        xyz, uv = xyz[good], uv[good]
+        T_cam_map = np.linalg.inv(T)
+        if len(xyz):
+            depth = xyz @ T_cam_map[2, :3] + T_cam_map[2, 3]
+            pos = depth[depth > 0]
+            if len(pos):
+                self.scene_depth = 0.9 * self.scene_depth + 0.1 * float(np.median(pos)) \
+                    if self.stats['frames'] > 1 else float(np.median(pos))
+        dets = [d for d in detections.detections if d.score >= cfg.min_score]
+        if len(dets) > cfg.max_detections_per_frame:
+            LOG.warning('mapper: %d detections in one frame, keeping the best %d', len(dets),
+                        cfg.max_detections_per_frame)
+            self.stats['dropped_bad_input'] += len(dets) - cfg.max_detections_per_frame
+            dets = sorted(dets, key=lambda d: -d.score)[:cfg.max_detections_per_frame]
+        obs = []
+        for d in dets:
+            self.stats['detections'] += 1
+            if d.bbox.size_x <= 1 or d.bbox.size_y <= 1:
+                self.stats['dropped_bad_input'] += 1
+                continue
+            if d.truncated:
+                self.stats['dropped_truncated'] += 1
+                continue
+            if cfg.lifting == 'paper':
+                p = lift_paper(d, xyz, uv, cfg)
+                n = 1
+            else:
+                r = lift_robust(d, xyz, uv, T_cam_map, cfg, self.camera)
+                p, n = (None, 0) if r is None else r
+            if p is None:
+                self.stats['dropped_no_points'] += 1
+                continue
+            self.stats['lifted'] += 1
+            obs.append(Observation(d.label, d.class_id, p, n, detections.stamp_ns, d.score,
+                                   d.bbox.corners))
+        for o in obs:
+            self._associate(o, T_cam_map)
+        self._cull()
+        return obs
+
+    def _associate(self, o: Observation, T_cam_map: NDArray[np.float64]) -> None:
+        cfg = self.cfg
+        gate = cfg.gate_rel * self.scene_depth
+        best, best_d = None, math.inf
+        for lm in self.landmarks:
+            if lm.label != o.label:
+                continue
+            d = float(np.linalg.norm(lm.estimate - o.position))
+            limit = gate
+            if cfg.fusion == 'robust' and not cfg.unique_labels_only:
+                # a landmark that projects into the box may be further away (depth noise)
+                pc = T_cam_map[:3, :3] @ lm.estimate + T_cam_map[:3, 3]
+                if pc[2] > 0:
+                    u, v = self.camera.project(pc[None])[0]
+                    x1, y1, x2, y2 = o.box
+                    if x1 <= u <= x2 and y1 <= v <= y2:
+                        limit = 2.0 * gate
+            if cfg.unique_labels_only:
+                limit = max(limit, 3.0 * gate)
+            if d < limit and d < best_d:
+                best, best_d = lm, d
+        if best is None:
+            lm = Landmark(self._next_id, o.label, o.class_id,
+                          deque(maxlen=cfg.max_observations), first_frame=self.frame)
+            self._next_id += 1
+            self.landmarks.append(lm)
+            best = lm
+        if self.frame not in best.frames:
+            best.count += 1
+            best.frames.add(self.frame)
+        if cfg.fusion == 'paper' and best.positions:
+            best.last_frame = self.frame
+            return  # the paper keeps the first position of an object
+        best.positions.append(o.position)
+        best.last_frame = self.frame
+
+    def _cull(self) -> None:
+        cfg = self.cfg
+        keep = []
+        for lm in self.landmarks:
+            young = self.frame - lm.first_frame < cfg.cull_after_frames
+            if lm.count < cfg.promote_after and not young:
+                self.stats['culled'] += 1
+                continue
+            if lm.count >= cfg.promote_after and lm.spread > cfg.max_spread_rel * \
+                    self.scene_depth * 2.0:
+                self.stats['culled'] += 1
+                continue
+            keep.append(lm)
+        self.landmarks = keep
+        if cfg.fusion == 'robust':
+            self._merge()
+
+    def _merge(self) -> None:
+        """Two promoted landmarks of one label that converged onto one place become one."""
+        gate = 0.5 * self.cfg.gate_rel * self.scene_depth
+        merged = True
+        while merged:
+            merged = False
+            for i, a in enumerate(self.landmarks):
+                for b in self.landmarks[i + 1:]:
+                    if a.label == b.label and np.linalg.norm(a.estimate - b.estimate) < gate:
+                        a.positions.extend(b.positions)
+                        a.count += b.count
+                        a.frames |= b.frames
+                        a.first_frame = min(a.first_frame, b.first_frame)
+                        self.landmarks.remove(b)
+                        merged = True
+                        break
+                if merged:
+                    break
+
+    # ------------------------------------------------------------------ results
+    def objects(self, promoted_only: bool = True) -> tuple[MapObject, ...]:
+        out = []
+        for lm in self.landmarks:
+            if promoted_only and lm.count < self.cfg.promote_after:
+                continue
+            e = lm.estimate
+            out.append(MapObject(lm.id, lm.label, lm.class_id, (float(e[0]), float(e[1]),
+                                                                 float(e[2])),
+                                 lm.count, lm.spread))
+        return tuple(out)
+
+
+class StampSync:
+    """Matches pose, tracked points and detections by image stamp (no message_filters here).
+
+    Each stream keeps at most ``depth`` entries; an entry older than ``max_age_ns`` behind the
+    newest stamp seen ages out and is counted in ``expired``.
+    """
+
+    KINDS = ('pose', 'points', 'detections')
+
+    def __init__(self, depth: int = 30, max_age_ns: int = 3_000_000_000) -> None:
+        self.depth = depth
+        self.max_age_ns = max_age_ns
+        self.buffers: dict[str, dict[int, object]] = {k: {} for k in self.KINDS}
+        self.expired = {k: 0 for k in self.KINDS}
+        self.matched = 0
+        self.newest = 0
+
+    def push(self, kind: str, stamp_ns: int, payload: object) -> tuple[int, dict[str, object]] | None:
+        if kind not in self.buffers:
+            raise ValueError(f'unknown stream {kind!r}')
+        self.newest = max(self.newest, stamp_ns)
+        buf = self.buffers[kind]
+        buf[stamp_ns] = payload
+        self._expire()
+        if all(stamp_ns in self.buffers[k] for k in self.KINDS):
+            out = {k: self.buffers[k].pop(stamp_ns) for k in self.KINDS}
+            self.matched += 1
+            return stamp_ns, out
+        return None
+
+    def _expire(self) -> None:
+        for kind, buf in self.buffers.items():
+            for t in [t for t in buf if self.newest - t > self.max_age_ns]:
+                del buf[t]
+                self.expired[kind] += 1
+            while len(buf) > self.depth:
+                del buf[min(buf)]
+                self.expired[kind] += 1
