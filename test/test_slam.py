@@ -159,3 +159,24 @@ def test_node_bad_input(ros_context):
         assert node.last is not None and node.last.T_map_cam is None
     finally:
         node.destroy_node()
+
+
+def test_distorted_camera_is_undistorted():
+    """A camera with radial distortion: images are remapped and tracking still works."""
+    from semantic_vtr.core.camera import PinholeCamera
+    cam, frames = _frames(BAGS / 'lab_bwd01.mcap', 40)
+    dist = (-0.12, 0.03, 0.0, 0.0, 0.0)
+    distorted_cam = PinholeCamera(cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy,
+                                  'plumb_bob', dist)
+    # distort the rendered (ideal) images with the inverse mapping of the model
+    h, w = cam.height, cam.width
+    grid = np.stack(np.meshgrid(np.arange(w), np.arange(h)), -1).reshape(-1, 1, 2)
+    ideal = cv2.undistortPoints(grid.astype(np.float32), cam.K, np.array(dist), P=cam.K)
+    mx, my = ideal.reshape(h, w, 2)[..., 0], ideal.reshape(h, w, 2)[..., 1]
+    slam = MonoSlam(distorted_cam)
+    assert slam._undistort_maps is not None
+    states = []
+    for t, g in frames:
+        d = cv2.remap(g, mx.astype(np.float32), my.astype(np.float32), cv2.INTER_LINEAR)
+        states.append(slam.process(d, t).state)
+    assert states[-1] == SlamState.TRACKING

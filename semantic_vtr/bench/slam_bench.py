@@ -147,8 +147,49 @@ def run(bags: list[Path]) -> dict[str, Any]:
         out['tum_two_view'] = tum_two_view()
     except Exception as err:  # the shared data folder may be absent on a user's machine
         out['tum'] = f'skipped: {err}'
-    out['orbslam3'] = ('pyorbslam3 is installed but the side-by-side run is not implemented'
-                       if importlib.util.find_spec('pyorbslam3') else
-                       'pyorbslam3 not installed (optional GPL comparison; pip install '
-                       'pyorbslam3 to enable): no ORB-SLAM3 figures')
+    if importlib.util.find_spec('pyorbslam3'):
+        out['orbslam3'] = [orbslam3_side_by_side(b, next(r for r in out['simulator']
+                                                         if r['bag'] == b.name))
+                           for b in bags if 'teach' in b.name]
+    else:
+        out['orbslam3'] = ('pyorbslam3 not installed (optional GPL comparison; pip install '
+                           'pyorbslam3 to enable): no ORB-SLAM3 figures')
     return out
+
+
+def orbslam3_side_by_side(bag: Path, ours: dict[str, Any]) -> dict[str, Any]:
+    """ORB-SLAM3 (monocular, vocabulary trained on the bag) on the same frames."""
+    import tempfile
+
+    from semantic_vtr.bench.orbslam3_compare import run_orbslam3
+    from semantic_vtr.io.bag_sources import BagStreams, camera_position_from_base
+    streams = BagStreams(bag)
+    frames, gt = [], {}
+    for f in streams.frames():
+        frames.append((f.stamp_ns, cv2.cvtColor(f.image_bgr, cv2.COLOR_BGR2GRAY)))
+        if f.true_pose is not None:
+            gt[f.stamp_ns] = camera_position_from_base(f.true_pose, 0.10)
+    assert streams.camera is not None
+    with tempfile.TemporaryDirectory() as tmp:
+        r = run_orbslam3(frames, streams.camera, Path(tmp))
+    ts = sorted(r['poses'])
+    row: dict[str, Any] = {'bag': bag.name, 'frames': len(frames),
+                           'valid_pose_frames': r['valid_frames'],
+                           'map_segments': r['segments'],
+                           'longest_segment_frames': len(ts),
+                           'median_tracking_ms': round(r['median_ms'], 2),
+                           'vocabulary': 'trained on the bag (8^4 words): ORBvoc.txt cannot be '
+                                         'downloaded here',
+                           'vocabulary_training_s': r['vocabulary_training_s']}
+    if len(ts) > 5:
+        est = np.array([r['poses'][t][:3, 3] for t in ts])[:, [0, 2]]  # level camera: x, z
+        truth = np.array([gt[t] for t in ts])
+        rmse, _, _ = ate_sim3(est, truth)
+        row['ate_rmse_m_longest_segment'] = round(rmse, 4)
+        row['ate_percent_of_segment'] = round(100 * rmse / max(path_length(truth), 1e-9), 2)
+    row['ratio_median_tracking_time_ours_over_orbslam3'] = round(
+        ours['latency_ms']['median'] / max(r['median_ms'], 1e-9), 3)
+    if 'ate_rmse_m_longest_segment' in row:
+        row['ratio_ate_ours_over_orbslam3'] = round(
+            ours['ate_rmse_m'] / max(row['ate_rmse_m_longest_segment'], 1e-9), 3)
+    return row

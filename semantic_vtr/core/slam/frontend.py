@@ -63,6 +63,7 @@ class SlamConfig:
     lost_frames_before_reset: int = 50
     relocalisation_keyframes: int = 30
     camera_pitch_rad: float = 0.0  # positive: looking down
+    undistort: bool = True  # remap images of a camera with distortion coefficients
 
 
 @dataclass
@@ -121,6 +122,13 @@ class MonoSlam:
         self.T_map_c0 = T_map_c0(self.cfg.camera_pitch_rad)
         self._orb = cv2.ORB_create(nfeatures=1000)
         self._matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
+        self._undistort_maps = None
+        if self.cfg.undistort and camera.has_distortion:
+            if camera.distortion_model not in ('plumb_bob', 'rational_polynomial'):
+                raise ValueError(f'cannot undistort the {camera.distortion_model!r} model')
+            self._undistort_maps = cv2.initUndistortRectifyMap(
+                self.K, np.asarray(camera.distortion, dtype=np.float64), None, self.K,
+                (camera.width, camera.height), cv2.CV_16SC2)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -242,6 +250,9 @@ class MonoSlam:
         if gray.ndim != 2 or gray.dtype != np.uint8:
             raise ValueError(f'MonoSlam needs uint8 gray images, got {gray.dtype} {gray.shape}')
         self.frame_index += 1
+        if self._undistort_maps is not None:  # work on the undistorted image, same K
+            gray = cv2.remap(gray, self._undistort_maps[0], self._undistort_maps[1],
+                             cv2.INTER_LINEAR)
         if odom_xy is not None:
             self.last_odom = odom_xy
         if self.state == SlamState.INITIALISING:
