@@ -11,6 +11,7 @@ NODES = {
     'detector': 'semantic_vtr.nodes.detector:main',
     'relocalizer': 'semantic_vtr.nodes.relocalizer:main',
     'slam_frontend': 'semantic_vtr.nodes.slam_frontend:main',
+    'semantic_mapper': 'semantic_vtr.nodes.semantic_mapper:main',
 }
 
 setup(

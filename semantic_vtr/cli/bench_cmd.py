@@ -14,6 +14,7 @@ BENCHES: dict[str, str] = {
     'detector': 'detector latency (both models, 1/2 threads) and agreement with reference boxes',
     'reloc': 'relocalisation success (paper vs robust) on synthetic maps, and time per call',
     'slam': 'SLAM front-end: ATE, tracked ratio, latency on the bags; TUM real-image checks',
+    'mapping': 'teach map vs the scenario ground truth, both lifting methods',
 }
 
 
@@ -66,8 +67,13 @@ def _slam(args: argparse.Namespace) -> dict[str, Any]:
     return slam_bench.run(bags)
 
 
+def _mapping(args: argparse.Namespace) -> dict[str, Any]:
+    from semantic_vtr.bench import mapping_bench
+    return mapping_bench.run(args.scenario)
+
+
 RUNNERS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
-    'sim': _sim, 'detector': _detector, 'reloc': _reloc, 'slam': _slam,
+    'sim': _sim, 'detector': _detector, 'reloc': _reloc, 'slam': _slam, 'mapping': _mapping,
 }
 
 

@@ -1,10 +1,18 @@
 """``semantic-vtr demo``: the main job on the built-in default (the simulator).
 
-What exists of the pipeline runs end to end: the simulated teach drive is recorded into an MCAP
-bag, replayed over DDS by ``bag_player``, the real ONNX detector runs on the replayed images and
-is scored against the simulator's ground-truth boxes, and a report (Markdown, JSON, PNG plots) is
-written. As later parts land (SLAM, mapper, relocaliser, follower) the demo grows into the full
-teach-and-repeat run.
+What exists of the pipeline runs end to end on the default scenario:
+
+1. the simulator records the teach drive and a few repeat starts (the paper's initial motion)
+   as MCAP bags;
+2. the teach bag is replayed over DDS through ``bag_player`` into the real ``detector`` node;
+3. the teach map is built offline from the teach bag (SLAM + YOLOX-Nano + mapper) and plotted
+   top-down (like the paper's Fig. 2);
+4. each repeat start builds its own map and is relocalised against the teach map with both the
+   paper's method and the robust one, scored against the simulator's ground truth;
+5. a report (Markdown + JSON + PNG) is written.
+
+The path follower and the closed-loop repeat are the next step; until then the demo stops at
+relocalisation.
 """
 from __future__ import annotations
 
@@ -13,13 +21,39 @@ import json
 from pathlib import Path
 import sys
 import time
+from typing import Any
+
+DEFAULT_STARTS = ['fwd01', 'fwd04', 'fwd08', 'bwd01', 'bwd03', 'moved_fwd01']
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--scenario', default='lab')
     parser.add_argument('--out', default='out/demo', help='output directory')
-    parser.add_argument('--rate', type=float, default=4.0, help='replay rate factor')
+    parser.add_argument('--rate', type=float, default=4.0, help='DDS replay rate factor')
+    parser.add_argument('--starts', nargs='*', default=DEFAULT_STARTS,
+                        help='repeat starts to relocalise')
     parser.set_defaults(func=run)
+
+
+def _dds_replay(bag: Path, rate: float, duration_s: float) -> dict[str, int]:
+    from rclpy.parameter import Parameter
+
+    from semantic_vtr.core.detector import default_model_path
+    from semantic_vtr.nodes.common import reliable_qos
+    from semantic_vtr.nodes.detector import DetectorNode
+    from semantic_vtr.testing import replay_bag
+
+    def make_detector(ctx: Any) -> DetectorNode:
+        return DetectorNode(context=ctx, parameter_overrides=[
+            Parameter('model_path', value=str(default_model_path())),
+            Parameter('compressed', value=True)])
+    got = replay_bag(bag, {'detections': 'std_msgs/msg/String',
+                           '/camera/image_raw/compressed': 'sensor_msgs/msg/CompressedImage'},
+                     nodes=[make_detector], rate=rate,
+                     topics=['/camera/image_raw/compressed'], timeout_s=duration_s / rate + 60,
+                     collector_qos=reliable_qos(1000))
+    return {t: sum(1 for m in got if m.topic == t)
+            for t in ('/camera/image_raw/compressed', 'detections')}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -27,110 +61,114 @@ def run(args: argparse.Namespace) -> int:
     os.environ.setdefault('MUJOCO_GL', 'egl')
     import numpy as np
 
-    from semantic_vtr import conversions as cv
-    from semantic_vtr.bench.matching import match_boxes
+    from semantic_vtr.bench.mapping_bench import evaluate_map, ground_truth_objects, seen_objects
     from semantic_vtr.cli.sim_cmd import resolve_scenario
-    from semantic_vtr.core.detector import default_model_path
-    from semantic_vtr.io.bag import BagReader, read_info
+    from semantic_vtr.core.relocalization import ObjectSet, relocalize_paper, relocalize_robust
+    from semantic_vtr.io.evaluation import relocalisation_errors, slam_to_world
+    from semantic_vtr.io.offline_teach import teach_from_bag
     from semantic_vtr.io.sim_recorder import plan_runs, record_run
-    from semantic_vtr.nodes.detector import DetectorNode, load_class_filter
-    from semantic_vtr.plotting import plot_top_down
-    from semantic_vtr.share import config_path
-    from semantic_vtr.sim.assets import load_model_specs
+    from semantic_vtr.plotting import plot_teach_map, plot_top_down
     from semantic_vtr.sim.scenario import load_scenario
-    from semantic_vtr.testing import replay_bag
+    from semantic_vtr.sim.world import SimWorld
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
-    scenario = load_scenario(resolve_scenario(args.scenario))
     log = sys.stdout.write
-    log(f'[1/4] simulating the teach drive of scenario {scenario.name!r}\n')
-    bag = out / f'{scenario.name}_teach.mcap'
-    summary = record_run(scenario, plan_runs(scenario, ['teach'])[0], bag)
-    info = read_info(bag)
-    log(info.format() + '\n')
+    sc = load_scenario(resolve_scenario(args.scenario))
+    runs = plan_runs(sc, ['teach'] + list(args.starts))
+    log(f'[1/5] simulating {len(runs)} runs of scenario {sc.name!r}\n')
+    world = SimWorld(sc)
+    bags = {}
+    try:
+        for r in runs:
+            bags[r.name] = out / f'{sc.name}_{r.name}.mcap'
+            s = record_run(sc, r, bags[r.name], world=world)
+            log(f'      {r.name}: {s["frames"]} images, {s["distance_m"]} m\n')
+    finally:
+        world.close()
 
-    log(f'[2/4] replaying it over DDS at x{args.rate} through bag_player and the detector '
-        f'node\n')
-    model = default_model_path()
-    from rclpy.parameter import Parameter
-
-    def make_detector(ctx):  # type: ignore[no-untyped-def]
-        return DetectorNode(context=ctx, parameter_overrides=[
-            Parameter('model_path', value=str(model)), Parameter('compressed', value=True)])
-    from semantic_vtr.nodes.common import reliable_qos
-    topics = ['/camera/image_raw/compressed', '/ground_truth/pose']
-    got = replay_bag(bag, {'detections': 'std_msgs/msg/String',
-                           '/ground_truth/pose': 'geometry_msgs/msg/PoseStamped',
-                           '/camera/image_raw/compressed': 'sensor_msgs/msg/CompressedImage'},
-                     nodes=[make_detector], rate=args.rate, topics=topics,
-                     timeout_s=summary['duration_s'] / args.rate + 60,  # type: ignore[operator]
-                     collector_qos=reliable_qos(1000))
-    # the node's topic is relative ('camera/image_raw/compressed' in the root namespace)
-    received = {t: sum(1 for m in got if m.topic == t) for t in
-                ('/camera/image_raw/compressed', '/ground_truth/pose', 'detections')}
+    log(f'[2/5] replaying the teach bag over DDS at x{args.rate} into the detector node\n')
+    received = _dds_replay(bags['teach'], args.rate, 40.0)
     log(f'      received {received}\n')
 
-    log('[3/4] scoring the detector against the ground-truth boxes\n')
-    gt = {cv.msg_to_detections(m).stamp_ns: cv.msg_to_detections(m)
-          for _, _, m in BagReader(bag).read_all(['/ground_truth/detections'])}
-    dets = [cv.msg_to_detections(m.msg) for m in got if m.topic == 'detections']
-    tp = n_pred = n_gt = 0
-    for d in dets:
-        ref = gt.get(d.stamp_ns)
-        if ref is None:
-            continue
-        big = [r for r in ref.detections if not r.truncated and r.bbox.area >= 0.02 * 640 * 360]
-        truth = np.array([r.bbox.corners for r in big]).reshape(-1, 4)
-        pred = np.array([p.bbox.corners for p in d.detections]).reshape(-1, 4)
-        m = match_boxes(pred, np.array([p.class_id for p in d.detections]),
-                        np.array([p.score for p in d.detections]), truth,
-                        np.array([r.class_id for r in big]))
-        tp += len(m)
-        n_gt += len(big)
-        n_pred += len(d.detections)
-    det_metrics = {'frames_with_detections': len(dets), 'gt_boxes_large_untruncated': n_gt,
-                   'recall': round(tp / n_gt, 4) if n_gt else None,
-                   'matched': tp, 'detections': n_pred}
-    log(f'      {det_metrics}\n')
+    log('[3/5] building the teach map offline (SLAM + YOLOX-Nano + semantic mapper)\n')
+    teach = teach_from_bag(bags['teach'])
+    teach_path = teach.teach_map.save(out / 'teach_map.json')
+    gt = ground_truth_objects(sc)
+    mapping = evaluate_map(teach, gt, seen_objects(sc, bags['teach'], gt))
+    log(f'      {len(teach.teach_map.objects)} objects, {len(teach.teach_map.keyframes)} '
+        f'keyframes, median object error {mapping["median_position_error_m"]} m\n')
+    plot_teach_map(teach.teach_map, out / 'teach_map.png')
 
-    log('[4/4] writing the report\n')
-    specs = load_model_specs(config_path('sim_models.yaml'))
-    poses = BagReader(bag).read_all(['/ground_truth/pose'])
-    path = np.array([[m.pose.position.x, m.pose.position.y] for _, _, m in poses])
-    sx, sy = scenario.room_size
-    png = plot_top_down(out / 'teach_top_down.png',
-                        objects=[(specs[o.model].label, np.array([o.x, o.y]))
-                                 for o in scenario.objects],
-                        paths=[('teach drive (ground truth)', path, 'tab:blue')],
-                        title=f'{scenario.name}: teach drive {summary["distance_m"]} m',
-                        extent=(-sx / 2, sx / 2, -sy / 2, sy / 2))
-    metrics = {'scenario': scenario.name, 'teach_bag': info.to_dict(), 'teach': summary,
-               'replay_received': received, 'detector': det_metrics,
-               'model': str(model), 'classes': list(load_class_filter(
-                   config_path('indoor_classes.yaml'))),
-               'wall_time_s': round(time.monotonic() - t0, 1)}
+    log('[4/5] relocalising each repeat start against the teach map\n')
+    rows = []
+    w_teach = slam_to_world(teach)
+    est_starts = []
+    for name in args.starts:
+        rep = teach_from_bag(bags[name])
+        row: dict[str, Any] = {'start': name, 'repeat_objects': len(rep.teach_map.objects)}
+        for method, fn in (('paper', relocalize_paper), ('robust', relocalize_robust)):
+            res = fn(ObjectSet.from_objects(teach.teach_map.objects),
+                     ObjectSet.from_objects(rep.teach_map.objects))
+            err = relocalisation_errors(res, teach, rep)
+            row[method] = {'state': res.state.value, 'reason': res.reason,
+                           'inliers': res.inliers, **err}
+            if method == 'robust' and res.transform is not None and res.ok:
+                p = w_teach.apply(res.transform.apply(np.array(rep.camera_positions[-1])[None]))
+                est_starts.append((name, p[0]))
+        rows.append(row)
+        log(f'      {name}: paper {row["paper"]["state"]} '
+            f'({row["paper"]["position_error_m"]} m), robust {row["robust"]["state"]} '
+            f'({row["robust"]["position_error_m"]} m) - {row["robust"]["reason"]}\n')
+
+    log('[5/5] writing the report\n')
+    sx, sy = sc.room_size
+    teach_xy = np.array([w_teach.apply(np.array(p)[None])[0, :2] for p in
+                         teach.teach_map.keyframe_positions])
+    objs = [(o.label, w_teach.apply(np.array(o.position)[None])[0, :2])
+            for o in teach.teach_map.objects]
+    starts = [(r.name, r.start[0], r.start[1], r.start[2], 'tab:red') for r in runs[1:]]
+    plot_top_down(out / 'relocalisation.png', objects=objs,
+                  paths=[('teach keyframes (SLAM, aligned)', teach_xy, 'tab:blue')],
+                  poses=starts, title='teach map objects (aligned) and true repeat starts; '
+                                      'x: robust estimates', extent=(-sx / 2, sx / 2, -sy / 2,
+                                                                     sy / 2))
+    ok = {m: sum(1 for r in rows if r[m]['state'] == 'RELOCALISED' and
+                 r[m]['position_error_m'] is not None and r[m]['position_error_m'] < 0.5)
+          for m in ('paper', 'robust')}
+    metrics = {'scenario': sc.name, 'replay_received': received, 'mapping': mapping,
+               'teach_map': str(teach_path), 'relocalisation': rows,
+               'relocalised_within_0_5_m': ok, 'wall_time_s': round(time.monotonic() - t0, 1)}
     (out / 'metrics.json').write_text(json.dumps(metrics, indent=1))
-    report = [
-        f'# semantic_vtr demo: scenario `{scenario.name}`', '',
-        'What ran: the simulated teach drive, recorded to MCAP, replayed over DDS through '
-        '`bag_player` into the real `detector` node (YOLOX-Nano on the CPU).', '',
-        '| quantity | value |', '|---|---|',
-        f'| teach drive | {summary["distance_m"]} m, {summary["frames"]} images, '
-        f'{summary["duration_s"]} s |',
-        f'| bag | `{bag.name}`, {info.message_count} messages, '
-        f'{info.size_bytes / 1e6:.1f} MB |',
-        f'| replayed images received | {received["/camera/image_raw/compressed"]} |',
-        f'| detection messages | {received["detections"]} (the node keeps only the newest '
-        f'frame: at x{args.rate} replay it drops the backlog) |',
-        f'| detector recall (untruncated GT boxes >= 2 % of the image) | '
-        f'{det_metrics["recall"]} |',
-        f'| wall time | {metrics["wall_time_s"]} s |', '',
-        f'![teach drive]({png.name})', '']
-    (out / 'report.md').write_text('\n'.join(report))
-    log(f'report: {out / "report.md"}, metrics: {out / "metrics.json"}, plot: {png}\n')
-    if received['detections'] == 0:
-        sys.stderr.write('semantic-vtr demo: error: the detector published nothing\n')
+    lines = [f'# semantic_vtr demo: scenario `{sc.name}`', '',
+             'Simulated teach drive and repeat starts (MuJoCo, CPU), the teach bag replayed over '
+             'DDS into the detector node, the teach map built offline (monocular SLAM + '
+             'YOLOX-Nano + semantic mapper), and every repeat start relocalised against it.', '',
+             '## Teach map', '',
+             f'{len(teach.teach_map.objects)} objects, {len(teach.teach_map.keyframes)} '
+             f'keyframes; median object position error {mapping["median_position_error_m"]} m '
+             f'after aligning SLAM to ground truth; {mapping["spurious_landmarks"]} spurious; '
+             f'{mapping["distinct_chairs_mapped"]} distinct chairs.', '',
+             '![teach map](teach_map.png)', '', '## Relocalisation from the repeat starts', '',
+             '| start | repeat objects | paper | paper error [m] | robust | robust error [m] | '
+             'robust yaw error [deg] |', '|---|---|---|---|---|---|---|']
+    for r in rows:
+        lines.append(f'| {r["start"]} | {r["repeat_objects"]} | {r["paper"]["state"]} | '
+                     f'{r["paper"]["position_error_m"]} | {r["robust"]["state"]} | '
+                     f'{r["robust"]["position_error_m"]} | {r["robust"]["yaw_error_deg"]} |')
+    lines += ['', f'Relocalised within 0.5 m: paper {ok["paper"]}/{len(rows)}, robust '
+                  f'{ok["robust"]}/{len(rows)}. The robust method answers NOT_RELOCALISED or '
+                  'AMBIGUOUS (with a reason) rather than guessing when the short initial motion '
+                  'saw too few objects; the follower\'s initial-motion behaviour (next step) '
+                  'keeps turning until it is relocalised.', '',
+              '![relocalisation](relocalisation.png)', '',
+              f'DDS replay: {received["/camera/image_raw/compressed"]} images in, '
+              f'{received["detections"]} detection messages out (the detector keeps the newest '
+              f'frame at x{args.rate}).', '', f'Wall time: {metrics["wall_time_s"]} s.', '']
+    (out / 'report.md').write_text('\n'.join(lines))
+    log(f'report: {out / "report.md"}\n')
+    if received['detections'] == 0 or not teach.teach_map.objects:
+        sys.stderr.write('semantic-vtr demo: error: the pipeline produced nothing\n')
         return 1
     return 0

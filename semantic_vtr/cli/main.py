@@ -23,6 +23,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'sim': ('semantic_vtr.cli.sim_cmd', 'the simulated TurtleBot2 world: assets, record, plot'),
     'detect': ('semantic_vtr.cli.detect_cmd', 'run the ONNX detector on image files'),
     'slam': ('semantic_vtr.cli.slam_cmd', 'run the monocular SLAM front-end on a bag (TUM out)'),
+    'teach': ('semantic_vtr.cli.teach_cmd', 'build a teach map from a bag offline (SLAM + '
+                                           'detector + mapper)'),
     'relocalize': ('semantic_vtr.cli.relocalize_cmd',
                    'relocalise a repeat object map against a teach map (exit 3: not relocalised)'),
     'bench': ('semantic_vtr.cli.bench_cmd', 'benchmarks that print measured figures (JSON)'),

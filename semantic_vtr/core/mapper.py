@@ -46,8 +46,8 @@ class MapperConfig:
     paper_pixel_threshold: float = 30.0  # [px] around the upper-middle point
     box_shrink: float = 0.1  # each side, as a fraction of the box size
     min_points: int = 3
-    depth_cluster_ratio: float = 1.25  # points up to this times the near depth are the object
-    centre_depth_factor: float = 0.35  # object centre behind its visible front: x min(w, h)
+    depth_cluster_ratio: float = 1.15  # a depth gap of this ratio separates object and background
+    centre_depth_factor: float = 0.0  # move the centre behind the visible front: x min(w, h)
     upper_fraction: float = 0.7  # use the points in the upper part of the box
     gate_rel: float = 0.35  # association gate / median scene depth
     promote_after: int = 3
@@ -132,8 +132,18 @@ def lift_robust(det: Detection, xyz: NDArray[np.float64], uv: NDArray[np.float64
     pts, depth = pts[ok], depth[ok]
     if len(pts) < cfg.min_points:
         return None
-    near = float(np.percentile(depth, 20))
-    keep = depth <= near * cfg.depth_cluster_ratio
+    # the nearest depth cluster: split the sorted depths at the first large relative gap that
+    # leaves enough points in front (background seen through a chair's back is behind it)
+    order = np.argsort(depth)
+    d = depth[order]
+    ratios = d[1:] / np.maximum(d[:-1], 1e-12)
+    cut = len(d)
+    for i in np.flatnonzero(ratios > cfg.depth_cluster_ratio):
+        if i + 1 >= cfg.min_points:
+            cut = i + 1
+            break
+    keep = np.zeros(len(depth), bool)
+    keep[order[:cut]] = True
     if keep.sum() < cfg.min_points:
         return None
     # the object's centre: on the ray through the box centre, behind the visible front surface

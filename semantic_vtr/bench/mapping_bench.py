@@ -1,0 +1,103 @@
+"""``semantic-vtr bench mapping``: the teach map built from a simulator bag against the scenario's
+ground truth, both lifting methods side by side."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+import statistics
+import tempfile
+from typing import Any
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from semantic_vtr.core.geometry import umeyama_alignment
+from semantic_vtr.core.mapper import MapperConfig
+from semantic_vtr.io.bag_sources import BagStreams
+from semantic_vtr.io.offline_teach import teach_from_bag
+from semantic_vtr.share import config_path
+from semantic_vtr.sim.assets import ensure_assets, load_model_specs
+from semantic_vtr.sim.scenario import load_scenario, Scenario
+from semantic_vtr.sim.world import camera_model, default_cache_dir
+
+__all__ = ['ground_truth_objects', 'evaluate_map', 'run']
+
+DETECTABLE = {'chair', 'potted plant', 'tv', 'couch', 'teddy bear', 'bottle', 'laptop'}
+
+
+def ground_truth_objects(sc: Scenario) -> list[tuple[str, str, np.ndarray]]:
+    specs = load_model_specs(config_path('sim_models.yaml'))
+    models = ensure_assets(specs, default_cache_dir(), sorted({o.model for o in sc.objects}))
+    return [(o.name, specs[o.model].label,
+             np.array([o.x, o.y, o.z + models[o.model].size_m[2] / 2.0])) for o in sc.objects]
+
+
+def seen_objects(sc: Scenario, bag: Path, gt: list[tuple[str, str, np.ndarray]],
+                 max_range_m: float = 3.5, min_frames: int = 10) -> set[str]:
+    """Objects whose centre is in view and within range in enough frames of the run."""
+    cam = camera_model(sc)
+    counts = {n: 0 for n, _, _ in gt}
+    for fr in BagStreams(bag).frames():
+        if fr.true_pose is None:
+            continue
+        x, y, yaw = fr.true_pose
+        for name, _, c in gt:
+            d = c[:2] - np.array([x, y])
+            fwd = d[0] * math.cos(yaw) + d[1] * math.sin(yaw)
+            left = -d[0] * math.sin(yaw) + d[1] * math.cos(yaw)
+            if 0.3 < fwd < max_range_m and abs(cam.fx * left / fwd) < cam.width / 2 * 0.9:
+                counts[name] += 1
+    return {n for n, k in counts.items() if k >= min_frames}
+
+
+def evaluate_map(run: Any, gt: list[tuple[str, str, np.ndarray]], seen: set[str],
+                 max_match_m: float = 0.6) -> dict[str, Any]:
+    est = np.array(run.camera_positions)
+    truth = np.array([[x, y, 0.45] for x, y in run.true_camera_xy])
+    s, R, t = umeyama_alignment(est, truth)
+    objs = run.teach_map.objects
+    pos = np.array([s * R @ np.array(o.position) + t for o in objs]).reshape(-1, 3)
+    cost = np.full((len(objs), len(gt)), 1e6)
+    for i, o in enumerate(objs):
+        for j, (_, lbl, c) in enumerate(gt):
+            if o.label == lbl:
+                d = float(np.linalg.norm(pos[i, :2] - c[:2]))
+                if d < max_match_m:
+                    cost[i, j] = d
+    rows, cols = linear_sum_assignment(cost) if len(objs) else ([], [])
+    matches = [(i, j, cost[i, j]) for i, j in zip(rows, cols) if cost[i, j] < 1e6]
+    detectable = {n for n, lbl, _ in gt if lbl in DETECTABLE and n in seen}
+    mapped = {gt[j][0] for _, j, _ in matches}
+    errors = [e for _, _, e in matches]
+    chairs = [gt[j][0] for i, j, _ in matches if objs[i].label == 'chair']
+    return {
+        'objects_in_map': len(objs), 'matched': len(matches),
+        'median_position_error_m': round(statistics.median(errors), 3) if errors else None,
+        'position_errors_m': {gt[j][0]: round(e, 3) for _, j, e in matches},
+        'detectable_objects': sorted(detectable),
+        'detectable_mapped_fraction': round(len(detectable & mapped) / max(1, len(detectable)),
+                                            3),
+        'spurious_landmarks': len(objs) - len(matches),
+        'distinct_chairs_mapped': len(set(chairs)),
+        'mapping_ms_median': round(statistics.median(run.mapping_ms), 3) if run.mapping_ms
+        else None,
+    }
+
+
+def run(scenario: str = 'lab', bag: Path | None = None) -> dict[str, Any]:
+    from semantic_vtr.cli.sim_cmd import resolve_scenario
+    from semantic_vtr.share import share_dir
+    sc = load_scenario(resolve_scenario(scenario))
+    bag = bag or share_dir() / 'bags' / f'{sc.name}_teach.mcap'
+    gt = ground_truth_objects(sc)
+    seen = seen_objects(sc, bag, gt)
+    out: dict[str, Any] = {'bag': bag.name, 'scenario': sc.name, 'methods': {}}
+    for name, cfg, dets in (('robust', MapperConfig(), 'detector'),
+                            ('paper', MapperConfig(lifting='paper', fusion='paper'), 'detector'),
+                            ('robust_ground_truth_boxes', MapperConfig(), 'ground_truth')):
+        r = teach_from_bag(bag, mapper_config=cfg, detections=dets)
+        row = evaluate_map(r, gt, seen)
+        with tempfile.TemporaryDirectory() as tmp:
+            row['map_file_bytes'] = r.teach_map.save(Path(tmp) / 'm.json').stat().st_size
+        out['methods'][name] = row
+    return out

@@ -1,0 +1,48 @@
+"""Ground-truth evaluation of offline runs in the simulator: SLAM frame -> world alignments and
+the true repeat -> teach similarity."""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from semantic_vtr.core.geometry import umeyama_alignment, wrap_angle
+from semantic_vtr.core.relocalization import RelocalizationResult, Similarity4
+
+__all__ = ['slam_to_world', 'true_repeat_to_teach', 'relocalisation_errors']
+
+
+def slam_to_world(run: Any, camera_height_m: float = 0.45) -> Similarity4:
+    """The similarity slam_map -> world of an offline run (camera positions vs ground truth)."""
+    est = np.array(run.camera_positions)
+    truth = np.array([[x, y, camera_height_m] for x, y in run.true_camera_xy])
+    s, R, t = umeyama_alignment(est, truth)
+    return Similarity4(float(s), math.atan2(R[1, 0], R[0, 0]),
+                       (float(t[0]), float(t[1]), float(t[2])))
+
+
+def _compose(a: Similarity4, b: Similarity4) -> Similarity4:
+    T = a.matrix @ b.matrix
+    return Similarity4(a.scale * b.scale, float(wrap_angle(a.yaw_rad + b.yaw_rad)),
+                       (float(T[0, 3]), float(T[1, 3]), float(T[2, 3])))
+
+
+def true_repeat_to_teach(teach_run: Any, repeat_run: Any) -> Similarity4:
+    return _compose(slam_to_world(teach_run).inverse(), slam_to_world(repeat_run))
+
+
+def relocalisation_errors(result: RelocalizationResult, teach_run: Any, repeat_run: Any
+                          ) -> dict[str, float | None]:
+    """Yaw error [deg] and robot position error [m, world] of a relocalisation."""
+    if result.transform is None:
+        return {'yaw_error_deg': None, 'position_error_m': None}
+    truth = true_repeat_to_teach(teach_run, repeat_run)
+    w_teach = slam_to_world(teach_run)
+    robot = np.array(repeat_run.camera_positions[-1])[None]
+    p_est = w_teach.apply(result.transform.apply(robot))[0]
+    p_tru = w_teach.apply(truth.apply(robot))[0]
+    return {'yaw_error_deg': round(abs(math.degrees(float(wrap_angle(
+                result.transform.yaw_rad - truth.yaw_rad)))), 2),
+            'position_error_m': round(float(np.linalg.norm(p_est[:2] - p_tru[:2])), 3),
+            'scale_error': round(result.transform.scale / truth.scale - 1.0, 4)}

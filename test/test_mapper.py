@@ -1,0 +1,246 @@
+"""The semantic mapper: lifting, fusion, repeated labels, bad input, real depth, the node."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from std_msgs.msg import String
+
+from semantic_vtr import conversions as cv
+from semantic_vtr.core.camera import PinholeCamera
+from semantic_vtr.core.geometry import matrix_from_quat
+from semantic_vtr.core.mapper import (lift_paper, lift_robust, MapperConfig, SemanticMapper,
+                                      StampSync)
+from semantic_vtr.core.schemas import BoundingBox, Detection, DetectionArray
+from semantic_vtr.core.teach_map import TeachMap
+
+CAM = PinholeCamera(640, 360, 264.5, 264.5, 319.5, 179.5)
+T_OPT = np.array([[0, 0, 1, 0], [-1, 0, 0, 0], [0, -1, 0, 0.45], [0, 0, 0, 1.0]])  # z-up map
+
+
+def camera_at(x, y, yaw):
+    c, s = np.cos(yaw), np.sin(yaw)
+    T = np.eye(4)
+    T[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+    T[:3, 3] = [x, y, 0]
+    return T @ T_OPT
+
+
+def observe(T_map_cam, pts, rng=None, noise_px=0.0):
+    T_cm = np.linalg.inv(T_map_cam)
+    pc = pts @ T_cm[:3, :3].T + T_cm[:3, 3]
+    uv = CAM.project(pc)
+    ok = np.isfinite(uv).all(1) & (uv[:, 0] > 0) & (uv[:, 0] < 640) & (uv[:, 1] > 0) & \
+        (uv[:, 1] < 360)
+    if noise_px and rng is not None:
+        uv = uv + rng.normal(0, noise_px, uv.shape)
+    return pts[ok], uv[ok]
+
+
+def box_of(T_map_cam, corners, label='chair', cid=56, truncated=False):
+    T_cm = np.linalg.inv(T_map_cam)
+    uv = CAM.project(corners @ T_cm[:3, :3].T + T_cm[:3, 3])
+    x1, y1 = uv.min(0)
+    x2, y2 = uv.max(0)
+    return Detection(cid, label, 0.9, BoundingBox.from_corners(x1, y1, x2, y2), truncated)
+
+
+def cube(centre, size, n, rng):
+    return centre + rng.uniform(-size / 2, size / 2, (n, 3))
+
+
+def corners(centre, size):
+    return np.array([centre + np.array([sx, sy, sz]) * size / 2 for sx in (-1, 1)
+                     for sy in (-1, 1) for sz in (-1, 1)])
+
+
+def test_robust_lifting_rejects_the_background_seen_through_the_box():
+    rng = np.random.default_rng(0)
+    T = camera_at(0, 0, 0)
+    obj_c = np.array([2.0, 0.0, 0.45])
+    obj = cube(obj_c, 0.4, 8, rng)  # few points on the object
+    wall = np.c_[np.full(60, 3.5), rng.uniform(-0.3, 0.3, 60), rng.uniform(0.3, 0.7, 60)]
+    xyz, uv = observe(T, np.vstack([obj, wall]))
+    det = box_of(T, corners(obj_c, 0.4))
+    p, n = lift_robust(det, xyz, uv, np.linalg.inv(T), MapperConfig(upper_fraction=1.0), CAM)
+    assert n <= 8
+    assert np.linalg.norm(p - obj_c) < 0.25  # on the object, not on the wall 1.5 m behind
+    naive = xyz[(uv[:, 0] > det.bbox.corners[0]) & (uv[:, 0] < det.bbox.corners[2])].mean(0)
+    assert np.linalg.norm(naive - obj_c) > 0.8  # what averaging all points would give
+
+
+def test_paper_lifting_uses_the_upper_middle_point():
+    rng = np.random.default_rng(1)
+    T = camera_at(0, 0, 0)
+    c = np.array([2.0, 0.0, 0.45])
+    top = np.array([[2.0, 0.0, 0.64], [2.0, 0.02, 0.63]])
+    low = cube(c - [0, 0, 0.1], 0.2, 10, rng)
+    xyz, uv = observe(T, np.vstack([top, low]))
+    det = box_of(T, corners(c, 0.4))
+    p = lift_paper(det, xyz, uv, MapperConfig(paper_pixel_threshold=15))
+    np.testing.assert_allclose(p, top.mean(0), atol=1e-9)
+    assert lift_paper(box_of(T, corners(c, 0.4), truncated=True), xyz, uv, MapperConfig()) \
+        is None
+
+
+def run_frames(mapper, objects, poses, rng, extra_dets=()):
+    for k, T in enumerate(poses):
+        pts, dets = [], []
+        for label, centre in objects:
+            pts.append(cube(centre, 0.35, 25, rng))
+        xyz, uv = observe(T, np.vstack(pts), rng, noise_px=0.5)
+        for label, centre in objects:
+            d = box_of(T, corners(centre, 0.4), label)
+            x1, y1, x2, y2 = d.bbox.corners
+            if x1 > 2 and y1 > 2 and x2 < 638 and y2 < 358:
+                dets.append(d)
+        dets += list(extra_dets) if k == 0 else []
+        mapper.update(T, xyz, uv, DetectionArray(k, 'cam', 640, 360, tuple(dets)))
+
+
+def test_fusion_keeps_repeated_labels_apart():
+    rng = np.random.default_rng(2)
+    objects = [('chair', np.array([3.0, -1.0, 0.4])), ('chair', np.array([3.0, 1.0, 0.4])),
+               ('tv', np.array([3.5, 0.0, 0.8]))]
+    poses = [camera_at(0.1 * k, 0.02 * k, 0.0) for k in range(12)]
+    mapper = SemanticMapper(CAM)
+    ghost = Detection(39, 'bottle', 0.9, BoundingBox.from_corners(300, 150, 340, 200))
+    run_frames(mapper, objects, poses, rng, extra_dets=[ghost])
+    objs = mapper.objects()
+    assert sorted(o.label for o in objs) == ['chair', 'chair', 'tv']
+    for label, centre in objects:
+        best = min(np.linalg.norm(np.array(o.position) - centre) for o in objs
+                   if o.label == label)
+        assert best < 0.2
+    assert all(o.observations >= 3 for o in objs)
+    unique = SemanticMapper(CAM, MapperConfig(unique_labels_only=True, gate_rel=0.8))
+    run_frames(unique, objects, poses, np.random.default_rng(2))
+    assert [o.label for o in unique.objects()].count('chair') <= 2
+
+
+def test_bad_input_is_dropped():
+    rng = np.random.default_rng(3)
+    mapper = SemanticMapper(CAM)
+    T = camera_at(0, 0, 0)
+    nan_T = T.copy()
+    nan_T[0, 3] = np.nan
+    dets = DetectionArray(1, 'cam', 640, 360, (Detection(56, 'chair', 0.9,
+                                                         BoundingBox(300, 180, 0, 0)),))
+    assert mapper.update(nan_T, np.zeros((0, 3)), np.zeros((0, 2)), dets) == []
+    xyz = np.array([[np.nan, 0, 0], [2, 0, 0.4]])
+    uv = np.array([[300, 180], [np.nan, 1]])
+    assert mapper.update(T, xyz, uv, dets) == []  # empty box, NaN points: nothing lifted
+    many = tuple(Detection(56, 'chair', 0.5, BoundingBox(float(rng.uniform(50, 590)),
+                                                         float(rng.uniform(50, 310)), 20, 20))
+                 for _ in range(1000))
+    mapper.update(T, rng.uniform(1, 3, (200, 3)), rng.uniform(0, 360, (200, 2)),
+                  DetectionArray(2, 'cam', 640, 360, many))
+    assert mapper.stats['dropped_bad_input'] >= 950
+    sync = StampSync(depth=5, max_age_ns=1_000)
+    for t in range(20):
+        assert sync.push('detections', t * 10_000, object()) is None  # no pose ever comes
+    assert sync.expired['detections'] >= 15 and len(sync.buffers['detections']) <= 5
+    late = 200_000
+    assert sync.push('pose', late, 'p') is None
+    assert sync.push('points', late, 'q') is None
+    assert sync.push('detections', late, 'd') == (late, {'pose': 'p', 'points': 'q',
+                                                         'detections': 'd'})
+    assert sync.matched == 1
+
+
+def test_lifting_against_real_depth(shared_dir):
+    """TUM frames: depth pixels as the tracked points, the reference boxes as detections; the
+    lifted chairs must lie at the depth the sensor measured in their box."""
+    tum = shared_dir / 'data' / 'tum_fr3_long_office_household'
+    cam = PinholeCamera(640, 480, 535.4, 539.2, 320.1, 247.6)
+    assoc = [l.split() for l in (tum / 'associations.txt').read_text().splitlines()
+             if l.strip() and not l.startswith('#')]
+    gt = {}
+    for line in (tum / 'groundtruth_at_rgb.txt').read_text().splitlines():
+        if line.strip() and not line.startswith('#'):
+            v = [float(x) for x in line.split()]
+            T = np.eye(4)
+            T[:3, :3] = matrix_from_quat(v[4:8])
+            T[:3, 3] = v[1:4]
+            gt[v[0]] = T
+    checked = 0
+    for rgb_t, _, depth_t, depth_file in assoc[:16]:
+        if float(rgb_t) not in gt:
+            continue
+        T = gt[float(rgb_t)]
+        depth = cv2.imread(str(tum / depth_file), cv2.IMREAD_UNCHANGED).astype(float) / 5000.0
+        vs, us = np.mgrid[4:480:6, 4:640:6]
+        d = depth[vs, us]
+        ok = d > 0.1
+        uv = np.stack([us[ok], vs[ok]], 1).astype(float)
+        pc = cam.unproject(uv, d[ok])
+        xyz = pc @ T[:3, :3].T + T[:3, 3]
+        ref = np.loadtxt(tum / 'detections_yolo_eao_slam' / f'{rgb_t}.txt', ndmin=2)
+        for cid, x, y, w, h, score in ref:
+            if int(cid) != 56 or score < 0.5 or x <= 2 or y <= 2 or x + w >= 638:
+                continue
+            det = Detection(56, 'chair', float(score), BoundingBox.from_corners(x, y, x + w,
+                                                                               y + h))
+            r = lift_robust(det, xyz, uv, np.linalg.inv(T), MapperConfig(), cam)
+            assert r is not None
+            p_cam = np.linalg.inv(T) @ np.r_[r[0], 1.0]
+            box = depth[int(y):int(y + 0.7 * h), int(x):int(x + w)]
+            near = np.percentile(box[box > 0.1], 10)
+            assert near * 0.9 <= p_cam[2] <= near * 1.4, (p_cam[2], near)
+            checked += 1
+    assert checked >= 10
+
+
+def test_node_teach_mode_saves_atomically(ros_context, tmp_path):
+    from semantic_vtr.nodes.semantic_mapper import SemanticMapperNode
+    target = tmp_path / 'route.json'
+    node = SemanticMapperNode(context=ros_context, parameter_overrides=[
+        Parameter('mode', value='teach'), Parameter('map_path', value=str(target))])
+    try:
+        node._on_info(cv.camera_to_camera_info(CAM))
+        rng = np.random.default_rng(4)
+        objects = [('chair', np.array([3.0, -1.0, 0.4])), ('tv', np.array([3.5, 0.5, 0.8]))]
+        for k in range(8):
+            T = camera_at(0.1 * k, 0.0, 0.0)
+            xyz, uv = observe(T, np.vstack([cube(c, 0.35, 25, rng) for _, c in objects]))
+            dets = tuple(box_of(T, corners(c, 0.4), lbl) for lbl, c in objects)
+            stamp = 1_000_000_000 + k
+            node._on_detections(cv.detections_to_msg(DetectionArray(stamp, 'cam', 640, 360,
+                                                                    dets)))
+            node._on_pose(cv.pose_stamped(T, stamp, 'slam_map'))
+            node._on_points(cv.tracked_points_to_cloud(xyz, uv, np.arange(len(xyz)), stamp))
+        node._on_detections(String(data='not json'))  # dropped with a log line
+        assert node.dropped == 1
+        from std_srvs.srv import Trigger
+        res = node._on_save(Trigger.Request(), Trigger.Response())
+        assert res.success, res.message
+        first = TeachMap.load(target)
+        assert sorted(o.label for o in first.objects) == ['chair', 'tv']
+        before = target.read_bytes()
+        node.map_path = str(tmp_path / 'missing' / 'route.json')
+        res = node._on_save(Trigger.Request(), Trigger.Response())
+        assert not res.success and 'cannot write' in res.message
+        assert target.read_bytes() == before
+        node.map_path = str(target)
+    finally:
+        node.destroy_node()  # teach mode: saves on shutdown too
+    assert TeachMap.load(target).objects
+
+
+def test_offline_teach_cli(tmp_path, capsys):
+    import json
+    from semantic_vtr.cli.main import main as cli_main
+    bags = Path(__file__).resolve().parents[1] / 'bags'
+    out = tmp_path / 'm.json'
+    assert cli_main(['teach', '--bag', str(bags / 'lab_bwd01.mcap'), '--out', str(out),
+                     '--detections', 'ground_truth', '--plot', str(tmp_path / 'm.png'),
+                     '--json']) == 0
+    summary = json.loads(capsys.readouterr().out)
+    m = TeachMap.load(out)
+    assert summary['objects'] == len(m.objects) >= 2
+    assert len(m.keyframes) >= 5 and m.metric_scale is not None
+    assert (tmp_path / 'm.png').stat().st_size > 5000
+    assert cli_main(['map', 'validate', str(out)]) == 0
