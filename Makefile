@@ -8,13 +8,14 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 SYSTEM_STAMP := $(VENV)/.system
+ASSETS_STAMP := .cache/assets/.ready
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
 .PHONY: setup test demo clean-venv lint bench
 
-setup: $(STAMP)
+setup: $(STAMP) $(ASSETS_STAMP)
 
 $(SYSTEM_STAMP): scripts/setup_system.sh
 	@bash scripts/setup_system.sh
@@ -26,13 +27,18 @@ $(STAMP): $(SYSTEM_STAMP) constraints.txt requirements.txt setup.py package.xml
 	$(BIN)/python -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
 	@touch $@
 
-test: $(STAMP)
+# furniture models converted for MuJoCo (cached; rebuilt when missing or when their config changes)
+$(ASSETS_STAMP): $(STAMP) config/sim_models.yaml semantic_vtr/sim/assets.py
+	$(BIN)/semantic-vtr sim assets
+	@touch $@
+
+test: $(STAMP) $(ASSETS_STAMP)
 	$(BIN)/python -m pytest
 
-demo: $(STAMP)
+demo: $(STAMP) $(ASSETS_STAMP)
 	$(BIN)/semantic-vtr demo
 
-bench: $(STAMP)
+bench: $(STAMP) $(ASSETS_STAMP)
 	$(BIN)/semantic-vtr bench all --json
 
 lint: $(STAMP)

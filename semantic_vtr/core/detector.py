@@ -280,8 +280,7 @@ class Detector:
         assert canvas is not None
         if self.layout == 'fastestdet':
             cv2.resize(img, (iw, ih), dst=canvas, interpolation=cv2.INTER_LINEAR)
-            np.multiply(canvas.transpose(2, 0, 1), np.float32(1.0 / 255.0), out=tensor[0],
-                        casting='unsafe')
+            self._to_tensor(canvas, tensor, bgr=True, scale=1.0 / 255.0)
             return _Prepared(tensor, iw / w, ih / h, (0.0, 0.0))
         r = min(ih / h, iw / w)
         nh, nw = int(round(h * r)), int(round(w * r))
@@ -293,12 +292,22 @@ class Detector:
             self._canvas_key = (h, w)
         cv2.resize(img, (nw, nh), dst=canvas[dy:dy + nh, dx:dx + nw],
                    interpolation=cv2.INTER_LINEAR)
-        chw = canvas.transpose(2, 0, 1)
         if self.layout == 'yolox':  # BGR, 0..255
-            np.copyto(tensor[0], chw, casting='unsafe')
+            self._to_tensor(canvas, tensor, bgr=True, scale=None)
         else:  # ultralytics: RGB, 0..1
-            np.multiply(chw[::-1], np.float32(1.0 / 255.0), out=tensor[0], casting='unsafe')
+            self._to_tensor(canvas, tensor, bgr=False, scale=1.0 / 255.0)
         return _Prepared(tensor, r, r, (float(dx), float(dy)))
+
+    @staticmethod
+    def _to_tensor(canvas: NDArray[np.uint8], tensor: NDArray[np.float32], bgr: bool,
+                   scale: float | None) -> None:
+        """HWC uint8 -> CHW float32 plane by plane (contiguous copies beat a strided
+        transpose), then one in-place scaling."""
+        planes = cv2.split(canvas)
+        for c in range(3):
+            tensor[0, c] = planes[c if bgr else 2 - c]
+        if scale is not None:
+            tensor *= np.float32(scale)
 
     def _yolox_grids(self, n: int) -> NDArray[np.float32]:
         if self._grids is None or len(self._grids) != n:
