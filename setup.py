@@ -12,6 +12,7 @@ NODES = {
     'relocalizer': 'semantic_vtr.nodes.relocalizer:main',
     'slam_frontend': 'semantic_vtr.nodes.slam_frontend:main',
     'semantic_mapper': 'semantic_vtr.nodes.semantic_mapper:main',
+    'path_follower': 'semantic_vtr.nodes.path_follower:main',
 }
 
 setup(

@@ -1,0 +1,268 @@
+"""The goal-point follower: from the relocalised pose along the taught keyframes to the end
+(forward) or back to the start (backward), with the paper's controller or a regulated pure
+pursuit, Kobuki limits, velocity smoothing, final alignment and fail-safe stops.
+
+Poses and the path are in ``teach_map`` units; ``metric_scale`` (metres per map unit) converts
+them when known. Without it, distances are measured in keyframe spacings of the taught path.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import enum
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from semantic_vtr.core.geometry import wrap_angle
+
+__all__ = ['FollowerConfig', 'FollowerState', 'Command', 'TaughtPath', 'GoalFollower']
+
+
+class FollowerState(str, enum.Enum):
+    WAITING = 'WAITING'  # no path or no pose yet
+    INITIAL_MOTION = 'INITIAL_MOTION'  # turning slowly to initialise SLAM and see objects
+    DRIVING = 'DRIVING'
+    ALIGNING = 'ALIGNING'  # at the end point, turning to the final heading
+    ARRIVED = 'ARRIVED'
+    STOPPED = 'STOPPED'  # a safety stop (reason given)
+    GAVE_UP = 'GAVE_UP'  # the initial motion did not relocalise in time
+
+
+@dataclass(frozen=True)
+class FollowerConfig:
+    direction: str = 'forward'  # 'forward' | 'backward'
+    controller: str = 'pursuit'  # 'pursuit' (regulated pure pursuit) | 'paper'
+    goal_spacing_m: float = 1.0  # the paper's goal points, about 1 m apart
+    goal_spacing_keyframes: float = 4.0  # without a metric scale
+    max_linear_mps: float = 0.3  # a careful repeat; the Kobuki allows 0.7
+    max_angular_rps: float = 1.2  # the Kobuki allows pi
+    max_linear_accel: float = 0.5  # [m/s^2]
+    max_angular_accel: float = 3.0  # [rad/s^2]
+    lookahead_m: float = 0.5
+    arrival_tolerance_m: float = 0.08
+    heading_tolerance_rad: float = math.radians(2.0)
+    paper_turn_threshold_rad: float = math.radians(10.0)
+    rotate_in_place_rad: float = math.radians(60.0)
+    stale_timeout_s: float = 0.5
+    initial_turn_rps: float = 0.35
+    initial_motion_max_s: float = 40.0
+    initial_motion_max_rad: float = 2.5 * math.pi
+
+    def __post_init__(self) -> None:
+        if self.direction not in ('forward', 'backward'):
+            raise ValueError(f"direction must be 'forward' or 'backward', got {self.direction!r}")
+        if self.controller not in ('pursuit', 'paper'):
+            raise ValueError(f"controller must be 'pursuit' or 'paper', got {self.controller!r}")
+
+
+@dataclass(frozen=True)
+class Command:
+    """A velocity command with the follower's state and why."""
+
+    linear_mps: float
+    angular_rps: float
+    state: FollowerState
+    reason: str
+    goal_xy: tuple[float, float] | None = None
+    distance_to_end_m: float | None = None
+
+
+@dataclass
+class TaughtPath:
+    """Keyframe positions ``(K, 2)`` and headings ``(K,)`` of the base in the teach map."""
+
+    xy: NDArray[np.float64]
+    heading: NDArray[np.float64]
+    metric_scale: float | None = None
+
+    def __post_init__(self) -> None:
+        self.xy = np.asarray(self.xy, dtype=np.float64).reshape(-1, 2)
+        self.heading = np.asarray(self.heading, dtype=np.float64).reshape(-1)
+        if len(self.xy) < 2 or len(self.heading) != len(self.xy):
+            raise ValueError('a taught path needs at least two keyframes with headings')
+        if not (np.isfinite(self.xy).all() and np.isfinite(self.heading).all()):
+            raise ValueError('the taught path has non-finite values')
+        seg = np.linalg.norm(np.diff(self.xy, axis=0), axis=1)
+        self.along = np.concatenate([[0.0], np.cumsum(seg)])  # arc length [map units]
+        self.spacing = float(np.median(seg[seg > 0])) if (seg > 0).any() else 1.0
+
+    @property
+    def units_per_m(self) -> float | None:
+        return None if not self.metric_scale else 1.0 / self.metric_scale
+
+    def reversed(self) -> TaughtPath:
+        """The same path driven backward (start and end swapped, headings turned around)."""
+        return TaughtPath(self.xy[::-1].copy(), wrap_angle(self.heading[::-1] + math.pi),
+                          self.metric_scale)
+
+    def project(self, xy: NDArray[np.float64]) -> float:
+        """Arc length of the closest point of the path to ``xy``."""
+        a, b = self.xy[:-1], self.xy[1:]
+        d = b - a
+        L2 = np.maximum((d * d).sum(axis=1), 1e-18)
+        t = np.clip(((xy - a) * d).sum(axis=1) / L2, 0.0, 1.0)
+        p = a + t[:, None] * d
+        i = int(np.argmin(np.linalg.norm(p - xy, axis=1)))
+        return float(self.along[i] + t[i] * math.sqrt(L2[i]))
+
+    def point_at(self, s: float) -> NDArray[np.float64]:
+        s = float(np.clip(s, 0.0, self.along[-1]))
+        return np.array([np.interp(s, self.along, self.xy[:, 0]),
+                         np.interp(s, self.along, self.xy[:, 1])])
+
+
+@dataclass
+class GoalFollower:
+    """Call :meth:`step` at a fixed rate with the latest inputs; it returns a safe command."""
+
+    path: TaughtPath
+    config: FollowerConfig = field(default_factory=FollowerConfig)
+
+    def __post_init__(self) -> None:
+        self.route = self.path if self.config.direction == 'forward' else self.path.reversed()
+        self.final_heading = float(self.route.heading[-1])
+        self.state = FollowerState.WAITING
+        self.progress: float | None = None  # arc length reached along the route
+        self.goal_s: float | None = None
+        self.v = 0.0
+        self.w = 0.0
+        self._last_t: float | None = None
+        self._initial_t0: float | None = None
+        self._initial_turned = 0.0
+        self.ever_relocalised = False
+
+    # ------------------------------------------------------------------ units
+    def _to_m(self, d_units: float) -> float:
+        s = self.route.metric_scale
+        return d_units * s if s else d_units / self.route.spacing * 0.25
+
+    def _spacing_units(self) -> float:
+        upm = self.route.units_per_m
+        return self.config.goal_spacing_m * upm if upm else \
+            self.config.goal_spacing_keyframes * self.route.spacing
+
+    # ------------------------------------------------------------------ main
+    def step(self, now_s: float, pose: tuple[float, float, float] | None,
+             pose_stamp_s: float | None, relocalised: bool, slam_ok: bool = True,
+             external_stop: bool = False) -> Command:
+        """One control step.
+
+        Args:
+            now_s: the node clock [s] (sim time with use_sim_time).
+            pose: the robot base (x, y, yaw) in the teach map, or None.
+            pose_stamp_s: stamp of that pose [s].
+            relocalised: the relocaliser's state is RELOCALISED (not AMBIGUOUS, not lost).
+            slam_ok: SLAM is TRACKING / RELOCALISED.
+            external_stop: an operator's stop (std_msgs/Bool).
+        """
+        dt = 0.05 if self._last_t is None else max(1e-3, min(0.5, now_s - self._last_t))
+        self._last_t = now_s
+        if external_stop:
+            return self._stop('external stop requested')
+        if self.state == FollowerState.ARRIVED:
+            return self._out(0.0, 0.0, 'arrived', dt, smooth=False)
+        if self.state == FollowerState.GAVE_UP:
+            return self._out(0.0, 0.0, 'initial motion gave up: not relocalised', dt,
+                             smooth=False)
+        if not self.ever_relocalised and not relocalised:
+            return self._initial_motion(now_s, dt, slam_ok)
+        if not relocalised:
+            return self._stop('relocalisation lost or ambiguous')
+        if not slam_ok:
+            return self._stop('SLAM tracking lost')
+        if pose is None or pose_stamp_s is None:
+            return self._stop('no pose')
+        if not all(math.isfinite(v) for v in pose) or not math.isfinite(pose_stamp_s):
+            return self._stop('pose is NaN')
+        if now_s - pose_stamp_s > self.config.stale_timeout_s:
+            return self._stop(f'pose is stale ({now_s - pose_stamp_s:.2f} s old)')
+        self.ever_relocalised = True
+        return self._drive(np.array(pose[:2]), float(pose[2]), dt)
+
+    def _initial_motion(self, now_s: float, dt: float, slam_ok: bool) -> Command:
+        cfg = self.config
+        if self._initial_t0 is None:
+            self._initial_t0 = now_s
+        self.state = FollowerState.INITIAL_MOTION
+        self._initial_turned += abs(self.w) * dt
+        if now_s - self._initial_t0 > cfg.initial_motion_max_s or \
+                self._initial_turned > cfg.initial_motion_max_rad:
+            self.state = FollowerState.GAVE_UP
+            return self._out(0.0, 0.0, 'initial motion gave up: not relocalised', dt,
+                             smooth=False)
+        return self._out(0.0, cfg.initial_turn_rps, 'initial motion: turning slowly to '
+                         'initialise SLAM and see objects' + ('' if slam_ok else
+                                                              ' (SLAM initialising)'), dt)
+
+    def _drive(self, xy: NDArray[np.float64], yaw: float, dt: float) -> Command:
+        cfg, route = self.config, self.route
+        s_here = route.project(xy[None])
+        if self.progress is None:
+            self.progress = s_here  # first goal: the closest point of the path
+            self.goal_s = s_here
+        self.progress = max(self.progress, s_here) if \
+            np.linalg.norm(route.point_at(s_here) - xy) < self._spacing_units() else \
+            self.progress
+        end = route.xy[-1]
+        dist_end_m = self._to_m(float(np.linalg.norm(end - xy)))
+        if self.state in (FollowerState.ALIGNING,) or (
+                dist_end_m < cfg.arrival_tolerance_m and
+                self.progress > route.along[-1] - self._spacing_units()):
+            err = float(wrap_angle(self.final_heading - yaw))
+            if abs(err) < cfg.heading_tolerance_rad:
+                self.state = FollowerState.ARRIVED
+                return self._out(0.0, 0.0, 'arrived', dt, dist_end=dist_end_m)
+            self.state = FollowerState.ALIGNING
+            w = float(np.clip(2.0 * err, -cfg.max_angular_rps, cfg.max_angular_rps))
+            if abs(w) < 0.15:
+                w = math.copysign(0.15, err)
+            return self._out(0.0, w, 'aligning to the final heading', dt, dist_end=dist_end_m)
+        self.state = FollowerState.DRIVING
+        # the goal point: about one spacing ahead of the progress along the route
+        assert self.goal_s is not None
+        if self._to_m(float(np.linalg.norm(route.point_at(self.goal_s) - xy))) < \
+                max(cfg.lookahead_m, 0.3) or self.goal_s <= self.progress:
+            self.goal_s = min(route.along[-1], self.progress + self._spacing_units())
+        goal = route.point_at(self.goal_s)
+        if self.goal_s >= route.along[-1] - 1e-9:
+            goal = end
+        to_goal = goal - xy
+        heading_err = float(wrap_angle(math.atan2(to_goal[1], to_goal[0]) - yaw))
+        dist_goal_m = self._to_m(float(np.linalg.norm(to_goal)))
+        if cfg.controller == 'paper':
+            if abs(heading_err) > cfg.paper_turn_threshold_rad:
+                v, w = 0.0, math.copysign(cfg.max_angular_rps * 0.5, heading_err)
+            else:
+                v, w = cfg.max_linear_mps, 1.5 * heading_err
+        else:
+            if abs(heading_err) > cfg.rotate_in_place_rad:
+                v, w = 0.0, float(np.clip(1.5 * heading_err, -cfg.max_angular_rps,
+                                          cfg.max_angular_rps))
+            else:
+                L = max(dist_goal_m, 0.2)
+                curvature = 2.0 * math.sin(heading_err) / L
+                v = cfg.max_linear_mps / (1.0 + 0.5 * abs(curvature))
+                v = min(v, max(0.05, 0.8 * dist_end_m))  # slow down toward the end
+                w = v * curvature
+        return self._out(v, w, 'following the taught path', dt,
+                         goal=(float(goal[0]), float(goal[1])), dist_end=dist_end_m)
+
+    # ------------------------------------------------------------------ outputs
+    def _stop(self, reason: str) -> Command:
+        self.state = FollowerState.STOPPED if self.state != FollowerState.ARRIVED else \
+            self.state
+        self.v = self.w = 0.0  # a safety stop is immediate: no smoothing
+        return Command(0.0, 0.0, self.state, reason)
+
+    def _out(self, v: float, w: float, reason: str, dt: float, smooth: bool = True,
+             goal: tuple[float, float] | None = None, dist_end: float | None = None) -> Command:
+        cfg = self.config
+        v = float(np.clip(v, -cfg.max_linear_mps, cfg.max_linear_mps))
+        w = float(np.clip(w, -cfg.max_angular_rps, cfg.max_angular_rps))
+        if smooth:
+            dv, dw = cfg.max_linear_accel * dt, cfg.max_angular_accel * dt
+            v = self.v + float(np.clip(v - self.v, -dv, dv))
+            w = self.w + float(np.clip(w - self.w, -dw, dw))
+        self.v, self.w = v, w
+        return Command(v, w, self.state, reason, goal, dist_end)

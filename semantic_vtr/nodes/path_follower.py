@@ -1,0 +1,165 @@
+"""``path_follower``: drives the taught path with ``cmd_vel``, failing safe.
+
+Subscribes ``vtr/pose`` (the camera pose in ``teach_map``), ``vtr/relocalization`` (JSON),
+``vtr/teach_path`` (nav_msgs/Path of the teach keyframes, transient-local), ``slam/status``
+(DiagnosticArray: LOST stops the robot), ``slam/scale`` (metres per map unit) and ``vtr/stop``
+(std_msgs/Bool, an operator's stop). A ``control_hz`` timer on the node clock (sim time with
+``use_sim_time``) publishes ``cmd_vel`` (geometry_msgs/Twist; remap to ``commands/velocity``
+for kobuki_ros), ``vtr/goal`` (PoseStamped) and ``vtr/status`` (DiagnosticArray with the state
+and the reason). Zero velocity whenever the pose is stale, SLAM is lost, the relocalisation is
+not RELOCALISED, an input is NaN, or the stop is set.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import Path
+import numpy as np
+from rclpy.node import Node
+from std_msgs.msg import Bool, Float64, String
+
+from semantic_vtr import conversions as cv
+from semantic_vtr.core.follower import FollowerConfig, FollowerState, GoalFollower, TaughtPath
+from semantic_vtr.core.schemas import RelocalizationMessage
+from semantic_vtr.errors import ConversionError, SchemaError
+from semantic_vtr.nodes.common import declare, latched_qos, reliable_qos, run_node
+
+__all__ = ['PathFollowerNode', 'main', 'base_pose_from_camera']
+
+
+def base_pose_from_camera(T_map_cam: np.ndarray, forward_m: float) -> tuple[float, float, float]:
+    """The base (x, y, yaw) under a forward-looking optical frame (z forward, level)."""
+    fwd = T_map_cam[:3, 2]
+    yaw = math.atan2(fwd[1], fwd[0])
+    return (float(T_map_cam[0, 3] - forward_m * math.cos(yaw)),
+            float(T_map_cam[1, 3] - forward_m * math.sin(yaw)), yaw)
+
+
+class PathFollowerNode(Node):
+    """Thin wrapper around :class:`~semantic_vtr.core.follower.GoalFollower`."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('path_follower', **kwargs)
+        self.fcfg = FollowerConfig(
+            direction=declare(self, 'direction', 'forward', "'forward' or 'backward'."),
+            controller=declare(self, 'controller', 'pursuit', "'pursuit' or 'paper'."),
+            goal_spacing_m=declare(self, 'goal_spacing_m', 1.0, 'Goal point spacing [m].',
+                                   float_range=(0.1, 10.0)),
+            max_linear_mps=declare(self, 'max_linear_mps', 0.3, 'Speed limit [m/s].',
+                                   float_range=(0.0, 0.7)),
+            max_angular_rps=declare(self, 'max_angular_rps', 1.2, 'Turn rate limit [rad/s].',
+                                    float_range=(0.0, math.pi)),
+            stale_timeout_s=declare(self, 'stale_timeout_s', 0.5,
+                                    'Stop when the pose is older than this [s].',
+                                    float_range=(0.05, 10.0)))
+        self.camera_forward_m = declare(self, 'camera_forward_m', 0.10,
+                                        'Optical centre ahead of base_link [m].',
+                                        float_range=(-1.0, 1.0))
+        period = 1.0 / declare(self, 'control_hz', 20.0, 'Control rate [Hz].',
+                               float_range=(1.0, 100.0))
+        self.core: GoalFollower | None = None
+        self.pose: tuple[float, float, float] | None = None
+        self.pose_stamp_s: float | None = None
+        self.relocalised = False
+        self.slam_ok = True
+        self.stop = False
+        self.metric_scale: float | None = None
+        self.pub_cmd = self.create_publisher(Twist, 'cmd_vel', reliable_qos())
+        self.pub_goal = self.create_publisher(PoseStamped, 'vtr/goal', reliable_qos())
+        self.pub_status = self.create_publisher(DiagnosticArray, 'vtr/status', reliable_qos())
+        self.create_subscription(PoseStamped, 'vtr/pose', self._on_pose, reliable_qos())
+        self.create_subscription(String, 'vtr/relocalization', self._on_reloc, latched_qos())
+        self.create_subscription(Path, 'vtr/teach_path', self._on_path, latched_qos())
+        self.create_subscription(DiagnosticArray, 'slam/status', self._on_slam, reliable_qos())
+        self.create_subscription(Float64, 'slam/scale', self._on_scale, latched_qos())
+        self.create_subscription(Bool, 'vtr/stop', self._on_stop, reliable_qos())
+        self.timer = self.create_timer(period, self.tick)
+
+    def _on_path(self, msg: Path) -> None:
+        if len(msg.poses) < 2:
+            self.get_logger().error('taught path has fewer than two poses: ignored')
+            return
+        try:
+            poses = [base_pose_from_camera(cv.pose_to_matrix(p.pose), 0.0) for p in msg.poses]
+            path = TaughtPath(np.array([p[:2] for p in poses]), np.array([p[2] for p in poses]),
+                              self.metric_scale)
+        except (ConversionError, ValueError) as err:
+            self.get_logger().error(f'unusable taught path: {err}')
+            return
+        self.core = GoalFollower(path, self.fcfg)
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        try:
+            T = cv.pose_to_matrix(msg.pose)
+        except ConversionError:
+            self.pose = (math.nan, math.nan, math.nan)  # the core stops on NaN
+            return
+        fwd = self.camera_forward_m / self.metric_scale if self.metric_scale else 0.0
+        self.pose = base_pose_from_camera(T, fwd)
+        self.pose_stamp_s = cv.stamp_to_ns(msg.header.stamp) / 1e9
+
+    def _on_reloc(self, msg: String) -> None:
+        try:
+            self.relocalised = RelocalizationMessage.from_json(msg.data).state == 'RELOCALISED'
+        except SchemaError as err:
+            self.relocalised = False
+            self.get_logger().error(f'bad relocalisation message: {err}',
+                                    throttle_duration_sec=2.0)
+
+    def _on_slam(self, msg: DiagnosticArray) -> None:
+        if msg.status:
+            state = next((kv.value for kv in msg.status[0].values if kv.key == 'state'), '')
+            self.slam_ok = state in ('TRACKING', 'RELOCALISED')
+
+    def _on_scale(self, msg: Float64) -> None:
+        if math.isfinite(msg.data) and msg.data > 0:
+            self.metric_scale = float(msg.data)
+            if self.core is not None:
+                self.core.route.metric_scale = self.metric_scale
+
+    def _on_stop(self, msg: Bool) -> None:
+        self.stop = bool(msg.data)
+
+    def tick(self) -> None:
+        now = self.get_clock().now().nanoseconds / 1e9
+        twist = Twist()
+        if self.core is None:
+            state, reason = FollowerState.WAITING.value, 'no taught path yet'
+        else:
+            c = self.core.step(now, self.pose, self.pose_stamp_s, self.relocalised, self.slam_ok,
+                               self.stop)
+            twist.linear.x, twist.angular.z = c.linear_mps, c.angular_rps
+            state, reason = c.state.value, c.reason
+            if c.goal_xy is not None:
+                g = np.eye(4)
+                g[:2, 3] = c.goal_xy
+                self.pub_goal.publish(cv.pose_stamped(g, int(now * 1e9), 'teach_map'))
+        if not (math.isfinite(twist.linear.x) and math.isfinite(twist.angular.z)):
+            twist = Twist()
+        self.pub_cmd.publish(twist)
+        level = DiagnosticStatus.OK if state in ('DRIVING', 'ALIGNING', 'ARRIVED') else \
+            DiagnosticStatus.WARN
+        st = DiagnosticStatus(level=level, name='path_follower', message=f'{state}: {reason}',
+                              values=[KeyValue(key='state', value=state),
+                                      KeyValue(key='reason', value=reason)])
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self.pub_status.publish(arr)
+
+    def destroy_node(self) -> None:
+        try:
+            self.pub_cmd.publish(Twist())  # leave the robot stopped
+        except Exception:  # the context may already be shutting down
+            pass
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(PathFollowerNode, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,157 @@
+"""The goal-point follower: goal selection, limits, arrival and alignment, safety stops."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from semantic_vtr.core.follower import (FollowerConfig, FollowerState, GoalFollower,
+                                        TaughtPath)
+from semantic_vtr.sim.robot import KobukiBase
+from semantic_vtr.sim.scenario import RobotConfig
+
+
+def l_path(scale=1.0):
+    """An L: 3 m east, then 2 m north, keyframes every 0.25 m (map units = m / scale)."""
+    pts = [(x, 0.0) for x in np.arange(0, 3.0, 0.25)] + [(3.0, y) for y in np.arange(0, 2.01,
+                                                                                      0.25)]
+    xy = np.array(pts) / scale
+    heading = np.array([0.0] * 12 + [math.pi / 2] * 9)
+    return TaughtPath(xy, heading, metric_scale=scale)
+
+
+def drive(follower, start, steps=4000, scale=1.0, dt=0.05):
+    base = KobukiBase(RobotConfig(), *start)
+    t = 0.0
+    cmds = []
+    for _ in range(steps):
+        s = base.state
+        pose = (s.x / scale, s.y / scale, s.yaw)
+        c = follower.step(t, pose, t, relocalised=True)
+        cmds.append(c)
+        base.command(c.linear_mps, c.angular_rps, t)
+        for _ in range(5):
+            base.step(dt / 5, t)
+        t += dt
+        if c.state == FollowerState.ARRIVED:
+            break
+    return base.state, cmds
+
+
+@pytest.mark.parametrize('controller', ['pursuit', 'paper'])
+def test_forward_repeat_from_a_reversed_start(controller):
+    f = GoalFollower(l_path(), FollowerConfig(controller=controller))
+    end, cmds = drive(f, (0.5, -0.6, math.pi))  # off the path, facing the wrong way
+    assert f.state == FollowerState.ARRIVED
+    assert math.hypot(end.x - 3.0, end.y - 2.0) < 0.1
+    assert abs(math.remainder(end.yaw - math.pi / 2, 2 * math.pi)) < math.radians(3)
+    assert max(abs(c.linear_mps) for c in cmds) <= 0.3 + 1e-9
+    assert max(abs(c.angular_rps) for c in cmds) <= 1.2 + 1e-9
+
+
+def test_backward_repeat_ends_at_the_start_facing_home():
+    f = GoalFollower(l_path(), FollowerConfig(direction='backward'))
+    end, _ = drive(f, (2.6, 1.5, 0.0))
+    assert f.state == FollowerState.ARRIVED
+    assert math.hypot(end.x, end.y) < 0.1
+    # the teach start heading (east) reversed: facing west, as a robot returning home
+    assert abs(math.remainder(end.yaw - math.pi, 2 * math.pi)) < math.radians(3)
+
+
+def test_map_units_with_an_unknown_or_odd_scale():
+    f = GoalFollower(l_path(scale=0.25), FollowerConfig())
+    end, _ = drive(f, (0.0, 0.3, 0.0), scale=0.25)
+    assert f.state == FollowerState.ARRIVED
+    assert math.hypot(end.x - 3.0, end.y - 2.0) < 0.1
+
+
+def test_first_goal_is_the_closest_point_and_goals_move_forward():
+    f = GoalFollower(l_path(), FollowerConfig())
+    c = f.step(0.0, (3.4, 1.0, math.pi), 0.0, relocalised=True)
+    assert f.progress == pytest.approx(4.0, abs=1e-6)  # 3 m east + 1 m north
+    assert c.goal_xy is not None and c.goal_xy[1] > 1.0  # ahead, toward the end
+    b = GoalFollower(l_path(), FollowerConfig(direction='backward'))
+    c = b.step(0.0, (3.4, 1.0, math.pi), 0.0, relocalised=True)
+    assert c.goal_xy[1] < 1.0  # toward the start
+
+
+def test_acceleration_limits_smooth_the_commands():
+    f = GoalFollower(l_path(), FollowerConfig())
+    c1 = f.step(0.0, (0.0, 0.0, 0.0), 0.0, relocalised=True)
+    c2 = f.step(0.05, (0.0, 0.0, 0.0), 0.05, relocalised=True)
+    assert c1.linear_mps <= 0.5 * 0.05 + 1e-9
+    assert c2.linear_mps - c1.linear_mps <= 0.5 * 0.05 + 1e-9
+
+
+@pytest.mark.parametrize('kwargs, reason', [
+    (dict(pose_stamp_s=9.0), 'stale'),
+    (dict(pose=(float('nan'), 0.0, 0.0)), 'NaN'),
+    (dict(relocalised=False), 'relocalisation'),
+    (dict(slam_ok=False), 'SLAM'),
+    (dict(external_stop=True), 'external stop'),
+    (dict(pose=None), 'no pose'),
+])
+def test_every_safety_stop_gives_zero(kwargs, reason):
+    f = GoalFollower(l_path(), FollowerConfig())
+    for k in range(20):  # get it moving first
+        f.step(0.05 * k, (0.0, 0.0, 0.0), 0.05 * k, relocalised=True)
+    assert f.v > 0
+    args = dict(now_s=10.0, pose=(0.2, 0.0, 0.0), pose_stamp_s=10.0, relocalised=True)
+    args.update(kwargs)
+    c = f.step(**args)
+    assert (c.linear_mps, c.angular_rps) == (0.0, 0.0)
+    assert c.state == FollowerState.STOPPED and reason in c.reason
+
+
+def test_initial_motion_is_bounded():
+    f = GoalFollower(l_path(), FollowerConfig(initial_motion_max_s=5.0))
+    cmds = [f.step(0.1 * k, None, None, relocalised=False) for k in range(100)]
+    assert cmds[5].state == FollowerState.INITIAL_MOTION and cmds[5].angular_rps > 0
+    assert cmds[5].linear_mps == 0.0
+    assert cmds[-1].state == FollowerState.GAVE_UP
+    assert (cmds[-1].linear_mps, cmds[-1].angular_rps) == (0.0, 0.0)
+
+
+def test_bad_paths_and_config():
+    with pytest.raises(ValueError, match='two keyframes'):
+        TaughtPath(np.zeros((1, 2)), np.zeros(1))
+    with pytest.raises(ValueError, match='non-finite'):
+        TaughtPath(np.array([[0, 0], [np.nan, 1]]), np.zeros(2))
+    with pytest.raises(ValueError, match='direction'):
+        FollowerConfig(direction='sideways')
+
+
+def test_node_publishes_zero_until_relocalised_and_on_stop(ros_context):
+    from geometry_msgs.msg import Twist
+    from std_msgs.msg import Bool, String
+
+    from semantic_vtr import conversions as cv
+    from semantic_vtr.core.schemas import RelocalizationMessage
+    from semantic_vtr.nodes.path_follower import PathFollowerNode
+    from semantic_vtr.testing import GraphRunner, TopicCollector
+    sent = []
+    with GraphRunner(ros_context) as runner:
+        node = runner.add(PathFollowerNode(context=ros_context))
+        out = runner.add(TopicCollector({'cmd_vel': 'geometry_msgs/msg/Twist'},
+                                        context=ros_context))
+        p = l_path()
+        node._on_path(cv.keyframes_to_path(
+            np.c_[p.xy, np.zeros(len(p.xy))],
+            np.array([[0, 0, math.sin(h / 2), math.cos(h / 2)] for h in p.heading]),
+            list(range(len(p.xy))), 'teach_map'))
+        assert node.core is not None
+        node._on_reloc(String(data=RelocalizationMessage(0, 'NOT_RELOCALISED', 'test').to_json()))
+        node.tick()  # initial motion: turning slowly in place
+        sent.append(node.core.state)
+        node._on_reloc(String(data='garbage'))
+        assert not node.relocalised
+        node._on_stop(Bool(data=True))
+        node.tick()
+        sent.append(node.core.state)
+        assert runner.spin_until(lambda: out.count('cmd_vel') >= 2, 5.0)
+    twists = out.on('cmd_vel')
+    assert isinstance(twists[0], Twist)
+    assert twists[0].linear.x == 0.0 and 0 < twists[0].angular.z <= 0.35 + 1e-9
+    assert (twists[1].linear.x, twists[1].angular.z) == (0.0, 0.0)
+    assert sent == [FollowerState.INITIAL_MOTION, FollowerState.STOPPED]
