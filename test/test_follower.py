@@ -108,7 +108,7 @@ def test_initial_motion_is_bounded():
     f = GoalFollower(l_path(), FollowerConfig(initial_motion_max_s=5.0))
     cmds = [f.step(0.1 * k, None, None, relocalised=False) for k in range(100)]
     assert cmds[5].state == FollowerState.INITIAL_MOTION and cmds[5].angular_rps > 0
-    assert cmds[5].linear_mps == 0.0
+    assert 0.0 < cmds[20].linear_mps <= 0.08 + 1e-9  # an arc of radius ~0.23 m
     assert cmds[-1].state == FollowerState.GAVE_UP
     assert (cmds[-1].linear_mps, cmds[-1].angular_rps) == (0.0, 0.0)
 
@@ -152,6 +152,6 @@ def test_node_publishes_zero_until_relocalised_and_on_stop(ros_context):
         assert runner.spin_until(lambda: out.count('cmd_vel') >= 2, 5.0)
     twists = out.on('cmd_vel')
     assert isinstance(twists[0], Twist)
-    assert twists[0].linear.x == 0.0 and 0 < twists[0].angular.z <= 0.35 + 1e-9
+    assert 0.0 <= twists[0].linear.x <= 0.08 and 0 < twists[0].angular.z <= 0.35 + 1e-9
     assert (twists[1].linear.x, twists[1].angular.z) == (0.0, 0.0)
     assert sent == [FollowerState.INITIAL_MOTION, FollowerState.STOPPED]

@@ -192,3 +192,16 @@ def test_time_per_call_is_small():
         relocalize_robust(case.teach, case.repeat)
     # the benchmark measures ~2.4 ms; a generous bound that still catches a blow-up
     assert (time.perf_counter() - t0) / 5 < 0.1
+
+
+def test_previous_estimate_is_kept_while_it_still_fits():
+    rng = np.random.default_rng(12)
+    case = make_case(rng, n_objects=14, repeated_share=0.3)
+    reloc = Relocalizer(case.teach, config=RobustConfig(min_inliers=4))
+    assert reloc.update(case.repeat).ok
+    few = ObjectSet(case.repeat.ids[:3], case.repeat.labels[:3], case.repeat.positions[:3])
+    kept = reloc.update(few)  # too little for a new estimate, but consistent with the last
+    assert kept.ok and 'keeping the previous estimate' in kept.reason
+    wrong = ObjectSet(few.ids, few.labels, few.positions + np.array([50.0, -40.0, 0.0]))
+    gone = reloc.update(wrong)  # contradicts it: the estimate goes
+    assert not gone.ok and 'no longer fits' in gone.reason

@@ -9,10 +9,9 @@ What exists of the pipeline runs end to end on the default scenario:
    top-down (like the paper's Fig. 2);
 4. each repeat start builds its own map and is relocalised against the teach map with both the
    paper's method and the robust one, scored against the simulator's ground truth;
-5. a report (Markdown + JSON + PNG) is written.
-
-The path follower and the closed-loop repeat are the next step; until then the demo stops at
-relocalisation.
+5. closed-loop repeats in the simulator (camera -> SLAM + detector -> mapper -> relocaliser ->
+   follower -> the simulated Kobuki, in one process) from a forward and a backward start;
+6. a report (Markdown + JSON + PNG) is written.
 """
 from __future__ import annotations
 
@@ -24,6 +23,7 @@ import time
 from typing import Any
 
 DEFAULT_STARTS = ['fwd01', 'fwd04', 'fwd08', 'bwd01', 'bwd03', 'moved_fwd01']
+DEFAULT_CLOSED_LOOP = ['fwd04', 'bwd01']
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -32,6 +32,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--rate', type=float, default=4.0, help='DDS replay rate factor')
     parser.add_argument('--starts', nargs='*', default=DEFAULT_STARTS,
                         help='repeat starts to relocalise')
+    parser.add_argument('--closed-loop', nargs='*', default=DEFAULT_CLOSED_LOOP,
+                        help='starts repeated closed loop in the simulator')
+    parser.add_argument('--max-repeat-s', type=float, default=120.0,
+                        help='simulated time limit of one closed-loop repeat')
     parser.set_defaults(func=run)
 
 
@@ -122,7 +126,33 @@ def run(args: argparse.Namespace) -> int:
             f'({row["paper"]["position_error_m"]} m), robust {row["robust"]["state"]} '
             f'({row["robust"]["position_error_m"]} m) - {row["robust"]["reason"]}\n')
 
-    log('[5/5] writing the report\n')
+    log(f'[5/6] closed-loop repeats in the simulator: {", ".join(args.closed_loop)}\n')
+    from semantic_vtr.core.geometry import yaw_from_quat
+    from semantic_vtr.io.bag import BagReader
+    from semantic_vtr.io.offline_teach import make_detector
+    from semantic_vtr.pipeline.repeat import run_repeat
+    from semantic_vtr.core.detector import default_model_path
+    gt_poses = BagReader(bags['teach']).read_all(['/ground_truth/pose'])
+
+    def pose_of(m: Any, turn: float = 0.0) -> tuple[float, float, float]:
+        q = m.pose.orientation
+        return (m.pose.position.x, m.pose.position.y,
+                yaw_from_quat([q.x, q.y, q.z, q.w]) + turn)
+    import math
+    goal = {'forward': pose_of(gt_poses[-1][2]), 'backward': pose_of(gt_poses[0][2], math.pi)}
+    detector = make_detector(default_model_path())
+    repeats = []
+    by_name = {r.name: r for r in plan_runs(sc)}
+    for name in args.closed_loop:
+        spec = by_name[name]
+        res = run_repeat(sc.with_moved_objects() if spec.moved else sc, teach.teach_map,
+                         detector, spec.start, goal[spec.kind], spec.kind,
+                         max_time_s=args.max_repeat_s)
+        repeats.append((name, res))
+        log(f'      {name} ({spec.kind}): {res.final_state}, end error {res.end_error_m:.2f} m, '
+            f'heading error {res.heading_error_deg:.1f} deg - {res.reason}\n')
+
+    log('[6/6] writing the report\n')
     sx, sy = sc.room_size
     teach_xy = np.array([w_teach.apply(np.array(p)[None])[0, :2] for p in
                          teach.teach_map.keyframe_positions])
@@ -134,12 +164,25 @@ def run(args: argparse.Namespace) -> int:
                   poses=starts, title='teach map objects (aligned) and true repeat starts; '
                                       'x: robust estimates', extent=(-sx / 2, sx / 2, -sy / 2,
                                                                      sy / 2))
+    w_path = teach_xy
+    for name, res in repeats:
+        tr = np.array([(x, y) for x, y, _ in res.trajectory]).reshape(-1, 2)
+        plot_top_down(out / f'repeat_{name}.png', objects=objs,
+                      paths=[('teach keyframes (aligned)', w_path, 'tab:blue'),
+                             (f'repeat {name} (ground truth)', tr, 'tab:orange')],
+                      poses=[('start', *res.start, 'tab:green'), ('goal', *res.goal_pose,
+                                                                   'tab:red')],
+                      title=f'{name} {res.direction}: {res.final_state}, end error '
+                            f'{res.end_error_m:.2f} m',
+                      extent=(-sx / 2, sx / 2, -sy / 2, sy / 2))
     ok = {m: sum(1 for r in rows if r[m]['state'] == 'RELOCALISED' and
                  r[m]['position_error_m'] is not None and r[m]['position_error_m'] < 0.5)
           for m in ('paper', 'robust')}
     metrics = {'scenario': sc.name, 'replay_received': received, 'mapping': mapping,
                'teach_map': str(teach_path), 'relocalisation': rows,
-               'relocalised_within_0_5_m': ok, 'wall_time_s': round(time.monotonic() - t0, 1)}
+               'relocalised_within_0_5_m': ok,
+               'closed_loop': [{'start': n, **r.to_dict()} for n, r in repeats],
+               'wall_time_s': round(time.monotonic() - t0, 1)}
     (out / 'metrics.json').write_text(json.dumps(metrics, indent=1))
     lines = [f'# semantic_vtr demo: scenario `{sc.name}`', '',
              'Simulated teach drive and repeat starts (MuJoCo, CPU), the teach bag replayed over '
@@ -163,6 +206,17 @@ def run(args: argparse.Namespace) -> int:
                   'saw too few objects; the follower\'s initial-motion behaviour (next step) '
                   'keeps turning until it is relocalised.', '',
               '![relocalisation](relocalisation.png)', '',
+              '## Closed-loop repeat in the simulator (Table I style)', '',
+              '| start | direction | final state | end-point error [m] | ending heading error '
+              '[deg] | relocalised after [s] | reason |', '|---|---|---|---|---|---|---|']
+    for name, res in repeats:
+        d = res.to_dict()
+        lines.append(f'| {name} | {res.direction} | {res.final_state} | {d["end_error_m"]} | '
+                     f'{d["heading_error_deg"]} | {d["relocalised_after_s"]} | {res.reason} |')
+    lines += ['', 'Paper (Table I, real TurtleBot2): end-point error 0.41 m forward, 0.60 m '
+                  'backward; heading 10.5 / 63.1 deg.', '']
+    lines += [f'![repeat {name}](repeat_{name}.png)' for name, _ in repeats]
+    lines += ['',
               f'DDS replay: {received["/camera/image_raw/compressed"]} images in, '
               f'{received["detections"]} detection messages out (the detector keeps the newest '
               f'frame at x{args.rate}).', '', f'Wall time: {metrics["wall_time_s"]} s.', '']

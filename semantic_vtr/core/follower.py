@@ -46,6 +46,8 @@ class FollowerConfig:
     rotate_in_place_rad: float = math.radians(60.0)
     stale_timeout_s: float = 0.5
     initial_turn_rps: float = 0.35
+    initial_linear_mps: float = 0.08  # a tight arc, not a pure turn: monocular SLAM needs
+    # translation to initialise (radius v / w ~ 0.23 m, so the robot stays near its start)
     initial_motion_max_s: float = 40.0
     initial_motion_max_rad: float = 2.5 * math.pi
 
@@ -191,9 +193,9 @@ class GoalFollower:
             self.state = FollowerState.GAVE_UP
             return self._out(0.0, 0.0, 'initial motion gave up: not relocalised', dt,
                              smooth=False)
-        return self._out(0.0, cfg.initial_turn_rps, 'initial motion: turning slowly to '
-                         'initialise SLAM and see objects' + ('' if slam_ok else
-                                                              ' (SLAM initialising)'), dt)
+        return self._out(cfg.initial_linear_mps, cfg.initial_turn_rps,
+                         'initial motion: a slow tight arc to initialise SLAM and see objects' +
+                         ('' if slam_ok else ' (SLAM initialising)'), dt)
 
     def _drive(self, xy: NDArray[np.float64], yaw: float, dt: float) -> Command:
         cfg, route = self.config, self.route

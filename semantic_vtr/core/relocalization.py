@@ -539,8 +539,33 @@ class Relocalizer:
         else:
             prior = self.last.transform if self.last is not None and self.last.ok else None
             result = relocalize_robust(self.teach, repeat, self.config, prior)
+            if not result.ok and prior is not None and \
+                    result.state == RelocState.NOT_RELOCALISED:
+                result = self._keep_prior(repeat, prior, result)
         if result.ok:
             self.last = result
-        elif self.last is not None and result.state == RelocState.NOT_RELOCALISED:
-            result = replace(result, reason=result.reason + ' (keeping no estimate)')
         return result
+
+    def _keep_prior(self, repeat: ObjectSet, prior: Similarity4,
+                    fresh: RelocalizationResult) -> RelocalizationResult:
+        """Too little evidence for a new estimate: keep the previous one while it still explains
+        the map at least as well as anything else (a contradiction makes it go)."""
+        cfg = self.config
+        teach, _ = self.teach.finite()
+        rep, _ = repeat.finite()
+        if len(rep) == 0:
+            return fresh
+        tau = cfg.inlier_threshold_m if cfg.inlier_threshold_m else \
+            cfg.inlier_threshold_rel * _scale_of(teach)
+        rl = np.array(rep.labels, dtype=object)
+        tl = np.array(teach.labels, dtype=object)
+        same = rl[:, None] == tl[None, :]
+        _, inl = _score(np.array([prior.scale]), np.array([prior.yaw_rad]),
+                        np.asarray(prior.translation[:2])[None], rep.positions[:, :2],
+                        teach.positions[:, :2], same, tau)
+        n_prior = int(inl[0])
+        if n_prior >= max(2, cfg.min_inliers - 1) and n_prior >= fresh.inliers:
+            return replace(self.last, reason=f'keeping the previous estimate: {n_prior} objects '
+                                             f'still agree ({fresh.reason})',
+                           inliers=n_prior)  # type: ignore[arg-type]
+        return replace(fresh, reason=fresh.reason + ' (the previous estimate no longer fits)')

@@ -1,0 +1,1 @@
+"""Whole-system pipelines without DDS (the same cores as the nodes), for the simulator."""
