@@ -5,7 +5,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import pytest
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
 

@@ -13,7 +13,7 @@ from semantic_vtr import conversions as cv
 from semantic_vtr.bench.trajectory import ate_sim3, path_length
 from semantic_vtr.cli.main import main as cli_main
 from semantic_vtr.core.slam import MonoSlam, SlamState
-from semantic_vtr.io.bag_sources import BagStreams, camera_position_from_base
+from semantic_vtr.io.bag_sources import BagStreams
 from semantic_vtr.io.offline_slam import run_slam
 from semantic_vtr.nodes.slam_frontend import SlamFrontendNode
 from semantic_vtr.testing import replay_bag

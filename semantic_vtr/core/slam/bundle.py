@@ -27,9 +27,8 @@ def bundle_adjust(K: NDArray[np.float64], poses_cw: list[NDArray[np.float64]],
     Returns:
         Refined poses, refined points and the final per-observation reprojection error [px].
     """
-    n_kf, n_pt = len(poses_cw), len(points)
+    n_kf = len(poses_cw)
     free = [i for i in range(n_kf) if not fixed[i]]
-    slot = {k: j for j, k in enumerate(free)}
     rv0 = [Rotation.from_matrix(T[:3, :3]).as_rotvec() for T in poses_cw]
     x0 = np.concatenate([np.concatenate([rv0[k], poses_cw[k][:3, 3]]) for k in free] +
                         [points.reshape(-1)]) if free else points.reshape(-1).copy()
