@@ -205,3 +205,17 @@ def test_previous_estimate_is_kept_while_it_still_fits():
     wrong = ObjectSet(few.ids, few.labels, few.positions + np.array([50.0, -40.0, 0.0]))
     gone = reloc.update(wrong)  # contradicts it: the estimate goes
     assert not gone.ok and 'no longer fits' in gone.reason
+
+
+def test_known_scale_rules_out_wrong_matches():
+    rng = np.random.default_rng(21)
+    case = make_case(rng, n_objects=20, n_seen=4)
+    free = relocalize_robust(case.teach, case.repeat)
+    known = relocalize_robust(case.teach, case.repeat,
+                              RobustConfig(expected_scale=case.truth.scale * 1.05))
+    assert known.hypotheses < free.hypotheses  # implausible scales are not even scored
+    if known.ok:
+        assert known.transform.scale == pytest.approx(case.truth.scale, rel=0.2)
+    off = relocalize_robust(case.teach, case.repeat,
+                            RobustConfig(expected_scale=case.truth.scale * 3.0))
+    assert not off.ok  # a contradicting scale finds nothing

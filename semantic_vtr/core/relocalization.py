@@ -298,6 +298,10 @@ class RobustConfig:
     min_spread_rel: float = 1.5  # inliers must span >= this many inlier thresholds
     prior_bonus: float = 0.5  # inliers credited to the hypothesis agreeing with the prior
     max_yaw_std_rad: float = math.radians(4.0)  # above: AMBIGUOUS (too little spread)
+    # when both maps have a metric scale (wheel odometry), the repeat -> teach scale is known:
+    # expected_scale = metres per repeat unit / metres per teach unit, within a tolerance
+    expected_scale: float | None = None
+    scale_tolerance: float = 0.2
     noise_floor_rel: float = 0.25  # assumed position noise >= this fraction of the threshold
     seed: int = 0
 
@@ -412,6 +416,9 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
         yaw = np.append(yaw, prior.yaw_rad)
         tr = np.vstack([tr, np.asarray(prior.translation[:2])[None]])
     lo, hi = cfg.scale_range
+    if cfg.expected_scale is not None and cfg.expected_scale > 0:
+        lo = max(lo, cfg.expected_scale * (1.0 - cfg.scale_tolerance))
+        hi = min(hi, cfg.expected_scale * (1.0 + cfg.scale_tolerance))
     valid = np.isfinite(sc) & (sc >= lo) & (sc <= hi)
     if not valid.any():
         return RelocalizationResult(RelocState.NOT_RELOCALISED,

@@ -10,6 +10,7 @@ Re-estimates on every new map (continuous relocalisation, the previous estimate 
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 from geometry_msgs.msg import PoseStamped
@@ -72,6 +73,9 @@ class RelocalizerNode(Node):
         except SchemaError as err:
             self.get_logger().error(f'dropped a semantic map: {err}', throttle_duration_sec=2.0)
             return
+        if live.metric_scale and self.teach_map.metric_scale:  # odometry scales on both sides
+            self.core.config = replace(self.core.config, expected_scale=(
+                live.metric_scale / self.teach_map.metric_scale))
         result = self.core.update(ObjectSet.from_objects(live.objects))
         self.result = result
         self.pub_result.publish(String(data=result.to_message(live.stamp_ns).to_json()))

@@ -2,7 +2,7 @@
 relocaliser -> follower -> the simulated Kobuki. No ROS; the same core classes as the nodes."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 import time
 from typing import Any
@@ -111,6 +111,9 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
             dets = detector.detect(frame.image_bgr, frame.stamp_ns)
             mapper.update(out.T_map_cam, out.points_xyz, out.points_uv, dets)
             if k % reloc_every == 0:
+                if teach.metric_scale and slam.metric_scale:  # both scales known: use them
+                    reloc.config = replace(reloc.config,
+                                           expected_scale=slam.metric_scale / teach.metric_scale)
                 result = reloc.update(ObjectSet.from_objects(mapper.objects()))
                 relocalised = result.ok
                 if relocalised and reloc_t is None:
