@@ -15,6 +15,7 @@ BENCHES: dict[str, str] = {
     'reloc': 'relocalisation success (paper vs robust) on synthetic maps, and time per call',
     'slam': 'SLAM front-end: ATE, tracked ratio, latency on the bags; TUM real-image checks',
     'mapping': 'teach map vs the scenario ground truth, both lifting methods',
+    'repeat': 'closed-loop repeats in the simulator (--full: the whole protocol, ~40 min)',
 }
 
 
@@ -72,15 +73,23 @@ def _mapping(args: argparse.Namespace) -> dict[str, Any]:
     return mapping_bench.run(args.scenario)
 
 
+def _repeat(args: argparse.Namespace) -> dict[str, Any]:
+    from semantic_vtr.bench import repeat_bench
+    from semantic_vtr.cli.sim_cmd import resolve_scenario
+    from semantic_vtr.sim.scenario import load_scenario
+    return repeat_bench.run(load_scenario(resolve_scenario(args.scenario)), full=args.full)
+
+
 RUNNERS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
     'sim': _sim, 'detector': _detector, 'reloc': _reloc, 'slam': _slam, 'mapping': _mapping,
+    'repeat': _repeat,
 }
 
 
 def run(args: argparse.Namespace) -> int:
     import os
     os.environ.setdefault('MUJOCO_GL', 'egl')
-    names = sorted(RUNNERS) if args.name == 'all' else [args.name]
+    names = sorted(n for n in RUNNERS if n != 'repeat') if args.name == 'all' else [args.name]
     result = {n: RUNNERS[n](args) for n in names}
     doc = result[names[0]] if len(names) == 1 else result
     json.dump(doc, sys.stdout, indent=1)
