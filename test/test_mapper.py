@@ -9,8 +9,8 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
 from semantic_vtr import conversions as cv
+from semantic_vtr.bench.paths import read_tum_poses
 from semantic_vtr.core.camera import PinholeCamera
-from semantic_vtr.core.geometry import matrix_from_quat
 from semantic_vtr.core.mapper import (lift_paper, lift_robust, MapperConfig, SemanticMapper,
                                       StampSync)
 from semantic_vtr.core.schemas import BoundingBox, Detection, DetectionArray
@@ -157,14 +157,7 @@ def test_lifting_against_real_depth(shared_dir):
     cam = PinholeCamera(640, 480, 535.4, 539.2, 320.1, 247.6)
     assoc = [l.split() for l in (tum / 'associations.txt').read_text().splitlines()
              if l.strip() and not l.startswith('#')]
-    gt = {}
-    for line in (tum / 'groundtruth_at_rgb.txt').read_text().splitlines():
-        if line.strip() and not line.startswith('#'):
-            v = [float(x) for x in line.split()]
-            T = np.eye(4)
-            T[:3, :3] = matrix_from_quat(v[4:8])
-            T[:3, 3] = v[1:4]
-            gt[v[0]] = T
+    gt = read_tum_poses(tum / 'groundtruth_at_rgb.txt')
     checked = 0
     for rgb_t, _, depth_t, depth_file in assoc[:16]:
         if float(rgb_t) not in gt:

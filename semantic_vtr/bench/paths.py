@@ -4,9 +4,11 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
+
 from semantic_vtr.errors import ConfigError
 
-__all__ = ['shared_dir', 'tum_dir', 'model_file']
+__all__ = ['shared_dir', 'tum_dir', 'model_file', 'read_tum_poses']
 
 
 def shared_dir() -> Path:
@@ -20,6 +22,20 @@ def shared_dir() -> Path:
 
 def tum_dir() -> Path:
     return shared_dir() / 'data' / 'tum_fr3_long_office_household'
+
+
+def read_tum_poses(path: Path) -> dict[float, np.ndarray]:
+    """A TUM trajectory file (``timestamp tx ty tz qx qy qz qw``) -> ``{stamp: T_world_cam}``."""
+    from semantic_vtr.core.geometry import matrix_from_quat
+    poses = {}
+    for line in Path(path).read_text().splitlines():
+        if line.strip() and not line.startswith('#'):
+            v = [float(x) for x in line.split()]
+            T = np.eye(4)
+            T[:3, :3] = matrix_from_quat(v[4:8])
+            T[:3, 3] = v[1:4]
+            poses[v[0]] = T
+    return poses
 
 
 def model_file(name: str) -> Path:

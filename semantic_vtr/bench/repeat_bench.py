@@ -13,11 +13,10 @@ from typing import Any
 import numpy as np
 
 from semantic_vtr.core.detector import default_model_path
-from semantic_vtr.core.geometry import yaw_from_quat
 from semantic_vtr.io.bag import BagReader
 from semantic_vtr.io.offline_teach import make_detector, teach_from_bag
 from semantic_vtr.io.sim_recorder import plan_runs, record_run
-from semantic_vtr.pipeline.repeat import run_repeat
+from semantic_vtr.pipeline.repeat import route_goals, run_repeat
 from semantic_vtr.sim.scenario import Scenario
 from semantic_vtr.sim.world import SimWorld
 
@@ -47,13 +46,7 @@ def run(sc: Scenario, full: bool = False, max_time_s: float = 120.0) -> dict[str
         finally:
             world.close()
         teach = teach_from_bag(bag).teach_map
-        poses = BagReader(bag).read_all(['/ground_truth/pose'])
-
-    def pose_of(m: Any, turn: float = 0.0) -> tuple[float, float, float]:
-        q = m.pose.orientation
-        return (m.pose.position.x, m.pose.position.y,
-                yaw_from_quat([q.x, q.y, q.z, q.w]) + turn)
-    goal = {'forward': pose_of(poses[-1][2]), 'backward': pose_of(poses[0][2], math.pi)}
+        goal = route_goals([m for _, _, m in BagReader(bag).read_all(['/ground_truth/pose'])])
     detector = make_detector(default_model_path())
     rows = []
     for spec in starts:

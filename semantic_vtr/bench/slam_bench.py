@@ -13,10 +13,9 @@ from typing import Any
 import cv2
 import numpy as np
 
-from semantic_vtr.bench.paths import tum_dir
+from semantic_vtr.bench.paths import read_tum_poses, tum_dir
 from semantic_vtr.bench.trajectory import ate_sim3, path_length
 from semantic_vtr.core.camera import PinholeCamera
-from semantic_vtr.core.geometry import matrix_from_quat
 from semantic_vtr.core.slam import MonoSlam, SlamState
 from semantic_vtr.io.offline_slam import run_slam
 
@@ -65,15 +64,7 @@ def _tum_frames() -> tuple[list[tuple[float, Path]], dict[float, np.ndarray]]:
     rgb = [line.split() for line in (d / 'rgb.txt').read_text().splitlines()
            if line.strip() and not line.startswith('#')]
     frames = sorted({(float(a[0]), d / a[1]) for a in rgb} | set(frames))
-    gt = {}
-    for line in (d / 'groundtruth_at_rgb.txt').read_text().splitlines():
-        if line.strip() and not line.startswith('#'):
-            v = [float(x) for x in line.split()]
-            T = np.eye(4)
-            T[:3, :3] = matrix_from_quat(v[4:8])
-            T[:3, 3] = v[1:4]
-            gt[v[0]] = T
-    return frames, gt
+    return frames, read_tum_poses(d / 'groundtruth_at_rgb.txt')
 
 
 def tum_burst() -> dict[str, Any]:

@@ -58,13 +58,6 @@ def _random_similarity(rng: np.random.Generator, yaw: float, log_scale: float) -
     return Similarity4(s, float(wrap_angle(yaw)), (float(t[0]), float(t[1]), float(t[2])))
 
 
-def _compose(a: Similarity4, b: Similarity4) -> Similarity4:
-    """a o b."""
-    T = a.matrix @ b.matrix
-    return Similarity4(a.scale * b.scale, float(wrap_angle(a.yaw_rad + b.yaw_rad)),
-                       (float(T[0, 3]), float(T[1, 3]), float(T[2, 3])))
-
-
 def make_case(rng: np.random.Generator, n_objects: int = 20, heading_deg: float | None = None,
               moved_fraction: float = 0.0, noise_m: float = 0.05,
               repeated_share: float = 0.4, n_seen: int | None = None,
@@ -100,7 +93,7 @@ def make_case(rng: np.random.Generator, n_objects: int = 20, heading_deg: float 
         w2t.yaw_rad + math.radians(heading_deg) * rng.choice([-1.0, 1.0])
     w2r = _random_similarity(rng, yaw_r, rng.uniform(-1.6, 1.6))
     rep_pos = w2r.apply(rep_world)
-    truth = _compose(w2t, w2r.inverse())
+    truth = w2t.compose(w2r.inverse())
     perm = rng.permutation(len(rep_pos))  # object order carries no information
     teach = ObjectSet(np.arange(n_objects), tuple(labels), teach_pos)
     repeat = ObjectSet(np.arange(len(rep_pos))[perm] + 1000, tuple(rep_labels[i] for i in perm),

@@ -127,19 +127,12 @@ def run(args: argparse.Namespace) -> int:
             f'({row["robust"]["position_error_m"]} m) - {row["robust"]["reason"]}\n')
 
     log(f'[5/6] closed-loop repeats in the simulator: {", ".join(args.closed_loop)}\n')
-    from semantic_vtr.core.geometry import yaw_from_quat
+    from semantic_vtr.core.detector import default_model_path
     from semantic_vtr.io.bag import BagReader
     from semantic_vtr.io.offline_teach import make_detector
-    from semantic_vtr.pipeline.repeat import run_repeat
-    from semantic_vtr.core.detector import default_model_path
-    gt_poses = BagReader(bags['teach']).read_all(['/ground_truth/pose'])
-
-    def pose_of(m: Any, turn: float = 0.0) -> tuple[float, float, float]:
-        q = m.pose.orientation
-        return (m.pose.position.x, m.pose.position.y,
-                yaw_from_quat([q.x, q.y, q.z, q.w]) + turn)
-    import math
-    goal = {'forward': pose_of(gt_poses[-1][2]), 'backward': pose_of(gt_poses[0][2], math.pi)}
+    from semantic_vtr.pipeline.repeat import route_goals, run_repeat
+    goal = route_goals([m for _, _, m in BagReader(bags['teach']).read_all(
+        ['/ground_truth/pose'])])
     detector = make_detector(default_model_path())
     repeats = []
     by_name = {r.name: r for r in plan_runs(sc)}

@@ -16,7 +16,18 @@ from numpy.typing import NDArray
 
 from semantic_vtr.core.geometry import wrap_angle
 
-__all__ = ['FollowerConfig', 'FollowerState', 'Command', 'TaughtPath', 'GoalFollower']
+__all__ = ['FollowerConfig', 'FollowerState', 'Command', 'TaughtPath', 'GoalFollower',
+           'base_pose_from_camera']
+
+
+def base_pose_from_camera(T_map_cam: NDArray[np.float64], forward: float
+                          ) -> tuple[float, float, float]:
+    """The base (x, y, yaw) under a level, forward-looking optical frame (z forward) that sits
+    ``forward`` (map units) ahead of it."""
+    fwd = T_map_cam[:3, 2]
+    yaw = math.atan2(fwd[1], fwd[0])
+    return (float(T_map_cam[0, 3] - forward * math.cos(yaw)),
+            float(T_map_cam[1, 3] - forward * math.sin(yaw)), yaw)
 
 
 class FollowerState(str, enum.Enum):

@@ -79,6 +79,13 @@ class Similarity4:
         T[:3, 3] = self.apply(np.asarray(T_repeat_cam)[:3, 3])[0]
         return T
 
+    def compose(self, other: Similarity4) -> Similarity4:
+        """``self o other``: apply ``other`` first."""
+        T = self.matrix @ other.matrix
+        return Similarity4(self.scale * other.scale,
+                           float(wrap_angle(self.yaw_rad + other.yaw_rad)),
+                           (float(T[0, 3]), float(T[1, 3]), float(T[2, 3])))
+
     def inverse(self) -> Similarity4:
         inv_s = 1.0 / self.scale
         c, s = math.cos(-self.yaw_rad), math.sin(-self.yaw_rad)

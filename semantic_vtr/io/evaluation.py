@@ -22,14 +22,8 @@ def slam_to_world(run: Any, camera_height_m: float = 0.45) -> Similarity4:
                        (float(t[0]), float(t[1]), float(t[2])))
 
 
-def _compose(a: Similarity4, b: Similarity4) -> Similarity4:
-    T = a.matrix @ b.matrix
-    return Similarity4(a.scale * b.scale, float(wrap_angle(a.yaw_rad + b.yaw_rad)),
-                       (float(T[0, 3]), float(T[1, 3]), float(T[2, 3])))
-
-
 def true_repeat_to_teach(teach_run: Any, repeat_run: Any) -> Similarity4:
-    return _compose(slam_to_world(teach_run).inverse(), slam_to_world(repeat_run))
+    return slam_to_world(teach_run).inverse().compose(slam_to_world(repeat_run))
 
 
 def relocalisation_errors(result: RelocalizationResult, teach_run: Any, repeat_run: Any

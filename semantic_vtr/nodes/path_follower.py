@@ -22,20 +22,13 @@ from rclpy.node import Node
 from std_msgs.msg import Bool, Float64, String
 
 from semantic_vtr import conversions as cv
-from semantic_vtr.core.follower import FollowerConfig, FollowerState, GoalFollower, TaughtPath
+from semantic_vtr.core.follower import (base_pose_from_camera, FollowerConfig, FollowerState,
+                                        GoalFollower, TaughtPath)
 from semantic_vtr.core.schemas import RelocalizationMessage
 from semantic_vtr.errors import ConversionError, SchemaError
 from semantic_vtr.nodes.common import declare, latched_qos, reliable_qos, run_node
 
-__all__ = ['PathFollowerNode', 'main', 'base_pose_from_camera']
-
-
-def base_pose_from_camera(T_map_cam: np.ndarray, forward_m: float) -> tuple[float, float, float]:
-    """The base (x, y, yaw) under a forward-looking optical frame (z forward, level)."""
-    fwd = T_map_cam[:3, 2]
-    yaw = math.atan2(fwd[1], fwd[0])
-    return (float(T_map_cam[0, 3] - forward_m * math.cos(yaw)),
-            float(T_map_cam[1, 3] - forward_m * math.sin(yaw)), yaw)
+__all__ = ['PathFollowerNode', 'main']
 
 
 class PathFollowerNode(Node):

@@ -11,8 +11,9 @@ import cv2
 import numpy as np
 
 from semantic_vtr.core.detector import Detector
-from semantic_vtr.core.follower import FollowerConfig, FollowerState, GoalFollower, TaughtPath
-from semantic_vtr.core.geometry import matrix_from_quat, wrap_angle
+from semantic_vtr.core.follower import (base_pose_from_camera, FollowerConfig, FollowerState,
+                                        GoalFollower, TaughtPath)
+from semantic_vtr.core.geometry import matrix_from_quat, wrap_angle, yaw_from_quat
 from semantic_vtr.core.mapper import SemanticMapper
 from semantic_vtr.core.relocalization import ObjectSet, Relocalizer, RobustConfig
 from semantic_vtr.core.slam import MonoSlam, SlamState
@@ -21,7 +22,7 @@ from semantic_vtr.sim.scenario import Scenario
 from semantic_vtr.sim.simulator import Simulator
 from semantic_vtr.sim.world import SimWorld
 
-__all__ = ['RepeatResult', 'taught_path_of', 'run_repeat']
+__all__ = ['RepeatResult', 'taught_path_of', 'route_goals', 'run_repeat']
 
 
 @dataclass
@@ -54,13 +55,6 @@ class RepeatResult:
                 'relocalisation': self.relocalisation}
 
 
-def _base_from_cam(T: np.ndarray, forward_units: float) -> tuple[float, float, float]:
-    fwd = T[:3, 2]
-    yaw = math.atan2(fwd[1], fwd[0])
-    return (float(T[0, 3] - forward_units * math.cos(yaw)),
-            float(T[1, 3] - forward_units * math.sin(yaw)), yaw)
-
-
 def taught_path_of(teach: TeachMap, camera_forward_m: float = 0.10) -> TaughtPath:
     fwd = camera_forward_m / teach.metric_scale if teach.metric_scale else 0.0
     poses = []
@@ -68,9 +62,20 @@ def taught_path_of(teach: TeachMap, camera_forward_m: float = 0.10) -> TaughtPat
         T = np.eye(4)
         T[:3, :3] = matrix_from_quat(k.orientation_xyzw)
         T[:3, 3] = k.position
-        poses.append(_base_from_cam(T, fwd))
+        poses.append(base_pose_from_camera(T, fwd))
     return TaughtPath(np.array([p[:2] for p in poses]), np.array([p[2] for p in poses]),
                       teach.metric_scale)
+
+
+def route_goals(true_poses: list[Any]) -> dict[str, tuple[float, float, float]]:
+    """Where the route ends in the world, per direction, from the teach run's ground-truth
+    poses (PoseStamped, in time order): forward at the teach end, backward at the teach start
+    facing the other way (a robot returning home)."""
+    def pose_of(m: Any, turn: float = 0.0) -> tuple[float, float, float]:
+        q = m.pose.orientation
+        return (m.pose.position.x, m.pose.position.y,
+                yaw_from_quat([q.x, q.y, q.z, q.w]) + turn)
+    return {'forward': pose_of(true_poses[-1]), 'backward': pose_of(true_poses[0], math.pi)}
 
 
 def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
@@ -119,7 +124,8 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
                 if relocalised and reloc_t is None:
                     reloc_t = sim.time_s - t0
             if result is not None and result.ok and result.transform is not None:
-                pose = _base_from_cam(result.transform.apply_pose(out.T_map_cam), fwd_units)
+                pose = base_pose_from_camera(result.transform.apply_pose(out.T_map_cam),
+                                            fwd_units)
         slam_ok = slam.state in (SlamState.TRACKING, SlamState.RELOCALISED)
         cmd = follower.step(sim.time_s, pose, sim.time_s if pose else None,
                             relocalised and pose is not None, slam_ok or not relocalised)

@@ -52,7 +52,6 @@ class GroundTruthBox:
     y_max: float
     pixels: int  # visible pixels
     truncated: bool  # touches the image border
-    visible_fraction: float  # visible-box area / projected 3D bounding-box area (occlusion proxy)
     distance_m: float
 
 
@@ -249,22 +248,12 @@ class SimWorld:
         boxes = []
         for i in np.flatnonzero(counts >= min_pixels):
             label, cid = self.object_label(int(i))
-            corners = self.object_corners(int(i))
-            pc = corners @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
-            visible_fraction = 0.0
-            if (pc[:, 2] > 0.05).all():
-                uv = self.camera.project(pc)
-                px0, py0 = np.clip(uv.min(axis=0), 0, [w, h])
-                px1, py1 = np.clip(uv.max(axis=0), 0, [w, h])
-                proj = max(1.0, (px1 - px0) * (py1 - py0))
-                vis = (x_max[i] + 1 - x_min[i]) * (y_max[i] + 1 - y_min[i])
-                visible_fraction = float(min(1.0, vis / proj))
             centre_cam = T_cam_world[:3, :3] @ self.object_centre(int(i)) + T_cam_world[:3, 3]
             boxes.append(GroundTruthBox(
                 int(i), self.objects[i].name, label, cid, float(x_min[i]), float(y_min[i]),
                 float(x_max[i] + 1), float(y_max[i] + 1), int(counts[i]),
                 bool(x_min[i] <= 0 or y_min[i] <= 0 or x_max[i] >= w - 1 or y_max[i] >= h - 1),
-                visible_fraction, float(np.linalg.norm(centre_cam))))
+                float(np.linalg.norm(centre_cam))))
         return boxes
 
     def silhouette_pixels(self, indices: list[int]) -> dict[int, int]:

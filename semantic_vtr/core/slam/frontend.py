@@ -403,7 +403,6 @@ class MonoSlam:
                 angle > cfg.keyframe_rotation_deg) and self.frames_since_kf >= 2
 
     def _insert_keyframe(self, gray: NDArray[np.uint8], stamp_ns: int) -> None:
-        cfg = self.cfg
         kf_index = len(self.keyframes)
         tracked = np.flatnonzero(self.mp >= 0)
         kf = _Keyframe(kf_index, stamp_ns, self.T_cw.copy(), self.mp[tracked].copy(),
@@ -441,7 +440,6 @@ class MonoSlam:
         self.frames_since_kf = 0
         self.last_kf_tracked = int((self.mp >= 0).sum())
         self._update_scale()
-        del cfg
 
     def _refill(self, gray: NDArray[np.uint8], kf_index: int) -> None:
         need = self.cfg.max_features - len(self.pts)
