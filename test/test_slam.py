@@ -116,7 +116,10 @@ def test_node_over_dds_on_a_repeat_bag():
                      nodes=[lambda ctx: SlamFrontendNode(context=ctx, parameter_overrides=[
                          Parameter('compressed', value=True)])],
                      topics=['/camera/image_raw/compressed', '/camera/camera_info', '/odom'],
-                     rate=1.0, timeout_s=30.0)
+                     rate=0.5, timeout_s=45.0)
+    # Half rate: this test checks the node's DDS interface, not real-time speed on a loaded CI
+    # machine (at full rate a busy machine drops frames from the sensor-QoS queue, and the larger
+    # motion between the frames left can lose tracking for a while).
     poses = [m.msg for m in got if m.topic == 'slam/pose']
     clouds = [m.msg for m in got if m.topic == 'slam/tracked_points']
     status = [m.msg.status[0] for m in got if m.topic == 'slam/status']
