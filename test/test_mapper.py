@@ -71,6 +71,44 @@ def test_robust_lifting_rejects_the_background_seen_through_the_box():
     assert np.linalg.norm(naive - obj_c) > 0.8  # what averaging all points would give
 
 
+def floor_points(rng, n=200):
+    return np.c_[rng.uniform(0.8, 3.0, n), rng.uniform(-1.0, 1.0, n), np.zeros(n)]
+
+
+def test_ground_contact_places_a_floor_object_whose_points_are_all_background():
+    rng = np.random.default_rng(3)
+    T = camera_at(0, 0, 0)
+    chair = np.array([2.5, 0.2, 0.25])  # a 0.5 m box standing on the floor, the wall behind it
+    wall = np.c_[np.full(80, 3.0), rng.uniform(-0.2, 0.6, 80), rng.uniform(0.1, 0.8, 80)]
+    mapper = SemanticMapper(CAM)
+    xyz, uv = observe(T, np.vstack([floor_points(rng), wall]))
+    det = box_of(T, corners(chair, 0.5))
+    dets = DetectionArray(1, 'cam', 640, 360, (det,))
+    obs = mapper.update(T, xyz, uv, dets)
+    assert mapper.floor is not None
+    np.testing.assert_allclose(mapper.floor, [0, 0, 1, 0], atol=1e-6)  # the plane z = 0
+    (o,) = obs
+    assert o.n_points == 0  # from the ground contact: the wall points are behind its foot
+    # the front foot is at x = 2.25; the centre is half the object's size behind it
+    assert np.linalg.norm(o.position[:2] - chair[:2]) < 0.08
+    without = SemanticMapper(CAM, MapperConfig(ground_contact=False))
+    (w,) = without.update(T, xyz, uv, dets)
+    assert np.linalg.norm(w.position[:2] - chair[:2]) > 0.4  # on the wall, as before
+
+
+def test_ground_contact_keeps_the_points_of_an_object_that_stands_on_something():
+    rng = np.random.default_rng(4)
+    T = camera_at(0, 0, 0)
+    tv = np.array([2.0, 0.0, 0.9])  # on a cabinet: its box bottom ray meets the floor far behind
+    pts = cube(tv, 0.3, 30, rng) * [1, 1, 1]
+    pts[:, 0] = 1.9  # the screen's front
+    xyz, uv = observe(T, np.vstack([floor_points(rng), pts]))
+    mapper = SemanticMapper(CAM)
+    det = box_of(T, corners(tv, 0.3), 'tv', 62)
+    (o,) = mapper.update(T, xyz, uv, DetectionArray(1, 'cam', 640, 360, (det,)))
+    assert o.n_points > 10 and abs(o.position[0] - 1.9) < 0.05
+
+
 def test_paper_lifting_uses_the_upper_middle_point():
     rng = np.random.default_rng(1)
     T = camera_at(0, 0, 0)

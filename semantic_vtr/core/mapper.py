@@ -10,10 +10,15 @@ Two ways of lifting a box (``lifting``):
   (unique labels only, as the paper's map).
 * ``robust`` (default) -- the points inside the (slightly shrunk) box, a depth-consistency test
   that rejects background points seen through the box (the nearest depth cluster is kept), the
-  median of the kept points; observations are fused into landmarks (running median, count,
-  spread), associated by label + 3D distance relative to the scene depth + reprojection into
-  the box, several instances per label, promoted after N sightings, culled when seen once or
-  inconsistent.
+  median of the kept points; and, on a ground robot, the *ground contact*: the floor plane
+  (fitted every frame to the tracked points well below the horizon, filtered; near horizontal
+  in the gravity-aligned map), and the ray through the middle of the box's
+  bottom edge meets it where the object stands. That depth bounds the object's: points farther
+  than it are background (the wall behind a chair, seen through it), and an object whose points
+  are clearly nearer stands on something (a TV on a cabinet) and keeps its point estimate.
+  Observations are fused into landmarks (running median, count, spread), associated by
+  label + 3D distance relative to the scene depth + reprojection into the box, several instances
+  per label, promoted after N sightings, culled when seen once or inconsistent.
 
 Distances are in map units; the gate is relative to the median depth of the tracked points (a
 map statistic), so the mapper works at any monocular scale.
@@ -55,6 +60,14 @@ class MapperConfig:
     max_spread_rel: float = 0.3  # spread / median scene depth above this: inconsistent
     max_observations: int = 60
     max_detections_per_frame: int = 50
+    # ground contact (robust lifting): the floor from the tracked points below the horizon
+    ground_contact: bool = True
+    floor_rows_below_px: float = 40.0  # points this far below the principal point: floor candidates
+    floor_min_points: int = 15
+    floor_max_iqr_rel: float = 0.15  # floor heights must agree within this fraction (IQR / median)
+    min_contact_rows_px: float = 8.0  # box bottom at least this far below the horizon
+    elevated_ratio: float = 0.85  # points nearer than this x the contact depth: object not on floor
+    contact_centre_factor: float = 0.5  # centre behind the front contact: x min(box w, h) [map]
 
 
 @dataclass(frozen=True)
@@ -112,26 +125,72 @@ def lift_paper(det: Detection, xyz: NDArray[np.float64], uv: NDArray[np.float64]
     return xyz[inside][near].mean(axis=0)
 
 
+def ground_contact_depth(det: Detection, T_cam_map: NDArray[np.float64],
+                         floor: NDArray[np.float64], camera: PinholeCamera,
+                         min_rows_px: float = 8.0) -> float | None:
+    """Depth (camera z, map units) at which the ray through the middle of the box's bottom edge
+    meets the floor plane ``floor`` = (n, o) with n . X + o = 0 (map frame, n up); None when that
+    ray does not point down at the floor by at least ``min_rows_px`` rows."""
+    K = camera.K
+    x1, _, x2, y2 = det.bbox.corners
+    ray_cam = np.array([(0.5 * (x1 + x2) - K[0, 2]) / K[0, 0], (y2 - K[1, 2]) / K[1, 1], 1.0])
+    R_map_cam = T_cam_map[:3, :3].T
+    centre = -R_map_cam @ T_cam_map[:3, 3]
+    n, o = np.asarray(floor[:3]), float(floor[3])
+    height = float(n @ centre + o)  # the camera above the floor
+    down = -float(n @ (R_map_cam @ ray_cam))  # towards the floor per unit of depth
+    if not height > 0 or down * K[1, 1] < min_rows_px:
+        return None
+    return height / down
+
+
 def lift_robust(det: Detection, xyz: NDArray[np.float64], uv: NDArray[np.float64],
-                T_cam_map: NDArray[np.float64], cfg: MapperConfig, camera: PinholeCamera
+                T_cam_map: NDArray[np.float64], cfg: MapperConfig, camera: PinholeCamera,
+                floor: NDArray[np.float64] | None = None
                 ) -> tuple[NDArray[np.float64], int] | None:
     """Points inside the shrunk box, the nearest depth cluster (background seen through the box
-    rejected), its median depth, and the object centre on the box-centre ray behind it."""
+    rejected), its median depth, and the object centre on the box-centre ray behind it; with
+    the ``floor`` plane (n . X + o = 0, map frame) the ground contact bounds that depth (module
+    docstring).
+
+    Returns the position and the number of points used (0: from the ground contact alone)."""
     if det.truncated:
         return None
+    contact = None
+    if cfg.ground_contact and floor is not None:
+        contact = ground_contact_depth(det, T_cam_map, floor, camera,
+                                       cfg.min_contact_rows_px)
+    front, n = _front_depth(det, xyz, uv, T_cam_map, cfg)
+    if contact is not None and (front is None or front > cfg.elevated_ratio * contact):
+        front, n = contact, 0  # on the floor: its points, if any, are no nearer than its foot
+    if front is None:
+        return None
+    x1, y1, x2, y2 = det.bbox.corners
+    K = camera.K
+    w_m = (x2 - x1) * front / K[0, 0]
+    h_m = (y2 - y1) * front / K[1, 1]
+    factor = cfg.contact_centre_factor if n == 0 else cfg.centre_depth_factor
+    d = front + factor * min(w_m, h_m)
+    ray = np.array([(det.bbox.center_x - K[0, 2]) / K[0, 0],
+                    (det.bbox.center_y - K[1, 2]) / K[1, 1], 1.0]) * d
+    T_map_cam = np.linalg.inv(T_cam_map)
+    return T_map_cam[:3, :3] @ ray + T_map_cam[:3, 3], n
+
+
+def _front_depth(det: Detection, xyz: NDArray[np.float64], uv: NDArray[np.float64],
+                 T_cam_map: NDArray[np.float64], cfg: MapperConfig) -> tuple[float | None, int]:
+    """Median depth of the nearest depth cluster of the points in the shrunk upper box."""
     x1, y1, x2, y2 = det.bbox.corners
     sx, sy = cfg.box_shrink * (x2 - x1), cfg.box_shrink * (y2 - y1)
     # the upper part of the box: its bottom holds the floor in front of and under the object
     bottom = y1 + cfg.upper_fraction * (y2 - y1)
     inside = _inside(uv, (x1 + sx, y1 + sy, x2 - sx, min(y2 - sy, bottom)))
     if inside.sum() < cfg.min_points:
-        return None
-    pts = xyz[inside]
-    depth = pts @ T_cam_map[2, :3] + T_cam_map[2, 3]
-    ok = depth > 0
-    pts, depth = pts[ok], depth[ok]
-    if len(pts) < cfg.min_points:
-        return None
+        return None, 0
+    depth = xyz[inside] @ T_cam_map[2, :3] + T_cam_map[2, 3]
+    depth = depth[depth > 0]
+    if len(depth) < cfg.min_points:
+        return None, 0
     # the nearest depth cluster: split the sorted depths at the first large relative gap that
     # leaves enough points in front (background seen through a chair's back is behind it)
     order = np.argsort(depth)
@@ -142,21 +201,9 @@ def lift_robust(det: Detection, xyz: NDArray[np.float64], uv: NDArray[np.float64
         if i + 1 >= cfg.min_points:
             cut = i + 1
             break
-    keep = np.zeros(len(depth), bool)
-    keep[order[:cut]] = True
-    if keep.sum() < cfg.min_points:
-        return None
-    # the object's centre: on the ray through the box centre, behind the visible front surface
-    # by a fraction of the object's smaller extent (so that views from opposite sides agree)
-    front = float(np.median(depth[keep]))
-    K = camera.K
-    w_m = (x2 - x1) * front / K[0, 0]
-    h_m = (y2 - y1) * front / K[1, 1]
-    d = front + cfg.centre_depth_factor * min(w_m, h_m)
-    ray = np.array([(det.bbox.center_x - K[0, 2]) / K[0, 0],
-                    (det.bbox.center_y - K[1, 2]) / K[1, 1], 1.0]) * d
-    T_map_cam = np.linalg.inv(T_cam_map)
-    return T_map_cam[:3, :3] @ ray + T_map_cam[:3, 3], int(keep.sum())
+    if cut < cfg.min_points:
+        return None, 0
+    return float(np.median(d[:cut])), int(cut)
 
 
 class SemanticMapper:
@@ -172,6 +219,7 @@ class SemanticMapper:
         self._next_id = 0
         self.frame = 0
         self.scene_depth = 1.0
+        self.floor: NDArray[np.float64] | None = None  # (nx, ny, nz, o): n.X + o = 0, n up
         self.stats = {'frames': 0, 'detections': 0, 'lifted': 0, 'dropped_truncated': 0,
                       'dropped_no_points': 0, 'dropped_bad_input': 0, 'culled': 0}
 
@@ -200,6 +248,7 @@ class SemanticMapper:
             if len(pos):
                 self.scene_depth = 0.9 * self.scene_depth + 0.1 * float(np.median(pos)) \
                     if self.stats['frames'] > 1 else float(np.median(pos))
+            self._update_floor(T, xyz, uv)
         dets = [d for d in detections.detections if d.score >= cfg.min_score]
         if len(dets) > cfg.max_detections_per_frame:
             LOG.warning('mapper: %d detections in one frame, keeping the best %d', len(dets),
@@ -219,7 +268,7 @@ class SemanticMapper:
                 p = lift_paper(d, xyz, uv, cfg)
                 n = 1
             else:
-                r = lift_robust(d, xyz, uv, T_cam_map, cfg, self.camera)
+                r = lift_robust(d, xyz, uv, T_cam_map, cfg, self.camera, self.floor)
                 p, n = (None, 0) if r is None else r
             if p is None:
                 self.stats['dropped_no_points'] += 1
@@ -231,6 +280,36 @@ class SemanticMapper:
             self._associate(o, T_cam_map)
         self._cull()
         return obs
+
+    def _update_floor(self, T_map_cam: NDArray[np.float64], xyz: NDArray[np.float64],
+                      uv: NDArray[np.float64]) -> None:
+        """Track the floor plane (map frame) from the tracked points well below the horizon: a
+        least-squares plane through those that agree on one height, accepted when it is near
+        horizontal. A slow filter: it follows the slow scale and tilt drift of monocular SLAM,
+        not one frame's outliers."""
+        cfg = self.cfg
+        if not cfg.ground_contact:
+            return
+        low = uv[:, 1] > self.camera.K[1, 2] + cfg.floor_rows_below_px
+        if low.sum() < cfg.floor_min_points:
+            return
+        pts = xyz[low]
+        h = T_map_cam[2, 3] - pts[:, 2]
+        med = float(np.median(h))
+        if not med > 0:
+            return
+        band = np.abs(h - med) < cfg.floor_max_iqr_rel * med
+        if band.sum() < cfg.floor_min_points:
+            return
+        q = pts[band]
+        c = q.mean(axis=0)
+        _, sv, vt = np.linalg.svd(q - c, full_matrices=False)
+        n = vt[2] if vt[2, 2] > 0 else -vt[2]
+        if n[2] < math.cos(math.radians(10.0)) or sv[1] < 1e-9:
+            return
+        plane = np.append(n, -float(n @ c))  # n . X + o = 0 on the floor, n up
+        self.floor = plane if self.floor is None else 0.8 * self.floor + 0.2 * plane
+        self.floor[:4] /= np.linalg.norm(self.floor[:3])
 
     def _associate(self, o: Observation, T_cam_map: NDArray[np.float64]) -> None:
         cfg = self.cfg

@@ -40,6 +40,8 @@ class RepeatResult:
     repeat_objects: int = 0
     relocalisation: str = ''
     trajectory: list[tuple[float, float, float]] = field(default_factory=list)
+    # the base pose the follower was given at each step (teach_map frame), None when it had none
+    estimates: list[tuple[float, float, float] | None] = field(default_factory=list)
     frame_ms: list[float] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
@@ -100,6 +102,7 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
     reloc_t = None
     result = None
     traj, frame_ms = [], []
+    estimates: list[tuple[float, float, float] | None] = []
     k = 0
     t0 = sim.time_s
     state = FollowerState.WAITING
@@ -133,6 +136,7 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
         frame_ms.append((time.perf_counter() - a) * 1e3)
         s = sim.state
         traj.append((s.x, s.y, s.yaw))
+        estimates.append(pose)
         state, reason = cmd.state, cmd.reason
         if state in (FollowerState.ARRIVED, FollowerState.GAVE_UP):
             break
@@ -144,4 +148,4 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
                         abs(math.degrees(float(wrap_angle(s.yaw - goal_pose[2])))),
                         sim.time_s - t0, reloc_t, len(mapper.objects()),
                         '' if result is None else f'{result.state.value}: {result.reason}',
-                        traj, frame_ms)
+                        traj, estimates, frame_ms)
