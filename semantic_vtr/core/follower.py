@@ -37,7 +37,8 @@ class FollowerState(str, enum.Enum):
     ALIGNING = 'ALIGNING'  # at the end point, turning to the final heading
     ARRIVED = 'ARRIVED'
     STOPPED = 'STOPPED'  # a safety stop (reason given)
-    GAVE_UP = 'GAVE_UP'  # the initial motion did not relocalise in time
+    RECOVERING = 'RECOVERING'  # relocalisation lost while driving: the slow search arc again
+    GAVE_UP = 'GAVE_UP'  # the initial motion (or a recovery) did not relocalise in time
 
 
 @dataclass(frozen=True)
@@ -61,6 +62,11 @@ class FollowerConfig:
     # translation to initialise (radius v / w ~ 0.23 m, so the robot stays near its start)
     initial_motion_max_s: float = 40.0
     initial_motion_max_rad: float = 2.5 * math.pi
+    # relocalisation lost or ambiguous while driving: stop at once; after recovery_after_s
+    # still without it, search with the initial-motion arc again (at most recovery_max_s, then
+    # give up). A standing robot sees nothing new, so waiting alone would never resolve it.
+    recovery_after_s: float = 2.0  # < 0: never search, stay stopped
+    recovery_max_s: float = 30.0
 
     def __post_init__(self) -> None:
         if self.direction not in ('forward', 'backward'):
@@ -144,6 +150,7 @@ class GoalFollower:
         self._initial_t0: float | None = None
         self._initial_turned = 0.0
         self.ever_relocalised = False
+        self._lost_since: float | None = None
 
     # ------------------------------------------------------------------ units
     def _to_m(self, d_units: float) -> float:
@@ -176,12 +183,12 @@ class GoalFollower:
         if self.state == FollowerState.ARRIVED:
             return self._out(0.0, 0.0, 'arrived', dt, smooth=False)
         if self.state == FollowerState.GAVE_UP:
-            return self._out(0.0, 0.0, 'initial motion gave up: not relocalised', dt,
-                             smooth=False)
+            return self._out(0.0, 0.0, 'gave up: not relocalised', dt, smooth=False)
         if not self.ever_relocalised and not relocalised:
             return self._initial_motion(now_s, dt, slam_ok)
         if not relocalised:
-            return self._stop('relocalisation lost or ambiguous')
+            return self._recover(now_s, dt, slam_ok)
+        self._lost_since = None
         if not slam_ok:
             return self._stop('SLAM tracking lost')
         if pose is None or pose_stamp_s is None:
@@ -207,6 +214,22 @@ class GoalFollower:
         return self._out(cfg.initial_linear_mps, cfg.initial_turn_rps,
                          'initial motion: a slow tight arc to initialise SLAM and see objects' +
                          ('' if slam_ok else ' (SLAM initialising)'), dt)
+
+    def _recover(self, now_s: float, dt: float, slam_ok: bool) -> Command:
+        cfg = self.config
+        if self._lost_since is None:
+            self._lost_since = now_s
+        lost_for = now_s - self._lost_since
+        if cfg.recovery_after_s < 0 or lost_for < cfg.recovery_after_s:
+            return self._stop('relocalisation lost or ambiguous')
+        if lost_for > cfg.recovery_after_s + cfg.recovery_max_s:
+            self.state = FollowerState.GAVE_UP
+            return self._out(0.0, 0.0, 'recovery gave up: relocalisation not regained', dt,
+                             smooth=False)
+        self.state = FollowerState.RECOVERING
+        return self._out(cfg.initial_linear_mps, cfg.initial_turn_rps,
+                         'relocalisation lost or ambiguous: searching with the slow arc' +
+                         ('' if slam_ok else ' (SLAM not tracking)'), dt)
 
     def _drive(self, xy: NDArray[np.float64], yaw: float, dt: float) -> Command:
         cfg, route = self.config, self.route

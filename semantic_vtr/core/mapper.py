@@ -220,6 +220,7 @@ class SemanticMapper:
         self.frame = 0
         self.scene_depth = 1.0
         self.floor: NDArray[np.float64] | None = None  # (nx, ny, nz, o): n.X + o = 0, n up
+        self.camera_height: float | None = None  # the camera above that floor [map units]
         self.stats = {'frames': 0, 'detections': 0, 'lifted': 0, 'dropped_truncated': 0,
                       'dropped_no_points': 0, 'dropped_bad_input': 0, 'culled': 0}
 
@@ -310,6 +311,15 @@ class SemanticMapper:
         plane = np.append(n, -float(n @ c))  # n . X + o = 0 on the floor, n up
         self.floor = plane if self.floor is None else 0.8 * self.floor + 0.2 * plane
         self.floor[:4] /= np.linalg.norm(self.floor[:3])
+        self.camera_height = float(self.floor[:3] @ T_map_cam[:3, 3] + self.floor[3])
+
+    def metric_scale(self, camera_height_m: float) -> float | None:
+        """Metres per map unit near the camera, from its known mounting height above the floor
+        and the floor plane (None until the floor has been seen). Local: it follows the scale
+        drift of monocular SLAM, unlike a whole-run odometry estimate."""
+        if not camera_height_m > 0 or self.camera_height is None or not self.camera_height > 0:
+            return None
+        return camera_height_m / self.camera_height
 
     def _associate(self, o: Observation, T_cam_map: NDArray[np.float64]) -> None:
         cfg = self.cfg

@@ -489,6 +489,10 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
     sim = Similarity4(float(s_b), float(wrap_angle(y_b)), (float(t_b[0]), float(t_b[1]), tz))
     rms = math.sqrt(best[2] / n_in) if n_in else float('nan')
     margin = n_in - second_inliers
+    # equal evidence keeps the previous estimate (the prior breaks the tie, never a deficit)
+    keeps_prior = prior is not None and margin >= 0 and not _distinct(
+        best[3], (prior.scale, prior.yaw_rad, np.asarray(prior.translation[:2])), probe, tau,
+        cfg.distinct_yaw_rad)
     # predicted accuracy of the least-squares fit: sigma^2 / sum |p_i - centroid|^2 for the yaw
     yaw_std = pos_std = float('nan')
     if n_in >= 2:
@@ -515,7 +519,7 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
                                     f'matched objects too close together (span {spread:.3g}, '
                                     f'inlier threshold {tau:.3g}){note}', confidence=0.0,
                                     **common_kwargs)  # type: ignore[arg-type]
-    if margin < cfg.min_margin:
+    if margin < cfg.min_margin and not keeps_prior:
         return RelocalizationResult(RelocState.AMBIGUOUS,
                                     f'a distinct transform explains {second_inliers} objects, as '
                                     f'many as the best ({n_in}): symmetric or repetitive layout'

@@ -88,6 +88,7 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
     """Repeat the taught route from ``start`` (world) and score the end against ``goal_pose``
     (the world pose where the route ends in this direction)."""
     sim = Simulator(scenario, start=start, seed=seed, ground_truth=False, world=world)
+    camera_height_m = scenario.camera.height_m
     if world is not None:
         for i, o in enumerate(scenario.objects):
             world.move_object(i, o.x, o.y, o.yaw_rad)
@@ -119,9 +120,12 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
             dets = detector.detect(frame.image_bgr, frame.stamp_ns)
             mapper.update(out.T_map_cam, out.points_xyz, out.points_uv, dets)
             if k % reloc_every == 0:
-                if teach.metric_scale and slam.metric_scale:  # both scales known: use them
+                # metres per unit of both maps known (the repeat's from the camera's height
+                # above the floor, else from odometry): the repeat -> teach scale is known
+                live_scale = mapper.metric_scale(camera_height_m) or slam.metric_scale
+                if teach.metric_scale and live_scale:
                     reloc.config = replace(reloc.config,
-                                           expected_scale=slam.metric_scale / teach.metric_scale)
+                                           expected_scale=live_scale / teach.metric_scale)
                 result = reloc.update(ObjectSet.from_objects(mapper.objects()))
                 relocalised = result.ok
                 if relocalised and reloc_t is None:
