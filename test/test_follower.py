@@ -155,3 +155,34 @@ def test_node_publishes_zero_until_relocalised_and_on_stop(ros_context):
     assert 0.0 <= twists[0].linear.x <= 0.08 and 0 < twists[0].angular.z <= 0.35 + 1e-9
     assert (twists[1].linear.x, twists[1].angular.z) == (0.0, 0.0)
     assert sent == [FollowerState.INITIAL_MOTION, FollowerState.STOPPED]
+
+
+def test_relocalisation_lost_stops_then_searches_then_gives_up():
+    cfg = FollowerConfig(recovery_after_s=1.0, recovery_max_s=3.0)
+    f = GoalFollower(l_path(), cfg)
+    for k in range(20):
+        f.step(0.05 * k, (0.0, 0.0, 0.0), 0.05 * k, relocalised=True)
+    assert f.v > 0
+    t0 = 1.0
+    lost = [f.step(t0 + 0.1 * k, None, None, relocalised=False) for k in range(60)]
+    assert (lost[0].linear_mps, lost[0].angular_rps) == (0.0, 0.0)  # a stop at once
+    assert all(c.state == FollowerState.STOPPED for c in lost[:10])
+    arc = [c for c in lost if c.state == FollowerState.RECOVERING]
+    assert arc and max(c.linear_mps for c in arc) <= cfg.initial_linear_mps + 1e-9
+    assert max(c.angular_rps for c in arc) > 0
+    assert lost[-1].state == FollowerState.GAVE_UP
+    assert (lost[-1].linear_mps, lost[-1].angular_rps) == (0.0, 0.0)
+    # regained in time: it drives again
+    g = GoalFollower(l_path(), cfg)
+    for k in range(20):
+        g.step(0.05 * k, (0.0, 0.0, 0.0), 0.05 * k, relocalised=True)
+    for k in range(20):
+        g.step(1.0 + 0.1 * k, None, None, relocalised=False)
+    assert g.state == FollowerState.RECOVERING
+    c = g.step(3.5, (0.1, 0.0, 0.0), 3.5, relocalised=True)
+    assert c.state == FollowerState.DRIVING
+    never = GoalFollower(l_path(), FollowerConfig(recovery_after_s=-1.0))
+    for k in range(20):
+        never.step(0.05 * k, (0.0, 0.0, 0.0), 0.05 * k, relocalised=True)
+    assert all(never.step(1.0 + k, None, None, relocalised=False).state ==
+               FollowerState.STOPPED for k in range(50))

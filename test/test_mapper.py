@@ -5,6 +5,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import pytest
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
@@ -87,6 +88,8 @@ def test_ground_contact_places_a_floor_object_whose_points_are_all_background():
     obs = mapper.update(T, xyz, uv, dets)
     assert mapper.floor is not None
     np.testing.assert_allclose(mapper.floor, [0, 0, 1, 0], atol=1e-6)  # the plane z = 0
+    assert mapper.metric_scale(0.45) == pytest.approx(1.0)  # the camera 0.45 units up
+    assert mapper.metric_scale(0.0) is None
     (o,) = obs
     assert o.n_points == 0  # from the ground contact: the wall points are behind its foot
     # the front foot is at x = 2.25; the centre is half the object's size behind it

@@ -219,3 +219,41 @@ def test_known_scale_rules_out_wrong_matches():
     off = relocalize_robust(case.teach, case.repeat,
                             RobustConfig(expected_scale=case.truth.scale * 3.0))
     assert not off.ok  # a contradicting scale finds nothing
+
+
+def _line_layout(tv_height=1.0, far_chair_height=0.9):
+    """chair - tv - chair on a line (plus a plant far away): symmetric in the plane."""
+    teach = objects(['chair', 'tv', 'chair', 'potted plant'],
+                    [[0, 0, 0.3], [1, 0, tv_height], [2, 0, far_chair_height], [5, 4, 0.4]])
+    rep = objects(['chair', 'tv', 'chair'],
+                  [[0, 0, 0.3], [0, 1, tv_height], [0, 2, far_chair_height]], 10)
+    return teach, rep
+
+
+def test_object_heights_break_a_symmetry_of_the_plane():
+    teach, rep = _line_layout()
+    flat = relocalize_robust(teach, rep, RobustConfig(height_threshold_rel=0.0))
+    assert flat.state == RelocState.AMBIGUOUS  # in the plane the flip explains as much
+    res = relocalize_robust(teach, rep)  # the flip puts the low chair on the high one
+    assert res.state == RelocState.RELOCALISED, res
+    assert abs(wrap_angle(res.transform.yaw_rad + math.pi / 2)) < 1e-6
+    assert sorted(res.matches) == [(10, 0), (11, 1), (12, 2)]
+    strict = relocalize_robust(teach, rep, RobustConfig(first_fix_margin=3))
+    assert strict.state == RelocState.AMBIGUOUS  # margin 2: not enough for a first fix
+
+
+def test_the_prior_breaks_a_tie_but_never_a_deficit():
+    teach, rep = _line_layout(far_chair_height=0.3)  # symmetric in 3D too
+    assert relocalize_robust(teach, rep).state == RelocState.AMBIGUOUS
+    reloc = Relocalizer(teach, config=RobustConfig(min_inliers=3))
+    wider = objects(['chair', 'tv', 'chair', 'potted plant'],
+                    [[0, 0, 0.3], [0, 1, 1.0], [0, 2, 0.3], [-4, 5, 0.4]], 10)
+    first = reloc.update(wider)  # the plant settles it
+    assert first.state == RelocState.RELOCALISED
+    tie = reloc.update(rep)  # the plant is gone: equal evidence keeps the estimate
+    assert tie.state == RelocState.RELOCALISED
+    assert abs(wrap_angle(tie.transform.yaw_rad - first.transform.yaw_rad)) < 1e-6
+    flipped = objects(['chair', 'tv', 'chair', 'potted plant'],
+                      [[0, 0, 0.3], [0, 1, 1.0], [0, 2, 0.3], [4, -3, 0.4]], 10)
+    other = reloc.update(flipped)  # more evidence for the flip wins
+    assert other.ok and abs(wrap_angle(other.transform.yaw_rad - first.transform.yaw_rad)) > 1

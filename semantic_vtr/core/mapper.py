@@ -221,6 +221,7 @@ class SemanticMapper:
         self.scene_depth = 1.0
         self.floor: NDArray[np.float64] | None = None  # (nx, ny, nz, o): n.X + o = 0, n up
         self.camera_height: float | None = None  # the camera above that floor [map units]
+        self._floor_rejected = 0
         self.stats = {'frames': 0, 'detections': 0, 'lifted': 0, 'dropped_truncated': 0,
                       'dropped_no_points': 0, 'dropped_bad_input': 0, 'culled': 0}
 
@@ -296,10 +297,13 @@ class SemanticMapper:
             return
         pts = xyz[low]
         h = T_map_cam[2, 3] - pts[:, 2]
-        med = float(np.median(h))
-        if not med > 0:
+        # the floor is the lowest surface in view: centre the band on the upper quartile of the
+        # heights below the camera, so that seats, shelves and table tops low in the image do
+        # not pull it up
+        ref = float(np.percentile(h, 75))
+        if not ref > 0:
             return
-        band = np.abs(h - med) < cfg.floor_max_iqr_rel * med
+        band = np.abs(h - ref) < cfg.floor_max_iqr_rel * ref
         if band.sum() < cfg.floor_min_points:
             return
         q = pts[band]
@@ -309,6 +313,12 @@ class SemanticMapper:
         if n[2] < math.cos(math.radians(10.0)) or sv[1] < 1e-9:
             return
         plane = np.append(n, -float(n @ c))  # n . X + o = 0 on the floor, n up
+        height = float(n @ T_map_cam[:3, 3] + plane[3])
+        if self.camera_height is not None and abs(height / self.camera_height - 1.0) > 0.3:
+            self._floor_rejected += 1  # one frame's odd plane; many in a row: start again
+            if self._floor_rejected < 20:
+                return
+        self._floor_rejected = 0
         self.floor = plane if self.floor is None else 0.8 * self.floor + 0.2 * plane
         self.floor[:4] /= np.linalg.norm(self.floor[:3])
         self.camera_height = float(self.floor[:3] @ T_map_cam[:3, 3] + self.floor[3])

@@ -298,6 +298,12 @@ class RobustConfig:
     inlier_threshold_m: float | None = None  # absolute [teach units], overrides the relative one
     min_inliers: int = 3
     min_margin: int = 1  # best must explain this many more inliers than any distinct rival
+    # ... and this many for a first fix (no prior yet): a wrong first fix sends the robot off,
+    # a later one only delays it (the search motion keeps adding objects)
+    first_fix_margin: int = 1
+    # matched objects' heights must agree (after scale and a common offset) within this
+    # fraction of the teach map's size (0: no height test)
+    height_threshold_rel: float = 0.05
     max_hypotheses: int = 600  # exhaustive below this, sampled above
     scale_range: tuple[float, float] = (0.05, 20.0)  # plausible repeat->teach scales
     refine_iterations: int = 3
@@ -381,6 +387,18 @@ def _assign(q: NDArray[np.float64], T: NDArray[np.float64], same: NDArray[np.boo
     return [(int(r), int(c), float(d[r, c])) for r, c in zip(rows, cols) if cost[r, c] < big]
 
 
+def _consistent_heights(assignment: list[tuple[int, int, float]], Rz: NDArray[np.float64],
+                        Tz: NDArray[np.float64], scale: float, tau_z: float
+                        ) -> list[tuple[int, int, float]]:
+    """Drop the pairs whose heights disagree: both maps are gravity-aligned, so a matched
+    object's height maps by the scale and one common offset (the median over the pairs)."""
+    if len(assignment) < 2 or not math.isfinite(tau_z):
+        return assignment
+    dz = np.array([Tz[t] - scale * Rz[r] for r, t, _ in assignment])
+    ok = np.abs(dz - np.median(dz)) <= tau_z
+    return [a for a, k in zip(assignment, ok) if k]
+
+
 def _distinct(a: tuple[float, float, NDArray[np.float64]], b: tuple[float, float,
               NDArray[np.float64]], probe: NDArray[np.float64], tau: float,
               yaw_tol: float) -> bool:
@@ -410,6 +428,9 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
     rng = np.random.default_rng(cfg.seed)
     H = _hypotheses(teach, repeat, cfg, rng)
     R, T = repeat.positions[:, :2], teach.positions[:, :2]
+    Rz, Tz = repeat.positions[:, 2], teach.positions[:, 2]
+    tau_z = cfg.height_threshold_rel * _scale_of(teach) if cfg.height_threshold_rel > 0 \
+        else math.inf
     rl = np.array(repeat.labels, dtype=object)
     tl = np.array(teach.labels, dtype=object)
     same = rl[:, None] == tl[None, :]
@@ -448,7 +469,7 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
             c_, sn_ = math.cos(y_), math.sin(y_)
             q = s_ * np.stack([c_ * R[:, 0] - sn_ * R[:, 1], sn_ * R[:, 0] + c_ * R[:, 1]],
                               axis=1) + t_
-            assignment = _assign(q, T, same, tau)
+            assignment = _consistent_heights(_assign(q, T, same, tau), Rz, Tz, s_, tau_z)
             if len(assignment) < 2:
                 break
             src = R[[a[0] for a in assignment]]
@@ -519,7 +540,9 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
                                     f'matched objects too close together (span {spread:.3g}, '
                                     f'inlier threshold {tau:.3g}){note}', confidence=0.0,
                                     **common_kwargs)  # type: ignore[arg-type]
-    if margin < cfg.min_margin and not keeps_prior:
+    need_margin = cfg.min_margin if prior is not None else max(cfg.min_margin,
+                                                                  cfg.first_fix_margin)
+    if margin < need_margin and not keeps_prior:
         return RelocalizationResult(RelocState.AMBIGUOUS,
                                     f'a distinct transform explains {second_inliers} objects, as '
                                     f'many as the best ({n_in}): symmetric or repetitive layout'

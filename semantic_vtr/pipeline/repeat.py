@@ -95,7 +95,8 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
     slam = MonoSlam(sim.camera)
     mapper = SemanticMapper(sim.camera)
     reloc = Relocalizer(ObjectSet.from_objects(teach.objects), reloc_method,
-                        RobustConfig(min_inliers=4, inlier_threshold_rel=0.15))
+                        RobustConfig(min_inliers=4, inlier_threshold_rel=0.15,
+                                     first_fix_margin=1))
     follower = GoalFollower(taught_path_of(teach), FollowerConfig(direction=direction,
                                                                   controller=controller))
     fwd_units = 0.10 / teach.metric_scale if teach.metric_scale else 0.0
@@ -120,11 +121,14 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
             dets = detector.detect(frame.image_bgr, frame.stamp_ns)
             mapper.update(out.T_map_cam, out.points_xyz, out.points_uv, dets)
             if k % reloc_every == 0:
-                # metres per unit of both maps known (the repeat's from the camera's height
-                # above the floor, else from odometry): the repeat -> teach scale is known
-                live_scale = mapper.metric_scale(camera_height_m) or slam.metric_scale
+                # metres per unit of both maps known: the repeat -> teach scale is known. The
+                # repeat's from wheel odometry once SLAM has estimated it, until then from the
+                # camera's known height above the floor plane (at once, but rougher: +-15 %)
+                live_scale, tol = slam.metric_scale, 0.2
+                if not live_scale:
+                    live_scale, tol = mapper.metric_scale(camera_height_m), 0.15
                 if teach.metric_scale and live_scale:
-                    reloc.config = replace(reloc.config,
+                    reloc.config = replace(reloc.config, scale_tolerance=tol,
                                            expected_scale=live_scale / teach.metric_scale)
                 result = reloc.update(ObjectSet.from_objects(mapper.objects()))
                 relocalised = result.ok
