@@ -9,3 +9,4 @@ semantic_mapper:
     promote_after: 3            # sightings before an object enters the map
     publish_hz: 2.0
     map_frame_id: slam_map
+    camera_height_m: 0.45       # > 0: live-map scale from the floor until slam/scale (odometry)

@@ -47,7 +47,13 @@ class PathFollowerNode(Node):
                                     float_range=(0.0, math.pi)),
             stale_timeout_s=declare(self, 'stale_timeout_s', 0.5,
                                     'Stop when the pose is older than this [s].',
-                                    float_range=(0.05, 10.0)))
+                                    float_range=(0.05, 10.0)),
+            recovery_after_s=declare(self, 'recovery_after_s', 2.0,
+                                     'Relocalisation lost this long: search with the slow arc '
+                                     '[s] (< 0: stay stopped).', float_range=(-1.0, 60.0)),
+            recovery_max_s=declare(self, 'recovery_max_s', 30.0,
+                                   'Give up a search after this long [s].',
+                                   float_range=(0.0, 600.0)))
         self.camera_forward_m = declare(self, 'camera_forward_m', 0.10,
                                         'Optical centre ahead of base_link [m].',
                                         float_range=(-1.0, 1.0))

@@ -50,6 +50,10 @@ class SemanticMapperNode(Node):
                                               'Maximum rate of semantic_map [Hz].',
                                               float_range=(0.1, 100.0))
         self.frame_id = declare(self, 'map_frame_id', 'slam_map', 'Frame of the map.')
+        self.camera_height_m = declare(
+            self, 'camera_height_m', 0.0, 'Optical centre above the floor [m]; > 0: the live '
+            "map's metric scale from the floor plane until slam/scale arrives.",
+            float_range=(0.0, 5.0))
         if self.mode not in ('teach', 'repeat'):
             raise ConfigError(f"parameter mode must be 'teach' or 'repeat', got {self.mode!r}")
         if lifting not in ('robust', 'paper'):
@@ -151,8 +155,9 @@ class SemanticMapperNode(Node):
     def publish(self, stamp_ns: int) -> None:
         assert self.core is not None
         objs = self.core.objects()
+        scale = self.metric_scale or self.core.metric_scale(self.camera_height_m)
         self.pub_map.publish(cv.semantic_map_to_msg(SemanticMapMessage(
-            stamp_ns, self.frame_id, objs, self.metric_scale,
+            stamp_ns, self.frame_id, objs, scale,
             extras={'scene_depth': self.core.scene_depth, 'stats': self.core.stats,
                     'expired': self.sync.expired})))
         arr = MarkerArray()
