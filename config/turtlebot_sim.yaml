@@ -9,3 +9,4 @@ turtlebot_sim:
     ground_truth_detections: true
     seed: 0
     camera_frame_id: camera_optical_frame
+    drive_teach_route: false   # true: a scripted operator drives the teach route (cmd_vel ignored)

@@ -278,20 +278,3 @@ def test_offline_teach_cli(tmp_path, capsys):
     assert (tmp_path / 'm.png').stat().st_size > 5000
     assert cli_main(['map', 'validate', str(out)]) == 0
 
-
-def test_teach_bag_regression_map_against_the_scenario_ground_truth():
-    """Bag regression: the committed teach bag -> SLAM + YOLOX-Nano + mapper -> a map whose
-    objects lie where the simulator put them (docs/benchmarks.md, `bench mapping`: median
-    0.16 m, 10 matched, 1 spurious, 5 distinct chairs)."""
-    from semantic_vtr.bench.mapping_bench import evaluate_map, ground_truth_objects, seen_objects
-    from semantic_vtr.io.offline_teach import teach_from_bag
-    from semantic_vtr.share import config_path
-    from semantic_vtr.sim.scenario import load_scenario
-    bag = Path(__file__).resolve().parents[1] / 'bags' / 'lab_teach.mcap'
-    sc = load_scenario(config_path('scenario_lab.yaml'))
-    gt = ground_truth_objects(sc)
-    row = evaluate_map(teach_from_bag(bag), gt, seen_objects(sc, bag, gt))
-    assert row['matched'] >= 8
-    assert row['median_position_error_m'] <= 0.22
-    assert row['spurious_landmarks'] <= 2
-    assert row['distinct_chairs_mapped'] >= 4

@@ -23,8 +23,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'sim': ('semantic_vtr.cli.sim_cmd', 'the simulated TurtleBot2 world: assets, record, plot'),
     'detect': ('semantic_vtr.cli.detect_cmd', 'run the ONNX detector on image files'),
     'slam': ('semantic_vtr.cli.slam_cmd', 'run the monocular SLAM front-end on a bag (TUM out)'),
-    'teach': ('semantic_vtr.cli.teach_cmd', 'build a teach map from a bag offline (SLAM + '
-                                           'detector + mapper)'),
+    'teach': ('semantic_vtr.cli.teach_cmd', 'build a teach map: offline from a bag, or live '
+                                           '(the DDS graph, simulator or robot)'),
+    'repeat': ('semantic_vtr.cli.repeat_cmd', 'repeat a taught route live: the DDS graph to '
+                                             'cmd_vel (simulator or robot)'),
     'relocalize': ('semantic_vtr.cli.relocalize_cmd',
                    'relocalise a repeat object map against a teach map (exit 3: not relocalised)'),
     'bench': ('semantic_vtr.cli.bench_cmd', 'benchmarks that print measured figures (JSON)'),

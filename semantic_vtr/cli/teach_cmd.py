@@ -1,4 +1,10 @@
-"""``semantic-vtr teach --bag BAG --out MAP``: SLAM + detector + mapper offline on a bag."""
+"""``semantic-vtr teach``: build a teach map.
+
+``--bag BAG --out MAP``: SLAM + detector + mapper offline on a bag (no DDS, deterministic).
+Without ``--bag``: start the live teach graph (``semantic_vtr.bringup``) -- on the simulator
+with ``--sim`` (its scripted operator drives the teach route), else on a real robot's topics
+while someone drives it (Ctrl-C ends the teach run); the map is written at the end.
+"""
 from __future__ import annotations
 
 import argparse
@@ -8,7 +14,8 @@ import sys
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument('--bag', required=True, help='a teach bag (camera, camera_info, odom)')
+    parser.add_argument('--bag', help='a teach bag (camera, camera_info, odom): offline; '
+                                      'without it the live graph runs')
     parser.add_argument('--out', required=True, help='teach-map file to write (JSON)')
     parser.add_argument('--model', default=None, help='ONNX detector (default YOLOX-Nano)')
     parser.add_argument('--lifting', choices=('robust', 'paper'), default='robust')
@@ -16,10 +23,58 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='ground_truth: the simulator bag\'s boxes (ablation)')
     parser.add_argument('--plot', metavar='PNG', help='top-down plot of the map')
     parser.add_argument('--json', action='store_true')
+    add_live_arguments(parser)
     parser.set_defaults(func=run)
 
 
+def add_live_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of the live graph (teach without --bag, and repeat)."""
+    live = parser.add_argument_group('live graph (DDS)')
+    live.add_argument('--sim', action='store_true', help='run on the simulated TurtleBot2')
+    live.add_argument('--scenario', default='lab', help='simulator scenario')
+    live.add_argument('--rtf', type=float, default=0.5,
+                      help='simulator speed relative to the wall clock')
+    live.add_argument('--timeout', type=float, default=None, help='stop after this many s')
+    live.add_argument('--cmd-vel', default='cmd_vel',
+                      help='velocity topic (kobuki_ros: commands/velocity)')
+    live.add_argument('--remap', nargs='*', default=[], metavar='FROM:=TO',
+                      help='topic remappings for every node (e.g. camera/image_raw:=/zed/rgb)')
+
+
+def remappings(items: list[str]) -> dict[str, str]:
+    from semantic_vtr.errors import ConfigError
+    out = {}
+    for item in items:
+        src, sep, dst = item.partition(':=')
+        if not sep or not src or not dst:
+            raise ConfigError(f'a remapping is FROM:=TO, got {item!r}')
+        out[src] = dst
+    return out
+
+
+def run_live(args: argparse.Namespace, spec_kwargs: dict[str, object]) -> int:
+    """Run the live graph with rclpy's default context (ROS_DOMAIN_ID, visible to RViz)."""
+    import rclpy
+
+    from semantic_vtr.bringup import GraphSpec, run_graph
+    spec = GraphSpec(scenario=args.scenario, real_time_factor=args.rtf,
+                     model_path=args.model or '', cmd_vel_topic=args.cmd_vel,
+                     remap=remappings(args.remap), **spec_kwargs)  # type: ignore[arg-type]
+    rclpy.init()
+    try:
+        summary = run_graph(spec, args.timeout, log=lambda m: sys.stdout.write(m + '\n'))
+    finally:
+        rclpy.try_shutdown()
+    sys.stdout.write(json.dumps(summary, indent=1) + '\n')
+    if spec.mode == 'teach':
+        return 0 if summary.get('objects') and 'map' in summary else 1
+    return 0 if summary.get('follower_state') == 'ARRIVED' else 1
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.bag is None:
+        return run_live(args, {'mode': 'teach', 'map_path': args.out,
+                               'sim_start': 'teach' if args.sim else None})
     from semantic_vtr.core.mapper import MapperConfig
     from semantic_vtr.io.offline_teach import teach_from_bag
     run_ = teach_from_bag(args.bag, args.model, MapperConfig(lifting=args.lifting,

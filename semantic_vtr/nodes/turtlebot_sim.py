@@ -16,6 +16,7 @@ from typing import Any
 
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
+import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
@@ -26,6 +27,7 @@ from semantic_vtr.errors import ConfigError, SemanticVtrError
 from semantic_vtr.io.sim_recorder import odometry_msg, plan_runs, true_pose_msg
 from semantic_vtr.nodes.common import declare, reliable_qos, run_node, sensor_qos
 from semantic_vtr.sim.detections import ground_truth_detections
+from semantic_vtr.sim.operator import WaypointOperator
 from semantic_vtr.sim.scenario import load_scenario
 from semantic_vtr.sim.simulator import Simulator
 
@@ -52,6 +54,9 @@ class TurtlebotSim(Node):
         seed = declare(self, 'seed', 0, 'Odometry and image-noise seed.', int_range=(0, 2**31 - 1))
         self.camera_frame = declare(self, 'camera_frame_id', 'camera_optical_frame',
                                     'frame_id of the images and camera_info.')
+        self.drive_teach = declare(self, 'drive_teach_route', False,
+                                   "A scripted operator drives the scenario's teach route "
+                                   '(cmd_vel ignored); route_done is set at its end.')
         from semantic_vtr.cli.sim_cmd import resolve_scenario
         sc = load_scenario(resolve_scenario(scenario))
         pose, moved = self._start_pose(sc, start)
@@ -62,6 +67,9 @@ class TurtlebotSim(Node):
         # simulation thread builds the Simulator and is the only one that renders
         self.sim: Simulator | None = None
         self.ready = threading.Event()
+        self.route_done = threading.Event()
+        self._operator = WaypointOperator(np.array(sc.teach_waypoints), sc.teach_speed_mps) \
+            if self.drive_teach else None
         self._pending_cmd: tuple[float, float] | None = None
         self._lock = threading.Lock()
         img_qos = sensor_qos()
@@ -96,6 +104,8 @@ class TurtlebotSim(Node):
         return run.start, run.moved
 
     def _on_cmd_vel(self, msg: Twist) -> None:
+        if self._operator is not None:
+            return  # the scripted operator drives
         with self._lock:
             if self.sim is None:
                 self._pending_cmd = (float(msg.linear.x), float(msg.angular.z))
@@ -125,6 +135,12 @@ class TurtlebotSim(Node):
         try:
             while not self._stop.is_set():
                 with self._lock:
+                    if self._operator is not None:
+                        st = sim.state
+                        sim.command(*self._operator.command(st.x, st.y, st.yaw))
+                        if self._operator.done and not self.route_done.is_set():
+                            self.get_logger().info('teach route driven to its end')
+                            self.route_done.set()
                     frame = sim.advance_to_next_frame()
                     odom = sim.pop_odometry()
                 for sample in odom:

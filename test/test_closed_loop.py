@@ -1,0 +1,66 @@
+"""Bag regression and the closed loop: the committed teach bag -> teach map (against the
+scenario's ground truth), then one short closed-loop repeat in the simulator from it."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from semantic_vtr.bench.mapping_bench import evaluate_map, ground_truth_objects, seen_objects
+from semantic_vtr.io.bag import BagReader
+from semantic_vtr.io.offline_teach import make_detector, teach_from_bag
+from semantic_vtr.io.sim_recorder import plan_runs
+from semantic_vtr.pipeline.repeat import route_goals, run_repeat
+from semantic_vtr.core.detector import default_model_path
+from semantic_vtr.share import config_path
+from semantic_vtr.sim.scenario import load_scenario
+
+TEACH_BAG = Path(__file__).resolve().parents[1] / 'bags' / 'lab_teach.mcap'
+
+
+@pytest.fixture(scope='module')
+def scenario():
+    return load_scenario(config_path('scenario_lab.yaml'))
+
+
+@pytest.fixture(scope='module')
+def teach(scenario):
+    return teach_from_bag(TEACH_BAG)
+
+
+def test_teach_bag_regression_map_against_the_scenario_ground_truth(scenario, teach):
+    """docs/benchmarks.md (`bench mapping`): median 0.16 m, 10 matched, 1 spurious, 5 chairs."""
+    gt = ground_truth_objects(scenario)
+    row = evaluate_map(teach, gt, seen_objects(scenario, TEACH_BAG, gt))
+    assert row['matched'] >= 8
+    assert row['median_position_error_m'] <= 0.22
+    assert row['spurious_landmarks'] <= 2
+    assert row['distinct_chairs_mapped'] >= 4
+
+
+def test_short_closed_loop_repeat_ends_at_the_goal(scenario, teach):
+    """fwd04: 2.1 m from the route's end, facing 160 deg away; camera -> SLAM + YOLOX-Nano ->
+    mapper -> relocaliser -> follower -> the simulated Kobuki, bounded to 60 s of sim time."""
+    goal = route_goals([m for _, _, m in BagReader(TEACH_BAG).read_all(['/ground_truth/pose'])])
+    spec = {r.name: r for r in plan_runs(scenario)}['fwd04']
+    res = run_repeat(scenario, teach.teach_map, make_detector(default_model_path()), spec.start,
+                     goal['forward'], 'forward', max_time_s=60.0)
+    assert res.final_state == 'ARRIVED', res.to_dict()
+    assert res.end_error_m < 0.3 and res.heading_error_deg < 10.0, res.to_dict()
+    assert res.relocalised_after_s is not None and res.relocalised_after_s < 20.0
+
+
+def test_live_repeat_graph_over_dds_arrives(teach, tmp_path):
+    """The bringup (`semantic-vtr repeat --sim`): turtlebot_sim + slam_frontend + detector +
+    semantic_mapper + relocalizer + path_follower over DDS, parameters from config/, sim time.
+    At 0.4 x real time so that a loaded machine keeps up with the 10 Hz camera."""
+    from semantic_vtr.bringup import GraphSpec, run_graph
+    from semantic_vtr.testing import isolated_context
+    path = teach.teach_map.save(tmp_path / 'teach.json')
+    with isolated_context() as ctx:
+        summary = run_graph(GraphSpec('repeat', str(path), 'forward', sim_start='fwd04',
+                                      real_time_factor=0.4), timeout_s=240.0, context=ctx,
+                            log=lambda m: None)
+    assert summary['ended'] == 'ARRIVED', summary
+    assert summary['distance_to_route_end_m'] < 0.3, summary
+    assert summary['relocalisation'].startswith('RELOCALISED'), summary
