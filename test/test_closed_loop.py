@@ -25,7 +25,7 @@ def scenario():
 
 @pytest.fixture(scope='module')
 def teach(scenario):
-    return teach_from_bag(TEACH_BAG)
+    return teach_from_bag(TEACH_BAG, image_features_every=5)
 
 
 def test_teach_bag_regression_map_against_the_scenario_ground_truth(scenario, teach):
@@ -64,3 +64,27 @@ def test_live_repeat_graph_over_dds_arrives(teach, tmp_path):
     assert summary['ended'] == 'ARRIVED', summary
     assert summary['distance_to_route_end_m'] < 0.3, summary
     assert summary['relocalisation'].startswith('RELOCALISED'), summary
+
+
+def test_image_relocalisation_baseline_locates_taught_views(teach):
+    """The ORB + PnP baseline finds the teach frames' own views again (pose vs the SLAM's)."""
+    import cv2
+    import numpy as np
+    from semantic_vtr.core.image_relocalization import ImageRelocalizer
+    from semantic_vtr.io.bag_sources import BagStreams
+    streams = BagStreams(TEACH_BAG)
+    reloc = ImageRelocalizer(streams.camera, teach.image_keyframes)
+    by_stamp = {k.stamp_ns: k.T_map_cam for k in teach.image_keyframes}
+    found = accurate = 0
+    tried = 0
+    for fr in streams.frames():
+        if fr.stamp_ns not in by_stamp or tried >= 20:
+            continue
+        tried += 1
+        T, n = reloc.locate(cv2.cvtColor(fr.image_bgr, cv2.COLOR_BGR2GRAY))
+        if T is not None:
+            found += 1
+            accurate += np.linalg.norm(T[:3, 3] - by_stamp[fr.stamp_ns][:3, 3]) < 0.1
+    assert tried == 20 and found >= 12 and accurate >= 0.9 * found
+    with pytest.raises(ValueError):
+        ImageRelocalizer(streams.camera, [])

@@ -108,7 +108,9 @@ def test_initial_motion_is_bounded():
     f = GoalFollower(l_path(), FollowerConfig(initial_motion_max_s=5.0))
     cmds = [f.step(0.1 * k, None, None, relocalised=False) for k in range(100)]
     assert cmds[5].state == FollowerState.INITIAL_MOTION and cmds[5].angular_rps > 0
-    assert 0.0 < cmds[20].linear_mps <= 0.08 + 1e-9  # an arc of radius ~0.23 m
+    cfg = FollowerConfig()
+    assert 0.0 < cmds[20].linear_mps <= cfg.initial_linear_mps + 1e-9
+    assert cfg.initial_linear_mps / cfg.initial_turn_rps <= 0.5  # an arc of radius <= 0.5 m
     assert cmds[-1].state == FollowerState.GAVE_UP
     assert (cmds[-1].linear_mps, cmds[-1].angular_rps) == (0.0, 0.0)
 

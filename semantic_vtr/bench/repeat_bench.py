@@ -1,11 +1,14 @@
 """``semantic-vtr bench repeat [--full]``: closed-loop repeats in the simulator from the protocol's
 starts (10 forward, 7 backward, 7 forward with 5 objects moved) against a teach map built from
 the simulated teach drive; per run and aggregated end-point and heading errors, and the paper's
-Table I beside them. Without ``--full``: one forward and one backward start."""
+Table I beside them, for four systems side by side: this project, the paper's system (its
+relocalisation and controller), odometry only and image-feature (ORB) relocalisation. Without
+``--full``: one forward and one backward start."""
 from __future__ import annotations
 
 import math
 from pathlib import Path
+import resource
 import statistics
 import tempfile
 from typing import Any
@@ -13,10 +16,12 @@ from typing import Any
 import numpy as np
 
 from semantic_vtr.core.detector import default_model_path
+from semantic_vtr.core.image_relocalization import ImageRelocalizer
+from semantic_vtr.io.bag_sources import BagStreams
 from semantic_vtr.io.bag import BagReader
 from semantic_vtr.io.offline_teach import make_detector, teach_from_bag
 from semantic_vtr.io.sim_recorder import plan_runs, record_run
-from semantic_vtr.pipeline.repeat import route_goals, run_repeat
+from semantic_vtr.pipeline.repeat import route_goals, run_repeat, SYSTEMS
 from semantic_vtr.sim.scenario import Scenario
 from semantic_vtr.sim.world import SimWorld
 
@@ -34,10 +39,39 @@ def _stats(values: list[float]) -> dict[str, float] | None:
                                                                         3)}
 
 
-def run(sc: Scenario, full: bool = False, max_time_s: float = 120.0) -> dict[str, Any]:
+SYSTEM_NOTES = {
+    'semantic_vtr': 'this project: robust semantic relocalisation, pursuit controller',
+    'paper': "the paper's system: best-pair relocalisation, rotate-then-drive controller",
+    'odometry': 'odometry only: assumes the repeat starts at the start of the route',
+    'orb_images': 'image features: ORB + PnP against the teach keyframes (as ORB-SLAM)',
+}
+
+
+def _group_summary(g: list[dict[str, Any]]) -> dict[str, Any]:
+    done = [r for r in g if r['final_state'] == 'ARRIVED']
+    ms = [r['median_frame_ms'] for r in g if r['median_frame_ms']]
+    return {'runs': len(g), 'arrived': len(done),
+            'end_error_m': _stats([r['end_error_m'] for r in g]),
+            'heading_error_deg': _stats([r['heading_error_deg'] for r in g]),
+            'within_0_15_m_and_5_deg': sum(1 for r in g if r['end_error_m'] <= 0.15 and
+                                           r['heading_error_deg'] <= 5.0),
+            'frame_ms_median': round(float(np.median(ms)), 1) if ms else None,
+            'frame_ms_p90': round(float(np.percentile(
+                [r['p90_frame_ms'] for r in g if r['p90_frame_ms']], 90)), 1) if ms else None}
+
+
+def run(sc: Scenario, full: bool = False, max_time_s: float = 120.0,
+        systems: tuple[str, ...] = SYSTEMS, starts: list[str] | None = None,
+        log: Any = None) -> dict[str, Any]:
+    """Closed-loop repeats of every system from the protocol's starts (``full``), the given
+    ``starts``, or by default one forward and one backward start."""
     runs = plan_runs(sc)
-    starts = [r for r in runs if r.kind != 'teach'] if full else \
-        [r for r in runs if r.name in ('fwd04', 'bwd01')]
+    if starts:
+        by_name = {r.name: r for r in runs}
+        chosen = [by_name[n] for n in starts]
+    else:
+        chosen = [r for r in runs if r.kind != 'teach'] if full else \
+            [r for r in runs if r.name in ('fwd04', 'bwd01')]
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / 'teach.mcap'
         world = SimWorld(sc)
@@ -45,32 +79,47 @@ def run(sc: Scenario, full: bool = False, max_time_s: float = 120.0) -> dict[str
             record_run(sc, runs[0], bag, world=world)
         finally:
             world.close()
-        teach = teach_from_bag(bag).teach_map
+        teach_run = teach_from_bag(bag, image_features_every=5)
+        teach = teach_run.teach_map
+        camera = BagStreams(bag).camera
         goal = route_goals([m for _, _, m in BagReader(bag).read_all(['/ground_truth/pose'])])
+    assert camera is not None
+    image_reloc = ImageRelocalizer(camera, teach_run.image_keyframes)
     detector = make_detector(default_model_path())
     rows = []
-    for spec in starts:
-        res = run_repeat(sc.with_moved_objects() if spec.moved else sc, teach, detector,
-                         spec.start, goal[spec.kind], spec.kind, max_time_s=max_time_s)
-        rows.append({'run': spec.name, 'moved_objects': spec.moved,
-                     'start_distance_to_goal_m': round(math.hypot(
-                         spec.start[0] - goal[spec.kind][0], spec.start[1] - goal[spec.kind][1]),
-                         3), **res.to_dict()})
+    for spec in chosen:
+        for system in systems:
+            res = run_repeat(sc.with_moved_objects() if spec.moved else sc, teach, detector,
+                             spec.start, goal[spec.kind], spec.kind, max_time_s=max_time_s,
+                             system=system, image_reloc=image_reloc)
+            row = {'system': system, 'run': spec.name, 'moved_objects': spec.moved,
+                   'start_distance_to_goal_m': round(math.hypot(
+                       spec.start[0] - goal[spec.kind][0], spec.start[1] - goal[spec.kind][1]),
+                       3), **res.to_dict(),
+                   'p90_frame_ms': round(float(np.percentile(res.frame_ms, 90)), 1)
+                   if res.frame_ms else None}
+            rows.append(row)
+            if log is not None:
+                log(f"{system:13s} {spec.name:12s} {row['final_state']:9s} end "
+                    f"{row['end_error_m']:.3f} m heading {row['heading_error_deg']:.1f} deg")
     summary: dict[str, Any] = {}
-    for group, sel in (('forward', lambda r: r['direction'] == 'forward' and not
-                        r['moved_objects']),
-                       ('backward', lambda r: r['direction'] == 'backward'),
-                       ('forward_moved_objects', lambda r: r['moved_objects'])):
-        g = [r for r in rows if sel(r)]
-        if not g:
-            continue
-        done = [r for r in g if r['final_state'] == 'ARRIVED']
-        summary[group] = {'runs': len(g), 'arrived': len(done),
-                          'end_error_m': _stats([r['end_error_m'] for r in g]),
-                          'heading_error_deg': _stats([r['heading_error_deg'] for r in g]),
-                          'frame_ms_median': round(float(np.median(
-                              [r['median_frame_ms'] for r in g if r['median_frame_ms']])), 1)}
+    for system in systems:
+        mine = [r for r in rows if r['system'] == system]
+        per: dict[str, Any] = {}
+        for group, sel in (('forward', lambda r: r['direction'] == 'forward' and not
+                            r['moved_objects']),
+                           ('backward', lambda r: r['direction'] == 'backward'),
+                           ('forward_moved_objects', lambda r: r['moved_objects'])):
+            g = [r for r in mine if sel(r)]
+            if g:
+                per[group] = _group_summary(g)
+        summary[system] = per
     return {'scenario': sc.name, 'full_protocol': full, 'teach_objects': len(teach.objects),
-            'runs': rows, 'summary': summary, 'paper_table_i': PAPER_TABLE_I,
-            'note': 'this project only (the paper baseline, odometry-only and ORB image '
-                    'relocalisation baselines are not implemented yet)'}
+            'teach_image_keyframes': len(teach_run.image_keyframes),
+            'systems': {k: SYSTEM_NOTES[k] for k in systems}, 'runs': rows,
+            'summary': summary, 'paper_table_i': PAPER_TABLE_I,
+            'peak_rss_mb_whole_process': round(resource.getrusage(
+                resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1),
+            'note': 'frame_ms: the whole pipeline per camera frame in one process (SLAM, '
+                    'detector, mapper, relocaliser, follower; not the renderer); the peak RSS '
+                    'includes the simulator and its renderer'}

@@ -15,7 +15,8 @@ BENCHES: dict[str, str] = {
     'reloc': 'relocalisation success (paper vs robust) on synthetic maps, and time per call',
     'slam': 'SLAM front-end: ATE, tracked ratio, latency on the bags; TUM real-image checks',
     'mapping': 'teach map vs the scenario ground truth, both lifting methods',
-    'repeat': 'closed-loop repeats in the simulator (--full: the whole protocol, ~40 min)',
+    'repeat': 'closed-loop repeats of four systems in the simulator (--full: the whole '
+              'protocol, about 1 h)',
 }
 
 
@@ -25,6 +26,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--quick', action='store_true', help='fewer samples (a smoke run)')
     parser.add_argument('--full', action='store_true', help='the whole protocol (repeat)')
     parser.add_argument('--scenario', default='lab')
+    parser.add_argument('--systems', nargs='*', default=None,
+                        help='repeat: systems to run (semantic_vtr paper odometry orb_images)')
+    parser.add_argument('--starts', nargs='*', default=None,
+                        help='repeat: these starts (e.g. fwd01 bwd03) instead of the default')
     parser.set_defaults(func=run)
 
 
@@ -77,7 +82,15 @@ def _repeat(args: argparse.Namespace) -> dict[str, Any]:
     from semantic_vtr.bench import repeat_bench
     from semantic_vtr.cli.sim_cmd import resolve_scenario
     from semantic_vtr.sim.scenario import load_scenario
-    return repeat_bench.run(load_scenario(resolve_scenario(args.scenario)), full=args.full)
+    from semantic_vtr.pipeline.repeat import SYSTEMS
+    systems = tuple(args.systems) if args.systems else SYSTEMS
+    unknown = set(systems) - set(SYSTEMS)
+    if unknown:
+        from semantic_vtr.errors import ConfigError
+        raise ConfigError(f'unknown system(s) {sorted(unknown)}; choose from {SYSTEMS}')
+    return repeat_bench.run(load_scenario(resolve_scenario(args.scenario)), full=args.full,
+                            systems=systems, starts=args.starts,
+                            log=lambda m: sys.stderr.write(m + '\n'))
 
 
 RUNNERS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {

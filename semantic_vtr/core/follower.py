@@ -57,9 +57,10 @@ class FollowerConfig:
     paper_turn_threshold_rad: float = math.radians(10.0)
     rotate_in_place_rad: float = math.radians(60.0)
     stale_timeout_s: float = 0.5
-    initial_turn_rps: float = 0.35
-    initial_linear_mps: float = 0.08  # a tight arc, not a pure turn: monocular SLAM needs
-    # translation to initialise (radius v / w ~ 0.23 m, so the robot stays near its start)
+    initial_turn_rps: float = 0.30
+    initial_linear_mps: float = 0.12  # an arc, not a pure turn: monocular SLAM needs
+    # translation to initialise and to place objects (radius v / w = 0.4 m, so the robot stays
+    # within 0.8 m of its start; a tighter 0.23 m arc mapped the objects too poorly)
     initial_motion_max_s: float = 40.0
     initial_motion_max_rad: float = 2.5 * math.pi
     # relocalisation lost or ambiguous while driving: stop at once; after recovery_after_s

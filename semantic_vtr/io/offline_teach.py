@@ -12,6 +12,7 @@ import numpy as np
 
 from semantic_vtr.core.detector import Detector, DetectorConfig, load_class_names
 from semantic_vtr.core.geometry import quat_from_matrix
+from semantic_vtr.core.image_relocalization import keyframe_features
 from semantic_vtr.core.mapper import MapperConfig, SemanticMapper
 from semantic_vtr.core.schemas import DetectionArray
 from semantic_vtr.core.slam import MonoSlam, SlamConfig
@@ -43,17 +44,21 @@ class TeachRun:
     mapping_ms: list[float] = field(default_factory=list)
     frames: int = 0
     tracked: int = 0
+    image_keyframes: list[Any] = field(default_factory=list)  # KeyframeFeatures (baseline)
 
 
 def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
                    mapper_config: MapperConfig | None = None,
                    slam_config: SlamConfig | None = None, detections: str = 'detector',
-                   camera_forward_m: float = 0.10, max_frames: int | None = None) -> TeachRun:
+                   camera_forward_m: float = 0.10, max_frames: int | None = None,
+                   image_features_every: int = 0) -> TeachRun:
     """Build the teach map of a bag.
 
     Args:
         detections: ``'detector'`` (run the ONNX model) or ``'ground_truth'`` (the bag's
             ``/ground_truth/detections``, for ablations in the simulator).
+        image_features_every: > 0: keep ORB features of every n-th tracked frame's map points
+            (``run.image_keyframes``, for the image-relocalisation baseline).
     """
     from semantic_vtr import conversions as cv
     from semantic_vtr.core.detector import default_model_path
@@ -71,6 +76,7 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
     else:
         det = make_detector(model_path or default_model_path())
     run = TeachRun(TeachMap((), ()), mapper, slam)
+    orb = cv2.ORB_create() if image_features_every > 0 else None
     for k, fr in enumerate(streams.frames()):
         if max_frames is not None and k >= max_frames:
             break
@@ -80,6 +86,12 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
         if out.T_map_cam is None:
             continue
         run.tracked += 1
+        if orb is not None and run.tracked % image_features_every == 0:
+            kf = keyframe_features(orb, cv2.cvtColor(fr.image_bgr, cv2.COLOR_BGR2GRAY),
+                                   fr.stamp_ns, out.T_map_cam, out.points_xyz, out.points_uv,
+                                   out.point_ids)
+            if kf is not None:
+                run.image_keyframes.append(kf)
         run.camera_positions.append(out.T_map_cam[:3, 3].copy())
         run.true_camera_xy.append(None if fr.true_pose is None else
                                   camera_position_from_base(fr.true_pose, camera_forward_m))
