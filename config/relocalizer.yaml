@@ -4,7 +4,7 @@ relocalizer:
   ros__parameters:
     teach_map: ""               # the teach-map file written by the mapper in teach mode
     method: robust              # robust | paper (the published best-pair baseline)
-    inlier_threshold_rel: 0.15  # inlier distance as a fraction of the teach map's size
+    inlier_threshold_rel: 0.10  # inlier distance as a fraction of the teach map's size
     min_inliers: 4              # as the closed loop (pipeline/repeat.py)
     max_hypotheses: 600
     teach_frame_id: teach_map

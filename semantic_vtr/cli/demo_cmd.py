@@ -10,7 +10,8 @@ What exists of the pipeline runs end to end on the default scenario:
 4. each repeat start builds its own map and is relocalised against the teach map with both the
    paper's method and the robust one, scored against the simulator's ground truth;
 5. closed-loop repeats in the simulator (camera -> SLAM + detector -> mapper -> relocaliser ->
-   follower -> the simulated Kobuki, in one process) from a forward and a backward start;
+   follower -> the simulated Kobuki, in one process) from a forward and a backward start, for
+   four systems side by side: this project, the paper's, odometry only, ORB image features;
 6. a report (Markdown + JSON + PNG) is written.
 """
 from __future__ import annotations
@@ -36,6 +37,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='starts repeated closed loop in the simulator')
     parser.add_argument('--max-repeat-s', type=float, default=120.0,
                         help='simulated time limit of one closed-loop repeat')
+    parser.add_argument('--systems', nargs='*', default=None,
+                        help='closed-loop systems side by side (default: all four)')
     parser.set_defaults(func=run)
 
 
@@ -81,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     log = sys.stdout.write
     sc = load_scenario(resolve_scenario(args.scenario))
     runs = plan_runs(sc, ['teach'] + list(args.starts))
-    log(f'[1/5] simulating {len(runs)} runs of scenario {sc.name!r}\n')
+    log(f'[1/6] simulating {len(runs)} runs of scenario {sc.name!r}\n')
     world = SimWorld(sc)
     bags = {}
     try:
@@ -92,12 +95,12 @@ def run(args: argparse.Namespace) -> int:
     finally:
         world.close()
 
-    log(f'[2/5] replaying the teach bag over DDS at x{args.rate} into the detector node\n')
+    log(f'[2/6] replaying the teach bag over DDS at x{args.rate} into the detector node\n')
     received = _dds_replay(bags['teach'], args.rate, 40.0)
     log(f'      received {received}\n')
 
-    log('[3/5] building the teach map offline (SLAM + YOLOX-Nano + semantic mapper)\n')
-    teach = teach_from_bag(bags['teach'])
+    log('[3/6] building the teach map offline (SLAM + YOLOX-Nano + semantic mapper)\n')
+    teach = teach_from_bag(bags['teach'], image_features_every=5)
     teach_path = teach.teach_map.save(out / 'teach_map.json')
     gt = ground_truth_objects(sc)
     mapping = evaluate_map(teach, gt, seen_objects(sc, bags['teach'], gt))
@@ -105,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
         f'keyframes, median object error {mapping["median_position_error_m"]} m\n')
     plot_teach_map(teach.teach_map, out / 'teach_map.png')
 
-    log('[4/5] relocalising each repeat start against the teach map\n')
+    log('[4/6] relocalising each repeat start against the teach map\n')
     rows = []
     w_teach = slam_to_world(teach)
     est_starts = []
@@ -126,24 +129,33 @@ def run(args: argparse.Namespace) -> int:
             f'({row["paper"]["position_error_m"]} m), robust {row["robust"]["state"]} '
             f'({row["robust"]["position_error_m"]} m) - {row["robust"]["reason"]}\n')
 
-    log(f'[5/6] closed-loop repeats in the simulator: {", ".join(args.closed_loop)}\n')
     from semantic_vtr.core.detector import default_model_path
+    from semantic_vtr.core.image_relocalization import ImageRelocalizer
     from semantic_vtr.io.bag import BagReader
+    from semantic_vtr.io.bag_sources import BagStreams
     from semantic_vtr.io.offline_teach import make_detector
-    from semantic_vtr.pipeline.repeat import route_goals, run_repeat
+    from semantic_vtr.pipeline.repeat import route_goals, run_repeat, SYSTEMS
+    systems = tuple(args.systems) if args.systems else SYSTEMS
+    log(f'[5/6] closed-loop repeats in the simulator: {", ".join(args.closed_loop)} x '
+        f'{", ".join(systems)}\n')
     goal = route_goals([m for _, _, m in BagReader(bags['teach']).read_all(
         ['/ground_truth/pose'])])
     detector = make_detector(default_model_path())
+    image_reloc = ImageRelocalizer(BagStreams(bags['teach']).camera,  # type: ignore[arg-type]
+                                   teach.image_keyframes)
     repeats = []
     by_name = {r.name: r for r in plan_runs(sc)}
     for name in args.closed_loop:
         spec = by_name[name]
-        res = run_repeat(sc.with_moved_objects() if spec.moved else sc, teach.teach_map,
-                         detector, spec.start, goal[spec.kind], spec.kind,
-                         max_time_s=args.max_repeat_s)
-        repeats.append((name, res))
-        log(f'      {name} ({spec.kind}): {res.final_state}, end error {res.end_error_m:.2f} m, '
-            f'heading error {res.heading_error_deg:.1f} deg - {res.reason}\n')
+        for system in systems:
+            res = run_repeat(sc.with_moved_objects() if spec.moved else sc, teach.teach_map,
+                             detector, spec.start, goal[spec.kind], spec.kind,
+                             max_time_s=args.max_repeat_s, system=system,
+                             image_reloc=image_reloc)
+            repeats.append((name, system, res))
+            log(f'      {name} ({spec.kind}) {system}: {res.final_state}, end error '
+                f'{res.end_error_m:.2f} m, heading error {res.heading_error_deg:.1f} deg - '
+                f'{res.reason}\n')
 
     log('[6/6] writing the report\n')
     sx, sy = sc.room_size
@@ -158,15 +170,22 @@ def run(args: argparse.Namespace) -> int:
                                       'x: robust estimates', extent=(-sx / 2, sx / 2, -sy / 2,
                                                                      sy / 2))
     w_path = teach_xy
-    for name, res in repeats:
-        tr = np.array([(x, y) for x, y, _ in res.trajectory]).reshape(-1, 2)
+    colours = {'semantic_vtr': 'tab:orange', 'paper': 'tab:purple', 'odometry': 'tab:gray',
+               'orb_images': 'tab:olive'}
+    for name in args.closed_loop:
+        runs_here = [(system, res) for n, system, res in repeats if n == name]
+        if not runs_here:
+            continue
+        res = runs_here[0][1]
         plot_top_down(out / f'repeat_{name}.png', objects=objs,
-                      paths=[('teach keyframes (aligned)', w_path, 'tab:blue'),
-                             (f'repeat {name} (ground truth)', tr, 'tab:orange')],
+                      paths=[('teach keyframes (aligned)', w_path, 'tab:blue')] +
+                      [(f'{system} (ground truth)',
+                        np.array([(x, y) for x, y, _ in r.trajectory]).reshape(-1, 2),
+                        colours.get(system, 'tab:orange')) for system, r in runs_here],
                       poses=[('start', *res.start, 'tab:green'), ('goal', *res.goal_pose,
                                                                    'tab:red')],
-                      title=f'{name} {res.direction}: {res.final_state}, end error '
-                            f'{res.end_error_m:.2f} m',
+                      title=f'{name} {res.direction}: ' + ', '.join(
+                          f'{system} {r.end_error_m:.2f} m' for system, r in runs_here),
                       extent=(-sx / 2, sx / 2, -sy / 2, sy / 2))
     ok = {m: sum(1 for r in rows if r[m]['state'] == 'RELOCALISED' and
                  r[m]['position_error_m'] is not None and r[m]['position_error_m'] < 0.5)
@@ -174,7 +193,8 @@ def run(args: argparse.Namespace) -> int:
     metrics = {'scenario': sc.name, 'replay_received': received, 'mapping': mapping,
                'teach_map': str(teach_path), 'relocalisation': rows,
                'relocalised_within_0_5_m': ok,
-               'closed_loop': [{'start': n, **r.to_dict()} for n, r in repeats],
+               'closed_loop': [{'start': n, 'system': system, **r.to_dict()}
+                               for n, system, r in repeats],
                'wall_time_s': round(time.monotonic() - t0, 1)}
     (out / 'metrics.json').write_text(json.dumps(metrics, indent=1))
     lines = [f'# semantic_vtr demo: scenario `{sc.name}`', '',
@@ -200,15 +220,21 @@ def run(args: argparse.Namespace) -> int:
                   'keeps turning until it is relocalised.', '',
               '![relocalisation](relocalisation.png)', '',
               '## Closed-loop repeat in the simulator (Table I style)', '',
-              '| start | direction | final state | end-point error [m] | ending heading error '
-              '[deg] | relocalised after [s] | reason |', '|---|---|---|---|---|---|---|']
-    for name, res in repeats:
+              'Systems: `semantic_vtr` (this project), `paper` (the paper\'s best-pair '
+              'relocalisation and rotate-then-drive controller), `odometry` (odometry only, '
+              'assuming the repeat starts at the route\'s start), `orb_images` (ORB + PnP '
+              'against the teach keyframes, as ORB-SLAM relocalises).', '',
+              '| start | direction | system | final state | end-point error [m] | ending heading '
+              'error [deg] | relocalised after [s] | median time / frame [ms] | reason |',
+              '|---|---|---|---|---|---|---|---|---|']
+    for name, system, res in repeats:
         d = res.to_dict()
-        lines.append(f'| {name} | {res.direction} | {res.final_state} | {d["end_error_m"]} | '
-                     f'{d["heading_error_deg"]} | {d["relocalised_after_s"]} | {res.reason} |')
+        lines.append(f'| {name} | {res.direction} | {system} | {res.final_state} | '
+                     f'{d["end_error_m"]} | {d["heading_error_deg"]} | '
+                     f'{d["relocalised_after_s"]} | {d["median_frame_ms"]} | {res.reason} |')
     lines += ['', 'Paper (Table I, real TurtleBot2): end-point error 0.41 m forward, 0.60 m '
                   'backward; heading 10.5 / 63.1 deg.', '']
-    lines += [f'![repeat {name}](repeat_{name}.png)' for name, _ in repeats]
+    lines += [f'![repeat {name}](repeat_{name}.png)' for name in args.closed_loop]
     lines += ['',
               f'DDS replay: {received["/camera/image_raw/compressed"]} images in, '
               f'{received["detections"]} detection messages out (the detector keeps the newest '

@@ -37,7 +37,7 @@ class RelocalizerNode(Node):
         path = declare(self, 'teach_map', '', 'Teach-map file (required).')
         method = declare(self, 'method', 'robust', "'robust' (default) or 'paper' (baseline).")
         cfg = RobustConfig(
-            inlier_threshold_rel=declare(self, 'inlier_threshold_rel', 0.15,
+            inlier_threshold_rel=declare(self, 'inlier_threshold_rel', 0.10,
                                          'Inlier distance / teach-map size [-].',
                                          float_range=(0.001, 1.0)),
             min_inliers=declare(self, 'min_inliers', 4, 'Objects that must agree.',
