@@ -2,7 +2,8 @@
 
 Subscribes ``vtr/pose`` (the camera pose in ``teach_map``), ``vtr/relocalization`` (JSON),
 ``vtr/teach_path`` (nav_msgs/Path of the teach keyframes, transient-local), ``slam/status``
-(DiagnosticArray: LOST stops the robot), ``slam/scale`` (metres per map unit) and ``vtr/stop``
+(DiagnosticArray: LOST stops the robot), ``vtr/teach_scale`` (metres per teach-map unit,
+transient-local, from the relocalizer) and ``vtr/stop``
 (std_msgs/Bool, an operator's stop). A ``control_hz`` timer on the node clock (sim time with
 ``use_sim_time``) publishes ``cmd_vel`` (geometry_msgs/Twist; remap to ``commands/velocity``
 for kobuki_ros), ``vtr/goal`` (PoseStamped) and ``vtr/status`` (DiagnosticArray with the state
@@ -65,7 +66,8 @@ class PathFollowerNode(Node):
         self.relocalised = False
         self.slam_ok = True
         self.stop = False
-        self.metric_scale: float | None = None
+        self.metric_scale: float | None = None  # metres per teach-map unit
+        self._path_msg: Path | None = None
         self.pub_cmd = self.create_publisher(Twist, 'cmd_vel', reliable_qos())
         self.pub_goal = self.create_publisher(PoseStamped, 'vtr/goal', reliable_qos())
         self.pub_status = self.create_publisher(DiagnosticArray, 'vtr/status', reliable_qos())
@@ -73,7 +75,7 @@ class PathFollowerNode(Node):
         self.create_subscription(String, 'vtr/relocalization', self._on_reloc, latched_qos())
         self.create_subscription(Path, 'vtr/teach_path', self._on_path, latched_qos())
         self.create_subscription(DiagnosticArray, 'slam/status', self._on_slam, reliable_qos())
-        self.create_subscription(Float64, 'slam/scale', self._on_scale, latched_qos())
+        self.create_subscription(Float64, 'vtr/teach_scale', self._on_scale, latched_qos())
         self.create_subscription(Bool, 'vtr/stop', self._on_stop, reliable_qos())
         self.timer = self.create_timer(period, self.tick)
 
@@ -81,8 +83,18 @@ class PathFollowerNode(Node):
         if len(msg.poses) < 2:
             self.get_logger().error('taught path has fewer than two poses: ignored')
             return
+        self._path_msg = msg
+        self._build()
+
+    def _build(self) -> None:
+        """The follower over the taught path: the keyframes are camera poses; the base is
+        ``camera_forward_m`` behind each (in teach units once the teach scale is known)."""
+        msg = self._path_msg
+        if msg is None:
+            return
+        fwd = self.camera_forward_m / self.metric_scale if self.metric_scale else 0.0
         try:
-            poses = [base_pose_from_camera(cv.pose_to_matrix(p.pose), 0.0) for p in msg.poses]
+            poses = [base_pose_from_camera(cv.pose_to_matrix(p.pose), fwd) for p in msg.poses]
             path = TaughtPath(np.array([p[:2] for p in poses]), np.array([p[2] for p in poses]),
                               self.metric_scale)
         except (ConversionError, ValueError) as err:
@@ -116,7 +128,10 @@ class PathFollowerNode(Node):
     def _on_scale(self, msg: Float64) -> None:
         if math.isfinite(msg.data) and msg.data > 0:
             self.metric_scale = float(msg.data)
-            if self.core is not None:
+            if self.core is None or self.core.state in (FollowerState.WAITING,
+                                                        FollowerState.INITIAL_MOTION):
+                self._build()  # not driving yet: rebuild with the camera offset in teach units
+            else:
                 self.core.route.metric_scale = self.metric_scale
 
     def _on_stop(self, msg: Bool) -> None:

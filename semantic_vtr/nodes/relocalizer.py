@@ -4,7 +4,9 @@ Subscribes ``semantic_map`` (the mapper's live repeat map, JSON, transient-local
 ``slam/pose`` (PoseStamped in ``slam_map``). Publishes ``vtr/relocalization`` (JSON: state,
 reason, transform, matches, inliers, residual, confidence; transient-local), ``vtr/pose`` (the
 camera pose in ``teach_map``, stamped with the SLAM pose stamp; only while RELOCALISED) and
-``vtr/teach_path`` (nav_msgs/Path of the teach keyframes, transient-local).
+``vtr/teach_path`` (nav_msgs/Path of the teach keyframes, transient-local) and
+``vtr/teach_scale`` (std_msgs/Float64, metres per teach-map unit, transient-local; when the teach
+map has one).
 
 Re-estimates on every new map (continuous relocalisation, the previous estimate as a prior).
 """
@@ -17,7 +19,7 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-from std_msgs.msg import String
+from std_msgs.msg import Float64, String
 
 from semantic_vtr import conversions as cv
 from semantic_vtr.core.relocalization import (ObjectSet, RelocalizationResult, Relocalizer,
@@ -56,11 +58,14 @@ class RelocalizerNode(Node):
         self.pub_result = self.create_publisher(String, 'vtr/relocalization', latched_qos())
         self.pub_pose = self.create_publisher(PoseStamped, 'vtr/pose', reliable_qos())
         self.pub_path = self.create_publisher(Path, 'vtr/teach_path', latched_qos())
+        self.pub_scale = self.create_publisher(Float64, 'vtr/teach_scale', latched_qos())
         group = MutuallyExclusiveCallbackGroup()
         self.create_subscription(String, 'semantic_map', self._on_map, latched_qos(),
                                  callback_group=group)
         self.create_subscription(PoseStamped, 'slam/pose', self._on_pose, reliable_qos())
         kf = self.teach_map.keyframes
+        if self.teach_map.metric_scale:
+            self.pub_scale.publish(Float64(data=float(self.teach_map.metric_scale)))
         self.pub_path.publish(cv.keyframes_to_path(
             self.teach_map.keyframe_positions, [k.orientation_xyzw for k in kf],
             [k.stamp_ns for k in kf], self.map_frame))
