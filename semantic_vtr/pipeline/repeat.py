@@ -17,7 +17,6 @@ from semantic_vtr.core.follower import (base_pose_from_camera, FollowerConfig, F
 from semantic_vtr.core.geometry import matrix_from_quat, wrap_angle, yaw_from_quat
 from semantic_vtr.core.image_relocalization import ImageRelocalizer
 from semantic_vtr.core.mapper import SemanticMapper
-from semantic_vtr.core.pose_tracking import PoseTracker
 from semantic_vtr.core.relocalization import ObjectSet, Relocalizer, RobustConfig
 from semantic_vtr.core.slam import MonoSlam, SlamState
 from semantic_vtr.core.teach_map import TeachMap
@@ -114,10 +113,6 @@ class SemanticLocaliser:
         self.reloc = Relocalizer(ObjectSet.from_objects(teach.objects), method,
                                  RobustConfig(min_inliers=4, inlier_threshold_rel=0.10))
         self.fwd_units = 0.10 / teach.metric_scale if teach.metric_scale else 0.0
-        # between fresh relocalisations the pose is carried by odometry (metric) rather than by
-        # the repeat SLAM, whose scale drifts (core/pose_tracking.py); without a metric teach
-        # map, the relocaliser's pose is used directly
-        self.tracker = PoseTracker(1.0 / teach.metric_scale) if teach.metric_scale else None
         self.result = None
         self.k = 0
 
@@ -138,27 +133,17 @@ class SemanticLocaliser:
                                 odom[:2])
         self.k += 1
         pose = None
-        updated = False
         if out.T_map_cam is not None:
             dets = self.detector.detect(image_bgr, stamp_ns)
             self.mapper.update(out.T_map_cam, out.points_xyz, out.points_uv, dets)
             if self.k % self.every == 0:
                 self._relocalise()
-                updated = True
             r = self.result
             if r is not None and r.ok and r.transform is not None:
                 pose = base_pose_from_camera(r.transform.apply_pose(out.T_map_cam),
                                              self.fwd_units)
-        slam_ok = self.slam.state in (SlamState.TRACKING, SlamState.RELOCALISED)
-        if self.tracker is None:
-            return pose, self.result is not None and self.result.ok, slam_ok
-        if updated and pose is not None and self.result is not None:
-            self.tracker.relocalised(pose, odom, self.result.inliers, fresh=not
-                                     self.result.reason.startswith('keeping the previous'))
-        # (the relocalised SLAM heading as a hint between fixes was tried: it follows a
-        # drifting or wrong relocalisation too, and turned one good run into a wrong arrival)
-        tracked = self.tracker.pose(odom)
-        return tracked, tracked is not None, True  # odometry carries it through SLAM dropouts
+        ok = self.result is not None and self.result.ok
+        return pose, ok, self.slam.state in (SlamState.TRACKING, SlamState.RELOCALISED)
 
     def _relocalise(self) -> None:
         # metres per unit of both maps known: the repeat -> teach scale is known. The repeat's
