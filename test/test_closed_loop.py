@@ -51,16 +51,25 @@ def test_short_closed_loop_repeat_ends_at_the_goal(scenario, teach):
 
 
 def test_live_repeat_graph_over_dds_arrives(teach, tmp_path):
-    """The bringup (`semantic-vtr repeat --sim`): turtlebot_sim + slam_frontend + detector +
-    semantic_mapper + relocalizer + path_follower over DDS, parameters from config/, sim time.
-    At 0.4 x real time so that a loaded machine keeps up with the 10 Hz camera."""
-    from semantic_vtr.bringup import GraphSpec, run_graph
-    from semantic_vtr.testing import isolated_context
+    """The bringup, as a user runs it (`semantic-vtr repeat --sim`, in a process of its own on a
+    private ROS domain): turtlebot_sim + slam_frontend + detector + semantic_mapper +
+    relocalizer + path_follower over DDS, parameters from config/, sim time. At 0.4 x real time
+    so that a loaded machine keeps up with the 10 Hz camera."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from semantic_vtr.testing import unique_domain_id
     path = teach.teach_map.save(tmp_path / 'teach.json')
-    with isolated_context() as ctx:
-        summary = run_graph(GraphSpec('repeat', str(path), 'forward', sim_start='fwd04',
-                                      real_time_factor=0.4), timeout_s=240.0, context=ctx,
-                            log=lambda m: None)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(unique_domain_id()),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    proc = subprocess.run([sys.executable, '-m', 'semantic_vtr.cli.main', 'repeat', '--map',
+                           str(path), '--direction', 'forward', '--sim', '--start', 'fwd04',
+                           '--rtf', '0.4', '--timeout', '300'],
+                          capture_output=True, text=True, timeout=420, env=env)
+    out = proc.stdout
+    summary = json.loads(out[out.index('\n{') + 1:]) if '\n{' in out else {}
+    assert proc.returncode == 0, (summary, proc.stderr[-2000:])
     assert summary['ended'] == 'ARRIVED', summary
     assert summary['distance_to_route_end_m'] < 0.3, summary
     assert summary['relocalisation'].startswith('RELOCALISED'), summary
