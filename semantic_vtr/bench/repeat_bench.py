@@ -11,7 +11,7 @@ from pathlib import Path
 import resource
 import statistics
 import tempfile
-from typing import Any
+from typing import Any, Iterable, Iterator
 
 import numpy as np
 
@@ -19,13 +19,13 @@ from semantic_vtr.core.detector import default_model_path
 from semantic_vtr.core.image_relocalization import ImageRelocalizer
 from semantic_vtr.io.bag_sources import BagStreams
 from semantic_vtr.io.bag import BagReader
-from semantic_vtr.io.offline_teach import make_detector, teach_from_bag
-from semantic_vtr.io.sim_recorder import plan_runs, record_run
-from semantic_vtr.pipeline.repeat import route_goals, run_repeat, SYSTEMS
+from semantic_vtr.io.offline_teach import make_detector, teach_from_bag, TeachRun
+from semantic_vtr.io.sim_recorder import plan_runs, record_run, RunSpec
+from semantic_vtr.pipeline.repeat import RepeatResult, route_goals, run_repeat, SYSTEMS
 from semantic_vtr.sim.scenario import Scenario
 from semantic_vtr.sim.world import SimWorld
 
-__all__ = ['PAPER_TABLE_I', 'run']
+__all__ = ['PAPER_TABLE_I', 'repeat_systems', 'run']
 
 PAPER_TABLE_I = {'forward': {'end_error_m': (0.41, 0.26), 'heading_error_deg': (10.5, 9.4)},
                  'backward': {'end_error_m': (0.60, 0.20), 'heading_error_deg': (63.1, 19.2)}}
@@ -60,6 +60,26 @@ def _group_summary(g: list[dict[str, Any]]) -> dict[str, Any]:
                 [r['p90_frame_ms'] for r in g if r['p90_frame_ms']], 90)), 1) if ms else None}
 
 
+def repeat_systems(sc: Scenario, teach_run: TeachRun, teach_bag: Path,
+                   specs: Iterable[RunSpec], systems: Iterable[str], max_time_s: float
+                   ) -> Iterator[tuple[RunSpec, str, RepeatResult]]:
+    """Closed-loop repeats of each system from each start against the teach run of
+    ``teach_bag`` (built with ``image_features_every`` for the image baseline), yielded one by
+    one; the goals are where the teach drive ended (forward) and started (backward)."""
+    goal = route_goals([m for _, _, m in BagReader(teach_bag).read_all(
+        ['/ground_truth/pose'])])
+    camera = BagStreams(teach_bag).camera
+    assert camera is not None
+    image_reloc = ImageRelocalizer(camera, teach_run.image_keyframes)
+    detector = make_detector(default_model_path())
+    for spec in specs:
+        for system in systems:
+            yield spec, system, run_repeat(
+                sc.with_moved_objects() if spec.moved else sc, teach_run.teach_map, detector,
+                spec.start, goal[spec.kind], spec.kind, max_time_s=max_time_s, system=system,
+                image_reloc=image_reloc)
+
+
 def run(sc: Scenario, full: bool = False, max_time_s: float = 120.0,
         systems: tuple[str, ...] = SYSTEMS, starts: list[str] | None = None,
         log: Any = None) -> dict[str, Any]:
@@ -72,6 +92,7 @@ def run(sc: Scenario, full: bool = False, max_time_s: float = 120.0,
     else:
         chosen = [r for r in runs if r.kind != 'teach'] if full else \
             [r for r in runs if r.name in ('fwd04', 'bwd01')]
+    rows = []
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / 'teach.mcap'
         world = SimWorld(sc)
@@ -81,20 +102,11 @@ def run(sc: Scenario, full: bool = False, max_time_s: float = 120.0,
             world.close()
         teach_run = teach_from_bag(bag, image_features_every=5)
         teach = teach_run.teach_map
-        camera = BagStreams(bag).camera
-        goal = route_goals([m for _, _, m in BagReader(bag).read_all(['/ground_truth/pose'])])
-    assert camera is not None
-    image_reloc = ImageRelocalizer(camera, teach_run.image_keyframes)
-    detector = make_detector(default_model_path())
-    rows = []
-    for spec in chosen:
-        for system in systems:
-            res = run_repeat(sc.with_moved_objects() if spec.moved else sc, teach, detector,
-                             spec.start, goal[spec.kind], spec.kind, max_time_s=max_time_s,
-                             system=system, image_reloc=image_reloc)
+        for spec, system, res in repeat_systems(sc, teach_run, bag, chosen, systems,
+                                                max_time_s):
             row = {'system': system, 'run': spec.name, 'moved_objects': spec.moved,
                    'start_distance_to_goal_m': round(math.hypot(
-                       spec.start[0] - goal[spec.kind][0], spec.start[1] - goal[spec.kind][1]),
+                       spec.start[0] - res.goal_pose[0], spec.start[1] - res.goal_pose[1]),
                        3), **res.to_dict(),
                    'p90_frame_ms': round(float(np.percentile(res.frame_ms, 90)), 1)
                    if res.frame_ms else None}

@@ -129,33 +129,20 @@ def run(args: argparse.Namespace) -> int:
             f'({row["paper"]["position_error_m"]} m), robust {row["robust"]["state"]} '
             f'({row["robust"]["position_error_m"]} m) - {row["robust"]["reason"]}\n')
 
-    from semantic_vtr.core.detector import default_model_path
-    from semantic_vtr.core.image_relocalization import ImageRelocalizer
-    from semantic_vtr.io.bag import BagReader
-    from semantic_vtr.io.bag_sources import BagStreams
-    from semantic_vtr.io.offline_teach import make_detector
-    from semantic_vtr.pipeline.repeat import route_goals, run_repeat, SYSTEMS
+    from semantic_vtr.bench.repeat_bench import repeat_systems
+    from semantic_vtr.pipeline.repeat import SYSTEMS
     systems = tuple(args.systems) if args.systems else SYSTEMS
     log(f'[5/6] closed-loop repeats in the simulator: {", ".join(args.closed_loop)} x '
         f'{", ".join(systems)}\n')
-    goal = route_goals([m for _, _, m in BagReader(bags['teach']).read_all(
-        ['/ground_truth/pose'])])
-    detector = make_detector(default_model_path())
-    image_reloc = ImageRelocalizer(BagStreams(bags['teach']).camera,  # type: ignore[arg-type]
-                                   teach.image_keyframes)
-    repeats = []
     by_name = {r.name: r for r in plan_runs(sc)}
-    for name in args.closed_loop:
-        spec = by_name[name]
-        for system in systems:
-            res = run_repeat(sc.with_moved_objects() if spec.moved else sc, teach.teach_map,
-                             detector, spec.start, goal[spec.kind], spec.kind,
-                             max_time_s=args.max_repeat_s, system=system,
-                             image_reloc=image_reloc)
-            repeats.append((name, system, res))
-            log(f'      {name} ({spec.kind}) {system}: {res.final_state}, end error '
-                f'{res.end_error_m:.2f} m, heading error {res.heading_error_deg:.1f} deg - '
-                f'{res.reason}\n')
+    repeats = []
+    for spec, system, res in repeat_systems(sc, teach, bags['teach'],
+                                            [by_name[n] for n in args.closed_loop], systems,
+                                            args.max_repeat_s):
+        repeats.append((spec.name, system, res))
+        log(f'      {spec.name} ({spec.kind}) {system}: {res.final_state}, end error '
+            f'{res.end_error_m:.2f} m, heading error {res.heading_error_deg:.1f} deg - '
+            f'{res.reason}\n')
 
     log('[6/6] writing the report\n')
     sx, sy = sc.room_size

@@ -1,7 +1,8 @@
 """Image-feature relocalisation against the teach keyframes (the baseline of appearance-based
-VTR, as ORB-SLAM relocalises): ORB descriptors of the teach keyframes' tracked map points, matched
-against those of a live image's corners (ratio test), the keyframes voted by their matches, and the camera pose in
-the teach map from PnP + RANSAC over the best keyframes' 3D points.
+VTR, as ORB-SLAM relocalises): ORB descriptors of the teach keyframes' tracked map points,
+matched against those of a live image's corners (ratio test), the keyframes voted by their
+matches, and the camera pose in the teach map from PnP + RANSAC over the best keyframes' 3D
+points.
 
 It works where the live view overlaps a taught view and fails when the robot faces the other way
 (the paper's motivation for semantic relocalisation): the benchmark measures exactly that.
@@ -45,8 +46,7 @@ def keyframe_features(orb: cv2.ORB, gray: NDArray[np.uint8], stamp_ns: int,
     d2 = ((corners[:, None, :] - uv[None, :, :]) ** 2).sum(axis=2)
     nearest = d2.argmin(axis=1)
     close = d2[np.arange(len(corners)), nearest] <= match_px ** 2
-    kps, desc = orb.compute(gray, [cv2.KeyPoint(float(u), float(v), 31.0)
-                                   for u, v in corners[close]])
+    kps, desc = _describe(orb, gray, corners[close])
     if desc is None or len(kps) < 10:
         return None
     # orb.compute drops keypoints near the border: map the survivors back to their corners
@@ -61,6 +61,12 @@ def keyframe_features(orb: cv2.ORB, gray: NDArray[np.uint8], stamp_ns: int,
 def _corners(gray: NDArray[np.uint8], n: int) -> NDArray[np.float64]:
     c = cv2.goodFeaturesToTrack(gray, n, 0.005, 7)
     return np.zeros((0, 2)) if c is None else c.reshape(-1, 2).astype(np.float64)
+
+
+def _describe(orb: cv2.ORB, gray: NDArray[np.uint8], pts: NDArray[np.float64]
+              ) -> tuple[tuple[cv2.KeyPoint, ...], NDArray[np.uint8] | None]:
+    """ORB descriptors at the given pixels (those too near the border are dropped)."""
+    return orb.compute(gray, [cv2.KeyPoint(float(u), float(v), 31.0) for u, v in pts])
 
 
 @dataclass
@@ -102,8 +108,7 @@ class ImageRelocalizer:
         corners = _corners(gray, self.n_features)
         if len(corners) < self.min_inliers:
             return None, 0
-        kps, desc = self._orb.compute(gray, [cv2.KeyPoint(float(u), float(v), 31.0)
-                                             for u, v in corners])
+        kps, desc = _describe(self._orb, gray, corners)
         if desc is None or len(kps) < self.min_inliers:
             return None, 0
         pairs = self._matcher.knnMatch(desc, self._db, k=2)

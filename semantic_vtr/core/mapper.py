@@ -320,7 +320,7 @@ class SemanticMapper:
                 return
         self._floor_rejected = 0
         self.floor = plane if self.floor is None else 0.8 * self.floor + 0.2 * plane
-        self.floor[:4] /= np.linalg.norm(self.floor[:3])
+        self.floor /= np.linalg.norm(self.floor[:3])
         self.camera_height = float(self.floor[:3] @ T_map_cam[:3, 3] + self.floor[3])
 
     def metric_scale(self, camera_height_m: float) -> float | None:

@@ -457,6 +457,12 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
     # refine the best few distinct hypotheses, then rank them
     order = np.lexsort((cost, -inl))
     probe = R.mean(axis=0)
+    prior_t = None if prior is None else (prior.scale, prior.yaw_rad,
+                                          np.asarray(prior.translation[:2]))
+
+    def agrees_with_prior(t: tuple[float, float, NDArray[np.float64]]) -> bool:
+        return prior_t is not None and not _distinct(t, prior_t, probe, tau,
+                                                     cfg.distinct_yaw_rad)
     refined: list[tuple[float, int, float, tuple[float, float, NDArray[np.float64]],
                         list[tuple[int, int, float]]]] = []
     for h in order[:40]:
@@ -480,11 +486,8 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
             cand = (s_new, y_new, t_new)
         n_in = len(assignment)
         rss = float(np.sum([a[2] ** 2 for a in assignment])) if assignment else float('inf')
-        is_prior = prior is not None and not _distinct(
-            cand, (prior.scale, prior.yaw_rad, np.asarray(prior.translation[:2])), probe, tau,
-            cfg.distinct_yaw_rad)
-        score = n_in - rss / (tau * tau * max(1, n_in)) * 0.5 + (cfg.prior_bonus if is_prior
-                                                                else 0.0)
+        score = n_in - rss / (tau * tau * max(1, n_in)) * 0.5 + (
+            cfg.prior_bonus if agrees_with_prior(cand) else 0.0)
         refined.append((score, n_in, rss, cand, assignment))
         if len(refined) >= 12:
             break
@@ -511,9 +514,7 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
     rms = math.sqrt(best[2] / n_in) if n_in else float('nan')
     margin = n_in - second_inliers
     # equal evidence keeps the previous estimate (the prior breaks the tie, never a deficit)
-    keeps_prior = prior is not None and margin >= 0 and not _distinct(
-        best[3], (prior.scale, prior.yaw_rad, np.asarray(prior.translation[:2])), probe, tau,
-        cfg.distinct_yaw_rad)
+    keeps_prior = margin >= 0 and agrees_with_prior(best[3])
     # predicted accuracy of the least-squares fit: sigma^2 / sum |p_i - centroid|^2 for the yaw
     yaw_std = pos_std = float('nan')
     if n_in >= 2:
@@ -540,8 +541,8 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
                                     f'matched objects too close together (span {spread:.3g}, '
                                     f'inlier threshold {tau:.3g}){note}', confidence=0.0,
                                     **common_kwargs)  # type: ignore[arg-type]
-    need_margin = cfg.min_margin if prior is not None else max(cfg.min_margin,
-                                                                  cfg.first_fix_margin)
+    need_margin = cfg.min_margin if prior is not None else \
+        max(cfg.min_margin, cfg.first_fix_margin)
     if margin < need_margin and not keeps_prior:
         return RelocalizationResult(RelocState.AMBIGUOUS,
                                     f'a distinct transform explains {second_inliers} objects, as '

@@ -60,8 +60,16 @@ class RepeatResult:
                 'relocalisation': self.relocalisation}
 
 
-def taught_path_of(teach: TeachMap, camera_forward_m: float = 0.10) -> TaughtPath:
-    fwd = camera_forward_m / teach.metric_scale if teach.metric_scale else 0.0
+CAMERA_FORWARD_M = 0.10  # the optical centre ahead of base_link (path_follower's default)
+
+
+def _teach_units(teach: TeachMap, metres: float, unknown: float) -> float:
+    """``metres`` in teach-map units (``unknown`` when the map has no metric scale)."""
+    return metres / teach.metric_scale if teach.metric_scale else unknown
+
+
+def taught_path_of(teach: TeachMap, camera_forward_m: float = CAMERA_FORWARD_M) -> TaughtPath:
+    fwd = _teach_units(teach, camera_forward_m, 0.0)
     poses = []
     for k in teach.keyframes:
         T = np.eye(4)
@@ -112,7 +120,7 @@ class SemanticLocaliser:
         self.mapper = SemanticMapper(sim.camera)
         self.reloc = Relocalizer(ObjectSet.from_objects(teach.objects), method,
                                  RobustConfig(min_inliers=4, inlier_threshold_rel=0.10))
-        self.fwd_units = 0.10 / teach.metric_scale if teach.metric_scale else 0.0
+        self.fwd_units = _teach_units(teach, CAMERA_FORWARD_M, 0.0)
         self.result = None
         self.k = 0
 
@@ -165,7 +173,7 @@ class OdometryLocaliser:
     def __init__(self, teach: TeachMap, direction: str) -> None:
         path = taught_path_of(teach)
         i = 0 if direction == 'forward' else -1
-        upm = 1.0 / teach.metric_scale if teach.metric_scale else 1.0
+        upm = _teach_units(teach, 1.0, 1.0)
         self.track = _OdometryDelta((float(path.xy[i, 0]), float(path.xy[i, 1]),
                                      float(path.heading[i])), (0.0, 0.0, 0.0), upm)
         self.status, self.objects = 'assumed at the start of the route', 0
@@ -183,8 +191,8 @@ class ImageLocaliser:
     def __init__(self, teach: TeachMap, image_reloc: ImageRelocalizer, every: int = 2,
                  hold_s: float = 3.0) -> None:
         self.image_reloc, self.every, self.hold_ns = image_reloc, every, int(hold_s * 1e9)
-        self.fwd_units = 0.10 / teach.metric_scale if teach.metric_scale else 0.0
-        self.upm = 1.0 / teach.metric_scale if teach.metric_scale else 1.0
+        self.fwd_units = _teach_units(teach, CAMERA_FORWARD_M, 0.0)
+        self.upm = _teach_units(teach, 1.0, 1.0)
         self.track: _OdometryDelta | None = None
         self.fix_ns = 0
         self.k = 0
