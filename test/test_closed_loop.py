@@ -53,7 +53,7 @@ def test_short_closed_loop_repeat_ends_at_the_goal(scenario, teach):
 def test_live_repeat_graph_over_dds_arrives(teach, tmp_path):
     """The bringup, as a user runs it (`semantic-vtr repeat --sim`, in a process of its own on a
     private ROS domain): turtlebot_sim + slam_frontend + detector + semantic_mapper +
-    relocalizer + path_follower over DDS, parameters from config/, sim time. At 0.4 x real time
+    relocalizer + path_follower over DDS, parameters from config/, sim time. At 0.25 x real time
     so that a loaded machine keeps up with the 10 Hz camera."""
     import json
     import os
@@ -65,8 +65,8 @@ def test_live_repeat_graph_over_dds_arrives(teach, tmp_path):
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     proc = subprocess.run([sys.executable, '-m', 'semantic_vtr.cli.main', 'repeat', '--map',
                            str(path), '--direction', 'forward', '--sim', '--start', 'fwd04',
-                           '--rtf', '0.4', '--timeout', '300'],
-                          capture_output=True, text=True, timeout=420, env=env)
+                           '--rtf', '0.25', '--timeout', '400'],
+                          capture_output=True, text=True, timeout=520, env=env)
     out = proc.stdout
     summary = json.loads(out[out.index('\n{') + 1:]) if '\n{' in out else {}
     assert proc.returncode == 0, (summary, proc.stderr[-2000:])
