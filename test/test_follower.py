@@ -115,6 +115,34 @@ def test_initial_motion_is_bounded():
     assert (cmds[-1].linear_mps, cmds[-1].angular_rps) == (0.0, 0.0)
 
 
+def test_initial_arc_turns_away_when_slam_cannot_track():
+    cfg = FollowerConfig(initial_flip_after_s=3.0)
+    f = GoalFollower(l_path(), cfg)
+    # SLAM tracks for 2 s, then not (a blank wall ahead) for 4 s, then tracks again
+    cmds = [f.step(0.1 * k, None, None, relocalised=False, slam_ok=not 20 <= k < 60)
+            for k in range(100)]
+    assert all(c.angular_rps > 0 for c in cmds[5:50])  # left, until 3 s without tracking
+    assert all(c.angular_rps < 0 for c in cmds[60:])  # then right, and it stays so
+    assert all(abs(c.angular_rps) <= cfg.initial_turn_rps + 1e-9 for c in cmds)
+    # SLAM never tracks: one flip only (turning back and forth would drive straight on)
+    f = GoalFollower(l_path(), cfg)
+    cmds = [f.step(0.1 * k, None, None, relocalised=False, slam_ok=False) for k in range(300)]
+    assert all(c.angular_rps < 0 for c in cmds[40:250])  # (it gives up at 26 s)
+
+
+def test_initial_spiral_widens_after_the_first_turn():
+    cfg = FollowerConfig(initial_radius_growth_m=0.3, initial_motion_max_s=100.0,
+                         initial_motion_max_rad=4.0 * math.pi)
+    f = GoalFollower(l_path(), cfg)
+    cmds = [f.step(0.1 * k, None, None, relocalised=False) for k in range(600)]
+    first_turn = int(2 * math.pi / cfg.initial_turn_rps / 0.1)
+    radius = [c.linear_mps / c.angular_rps for c in cmds if c.angular_rps > 0.2]
+    assert radius[first_turn - 20] == pytest.approx(cfg.initial_linear_mps /
+                                                    cfg.initial_turn_rps, rel=0.02)
+    assert max(radius) == pytest.approx(radius[first_turn - 20] + 0.3, abs=0.05)
+    assert cmds[-1].state == FollowerState.GAVE_UP  # still bounded
+
+
 def test_bad_paths_and_config():
     with pytest.raises(ValueError, match='two keyframes'):
         TaughtPath(np.zeros((1, 2)), np.zeros(1))

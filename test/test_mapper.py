@@ -263,6 +263,40 @@ def test_node_teach_mode_saves_atomically(ros_context, tmp_path):
     assert TeachMap.load(target).objects
 
 
+def test_node_drops_its_objects_when_slam_starts_a_new_map(ros_context):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from semantic_vtr.nodes.semantic_mapper import SemanticMapperNode
+    node = SemanticMapperNode(context=ros_context)
+    published = []
+    node.pub_map.publish = published.append  # what the relocaliser would receive
+
+    def status(map_id):
+        return DiagnosticArray(status=[DiagnosticStatus(
+            name='slam_frontend', values=[KeyValue(key='map_id', value=str(map_id))])])
+    try:
+        node._on_info(cv.camera_to_camera_info(CAM))
+        rng = np.random.default_rng(5)
+        objects = [('chair', np.array([3.0, -1.0, 0.4])), ('tv', np.array([3.5, 0.5, 0.8]))]
+        for k in range(8):
+            T = camera_at(0.1 * k, 0.0, 0.0)
+            xyz, uv = observe(T, np.vstack([cube(c, 0.35, 25, rng) for _, c in objects]))
+            dets = tuple(box_of(T, corners(c, 0.4), lbl) for lbl, c in objects)
+            stamp = 2_000_000_000 + k
+            node._on_detections(cv.detections_to_msg(DetectionArray(stamp, 'cam', 640, 360,
+                                                                    dets)))
+            node._on_pose(cv.pose_stamped(T, stamp, 'slam_map'))
+            node._on_points(cv.tracked_points_to_cloud(xyz, uv, np.arange(len(xyz)), stamp))
+            node._on_slam_status(status(0))
+        assert len(node.core.objects()) == 2
+        node._on_slam_status(status(1))  # SLAM lost for long and started a new map
+        assert node.core.objects() == () and node.slam_map_id == 1
+        node.publish(3_000_000_000)
+        live = cv.msg_to_semantic_map(published[-1])
+        assert live.objects == () and live.extras['slam_map_id'] == 1
+    finally:
+        node.destroy_node()
+
+
 def test_offline_teach_cli(tmp_path, capsys):
     import json
     from semantic_vtr.cli.main import main as cli_main

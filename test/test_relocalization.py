@@ -10,7 +10,8 @@ import pytest
 from semantic_vtr.bench.synthetic_maps import evaluate, make_case
 from semantic_vtr.cli.main import main as cli_main
 from semantic_vtr.core.relocalization import (ObjectSet, relocalize_paper, relocalize_robust,
-                                              Relocalizer, RelocState, RobustConfig, Similarity4)
+                                              Relocalizer, RelocState, RobustConfig, Similarity4,
+                                              with_scale_prior)
 from semantic_vtr.core.schemas import MapObject, RelocalizationMessage
 from semantic_vtr.core.teach_map import Keyframe, TeachMap
 from semantic_vtr.core.geometry import wrap_angle
@@ -257,3 +258,25 @@ def test_the_prior_breaks_a_tie_but_never_a_deficit():
                       [[0, 0, 0.3], [0, 1, 1.0], [0, 2, 0.3], [4, -3, 0.4]], 10)
     other = reloc.update(flipped)  # more evidence for the flip wins
     assert other.ok and abs(wrap_angle(other.transform.yaw_rad - first.transform.yaw_rad)) > 1
+
+
+def test_scale_prior_from_both_maps_metric_scales():
+    cfg = RobustConfig()
+    odo = with_scale_prior(cfg, 0.02, 'odometry', 0.01)
+    assert odo.expected_scale == pytest.approx(2.0) and odo.scale_tolerance == 0.2
+    floor = with_scale_prior(cfg, 0.02, 'floor', 0.01)
+    assert floor.expected_scale == pytest.approx(2.0) and floor.scale_tolerance == 0.15
+    for live, teach in ((None, 0.01), (0.02, None), (float('nan'), 0.01), (-1.0, 0.01)):
+        assert with_scale_prior(odo, live, 'odometry', teach).expected_scale is None
+    with pytest.raises(ValueError, match='scale source'):
+        with_scale_prior(cfg, 0.02, 'guess', 0.01)
+
+
+def test_reset_drops_the_prior():
+    teach = ObjectSet.from_objects([MapObject(i, lbl, 0, p) for i, (lbl, p) in enumerate(
+        [('chair', (0, 0, 0.3)), ('tv', (2, 0, 0.8)), ('plant', (0, 2, 0.4)),
+         ('couch', (2, 2, 0.3)), ('bottle', (1, 3, 0.2))])])
+    reloc = Relocalizer(teach)
+    assert reloc.update(teach).ok and reloc.last is not None
+    reloc.reset()
+    assert reloc.last is None

@@ -59,3 +59,28 @@ def test_relocalizer_node(ros_context, tmp_path):
     expected = case.truth.apply(case.repeat.positions[:1])[0]
     p = got.pose.position
     np.testing.assert_allclose([p.x, p.y], expected[:2], atol=0.1 * case.teach_units_per_m)
+
+
+def test_relocalizer_node_drops_the_prior_on_a_new_slam_map(ros_context, tmp_path):
+    case = make_case(np.random.default_rng(9), n_objects=14)
+    teach = TeachMap(objects=tuple(MapObject(int(i), lbl, 0, tuple(p)) for i, lbl, p in zip(
+        case.teach.ids, case.teach.labels, case.teach.positions)),
+        keyframes=tuple(Keyframe(k, (0.1 * k, 0.0, 0.0)) for k in range(5)))
+    node = RelocalizerNode(context=ros_context, parameter_overrides=[
+        Parameter('teach_map', value=str(teach.save(tmp_path / 'teach.json')))])
+    try:
+        objs = tuple(MapObject(int(i), lbl, 0, tuple(p)) for i, lbl, p in zip(
+            case.repeat.ids, case.repeat.labels, case.repeat.positions))
+        node._on_map(cv.semantic_map_to_msg(SemanticMapMessage(1, 'slam_map', objs)))
+        assert node.result.ok and node.core.last is not None
+        # SLAM started map 1: the mapper's map is empty, the old prior must not survive
+        node._on_map(cv.semantic_map_to_msg(SemanticMapMessage(
+            2, 'slam_map', (), extras={'slam_map_id': 1, 'scale_source': 'floor'})))
+        assert node.slam_map_id == 1 and node.core.last is None and not node.result.ok
+        # an unknown scale source: no scale prior, no crash
+        node._on_map(cv.semantic_map_to_msg(SemanticMapMessage(
+            3, 'slam_map', objs, metric_scale=0.02, extras={'slam_map_id': 1,
+                                                             'scale_source': 'guess'})))
+        assert node.core.config.expected_scale is None and node.result.ok
+    finally:
+        node.destroy_node()

@@ -83,6 +83,41 @@ def test_dropout_keeps_the_map(tmp_path):
     assert len(slam.keyframes) >= n_kf_before  # the same map continued, no restart
 
 
+def test_a_long_loss_starts_a_new_map_with_a_new_map_id():
+    cam, frames = _frames(BAGS / 'lab_teach.mcap', 200)
+    slam = MonoSlam(cam)
+    outs = []
+    for k, (t, g) in enumerate(frames):
+        if 40 <= k < 40 + slam.cfg.lost_frames_before_reset + 5:
+            g = np.zeros_like(g)  # the camera is covered for longer than the reset delay
+        outs.append(slam.process(g, t))
+    assert outs[30].map_id == 0 and outs[30].T_map_cam is not None
+    assert outs[-1].map_id == 1 and outs[-1].T_map_cam is not None  # a new map, a new frame
+    assert all(o.map_id == 0 for o in outs[:40])
+
+
+def test_implausible_pnp_poses_are_rejected(teach_run):
+    slam = teach_run.slam
+    T = slam.T_cw.copy()
+    centre = -T[:3, :3].T @ T[:3, 3]
+    X = centre + 2.0 * T[2, :3] + np.random.default_rng(0).normal(0, 0.3, (50, 3))  # ahead
+    assert slam._implausible(T, X, None) == ''
+    assert slam._implausible(T, X, T) == ''
+    tilted = T.copy()
+    tilted[:3, :3] = cv2.Rodrigues(np.array([0.6, 0.0, 0.0]))[0] @ T[:3, :3]  # 34 deg pitch
+    assert 'tilted' in slam._implausible(tilted, X, None)
+    assert 'behind' in slam._implausible(T, centre - 2.0 * T[2, :3] + 0 * X, None)
+    far = T.copy()
+    far[:3, 3] -= T[:3, :3] @ (np.array([50.0, 0.0, 0.0]) * slam.median_depth)
+    assert 'from the map' in slam._implausible(far, X + 50.0 * slam.median_depth *
+                                               np.array([1.0, 0, 0]), None)
+    assert 'jump' in slam._implausible(far, X + 50.0 * slam.median_depth *
+                                       np.array([1.0, 0, 0]), T)
+    nan = T.copy()
+    nan[0, 3] = np.nan
+    assert 'non-finite' in slam._implausible(nan, X, None)
+
+
 def test_blur_and_saturation_do_not_break_it():
     cam, frames = _frames(BAGS / 'lab_fwd01.mcap')
     slam = MonoSlam(cam)

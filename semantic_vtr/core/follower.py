@@ -61,8 +61,12 @@ class FollowerConfig:
     initial_linear_mps: float = 0.12  # an arc, not a pure turn: monocular SLAM needs
     # translation to initialise and to place objects (radius v / w = 0.4 m, so the robot stays
     # within 0.8 m of its start; a tighter 0.23 m arc mapped the objects too poorly)
-    initial_motion_max_s: float = 40.0
-    initial_motion_max_rad: float = 2.5 * math.pi
+    # after the first turn the arc widens by this much per turn (a spiral: new viewpoints,
+    # longer baselines), within about 1.6 m of the start at the default bounds
+    initial_radius_growth_m: float = 0.3
+    initial_flip_after_s: float = 3.0  # SLAM not tracking this long: turn the other way (once)
+    initial_motion_max_s: float = 80.0
+    initial_motion_max_rad: float = 4.5 * math.pi
     # relocalisation lost or ambiguous while driving: stop at once; after recovery_after_s
     # still without it, search with the initial-motion arc again (at most recovery_max_s, then
     # give up). A standing robot sees nothing new, so waiting alone would never resolve it.
@@ -150,6 +154,8 @@ class GoalFollower:
         self._last_t: float | None = None
         self._initial_t0: float | None = None
         self._initial_turned = 0.0
+        self._turn_sign = 1.0  # +1: the search arc turns left
+        self._untracked_since: float | None = None
         self.ever_relocalised = False
         self._lost_since: float | None = None
 
@@ -212,7 +218,20 @@ class GoalFollower:
             self.state = FollowerState.GAVE_UP
             return self._out(0.0, 0.0, 'initial motion gave up: not relocalised', dt,
                              smooth=False)
-        return self._out(cfg.initial_linear_mps, cfg.initial_turn_rps,
+        # SLAM not tracking for a while: the arc is turning toward a blank wall or corner;
+        # turn the other way, toward what the camera saw when it started
+        if slam_ok:
+            self._untracked_since = None
+        elif self._untracked_since is None:
+            self._untracked_since = now_s
+        elif cfg.initial_flip_after_s > 0 and self._turn_sign > 0 and \
+                now_s - self._untracked_since > cfg.initial_flip_after_s:
+            self._turn_sign = -1.0  # once only: flipping back and forth drives straight on
+            self._untracked_since = now_s
+        # after the first turn the arc may widen (a spiral), to see the room from new places
+        turns = max(0.0, self._initial_turned / (2.0 * math.pi) - 1.0)
+        v = cfg.initial_linear_mps + cfg.initial_radius_growth_m * turns * cfg.initial_turn_rps
+        return self._out(v, self._turn_sign * cfg.initial_turn_rps,
                          'initial motion: a slow tight arc to initialise SLAM and see objects' +
                          ('' if slam_ok else ' (SLAM initialising)'), dt)
 
@@ -228,7 +247,7 @@ class GoalFollower:
             return self._out(0.0, 0.0, 'recovery gave up: relocalisation not regained', dt,
                              smooth=False)
         self.state = FollowerState.RECOVERING
-        return self._out(cfg.initial_linear_mps, cfg.initial_turn_rps,
+        return self._out(cfg.initial_linear_mps, self._turn_sign * cfg.initial_turn_rps,
                          'relocalisation lost or ambiguous: searching with the slow arc' +
                          ('' if slam_ok else ' (SLAM not tracking)'), dt)
 

@@ -215,6 +215,13 @@ class SemanticMapper:
                                                                                   'paper'):
             raise ValueError('lifting and fusion must be robust or paper')
         self.camera = camera
+        self.stats = {'frames': 0, 'detections': 0, 'lifted': 0, 'dropped_truncated': 0,
+                      'dropped_no_points': 0, 'dropped_bad_input': 0, 'culled': 0,
+                      'resets': -1}
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every landmark and the floor (the SLAM front-end started a new map)."""
         self.landmarks: list[Landmark] = []
         self._next_id = 0
         self.frame = 0
@@ -222,8 +229,7 @@ class SemanticMapper:
         self.floor: NDArray[np.float64] | None = None  # (nx, ny, nz, o): n.X + o = 0, n up
         self.camera_height: float | None = None  # the camera above that floor [map units]
         self._floor_rejected = 0
-        self.stats = {'frames': 0, 'detections': 0, 'lifted': 0, 'dropped_truncated': 0,
-                      'dropped_no_points': 0, 'dropped_bad_input': 0, 'culled': 0}
+        self.stats['resets'] += 1
 
     # ------------------------------------------------------------------ per frame
     def update(self, T_map_cam: NDArray[np.float64], xyz: NDArray[np.float64],

@@ -37,7 +37,8 @@ if TYPE_CHECKING:
     from semantic_vtr.core.schemas import RelocalizationMessage
 
 __all__ = ['RelocState', 'Similarity4', 'RelocalizationResult', 'RobustConfig',
-           'relocalize_paper', 'relocalize_robust', 'Relocalizer', 'ObjectSet']
+           'relocalize_paper', 'relocalize_robust', 'Relocalizer', 'ObjectSet',
+           'SCALE_SOURCES', 'with_scale_prior']
 
 
 class RelocState(str, enum.Enum):
@@ -319,6 +320,26 @@ class RobustConfig:
     seed: int = 0
 
 
+# where the repeat map's metres per unit came from, and how far the repeat -> teach scale may
+# then be from the expected one: wheel odometry against keyframe baselines (within 1.5 % on the
+# bags, but monocular scale drifts while driving), or the camera's known height above the
+# fitted floor plane (at once, rougher)
+SCALE_SOURCES = {'odometry': 0.2, 'floor': 0.15}
+
+
+def with_scale_prior(cfg: RobustConfig, repeat_m_per_unit: float | None, source: str | None,
+                     teach_m_per_unit: float | None) -> RobustConfig:
+    """``cfg`` with the expected repeat -> teach scale set when both maps know their metres
+    per unit (``source``: a key of :data:`SCALE_SOURCES`), else without one."""
+    if not (repeat_m_per_unit and teach_m_per_unit and repeat_m_per_unit > 0 and
+            teach_m_per_unit > 0 and math.isfinite(repeat_m_per_unit)):
+        return replace(cfg, expected_scale=None)
+    if source not in SCALE_SOURCES:
+        raise ValueError(f'unknown scale source {source!r}; choose from {list(SCALE_SOURCES)}')
+    return replace(cfg, expected_scale=repeat_m_per_unit / teach_m_per_unit,
+                   scale_tolerance=SCALE_SOURCES[source])
+
+
 def _hypotheses(teach: ObjectSet, repeat: ObjectSet, cfg: RobustConfig,
                 rng: np.random.Generator) -> NDArray[np.int64]:
     """Two-correspondence hypotheses ``(H, 4)``: repeat a, repeat b, teach a', teach b'.
@@ -574,6 +595,10 @@ class Relocalizer:
     method: str = 'robust'
     config: RobustConfig = field(default_factory=RobustConfig)
     last: RelocalizationResult | None = None
+
+    def reset(self) -> None:
+        """Forget the prior (the repeat map was started anew, in another frame)."""
+        self.last = None
 
     def update(self, repeat: ObjectSet) -> RelocalizationResult:
         if self.method == 'paper':

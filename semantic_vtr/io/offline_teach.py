@@ -77,12 +77,18 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
         det = make_detector(model_path or default_model_path())
     run = TeachRun(TeachMap((), ()), mapper, slam)
     orb = cv2.ORB_create() if image_features_every > 0 else None
+    map_id = 0
     for k, fr in enumerate(streams.frames()):
         if max_frames is not None and k >= max_frames:
             break
         run.frames += 1
         out = slam.process(cv2.cvtColor(fr.image_bgr, cv2.COLOR_BGR2GRAY), fr.stamp_ns,
                            fr.odom_xy)
+        if out.map_id != map_id:  # a new SLAM map: the objects so far are in another frame
+            map_id = out.map_id
+            LOG.warning('SLAM started a new map at frame %d: the objects so far are dropped',
+                        run.frames)
+            mapper.reset()
         if out.T_map_cam is None:
             continue
         run.tracked += 1

@@ -54,7 +54,21 @@ class PathFollowerNode(Node):
                                      '[s] (< 0: stay stopped).', float_range=(-1.0, 60.0)),
             recovery_max_s=declare(self, 'recovery_max_s', 30.0,
                                    'Give up a search after this long [s].',
-                                   float_range=(0.0, 600.0)))
+                                   float_range=(0.0, 600.0)),
+            initial_motion_max_s=declare(self, 'initial_motion_max_s', 80.0,
+                                         'Initial search motion: at most this long [s].',
+                                         float_range=(0.0, 600.0)),
+            initial_motion_max_rad=2.0 * math.pi * declare(
+                self, 'initial_motion_max_turns', 2.25,
+                'Initial search motion: at most this many turns.', float_range=(0.0, 10.0)),
+            initial_radius_growth_m=declare(
+                self, 'initial_radius_growth_m', 0.3,
+                'The search arc widens by this much per turn after the first [m].',
+                float_range=(0.0, 2.0)),
+            initial_flip_after_s=declare(
+                self, 'initial_flip_after_s', 3.0,
+                'SLAM not tracking this long in the search: turn the other way, once [s] '
+                '(0: never).', float_range=(0.0, 60.0)))
         self.camera_forward_m = declare(self, 'camera_forward_m', 0.10,
                                         'Optical centre ahead of base_link [m].',
                                         float_range=(-1.0, 1.0))

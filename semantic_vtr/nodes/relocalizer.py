@@ -9,10 +9,12 @@ camera pose in ``teach_map``, stamped with the SLAM pose stamp; only while RELOC
 map has one).
 
 Re-estimates on every new map (continuous relocalisation, the previous estimate as a prior).
+The repeat -> teach scale is expected from both maps' metres per unit (the live map says
+whether its scale came from odometry or the floor plane, which sets the tolerance); a new
+``slam_map_id`` in the live map (SLAM started a new map) drops the prior.
 """
 from __future__ import annotations
 
-from dataclasses import replace
 from typing import Any
 
 from geometry_msgs.msg import PoseStamped
@@ -23,7 +25,8 @@ from std_msgs.msg import Float64, String
 
 from semantic_vtr import conversions as cv
 from semantic_vtr.core.relocalization import (ObjectSet, RelocalizationResult, Relocalizer,
-                                              RelocState, RobustConfig)
+                                              RelocState, RobustConfig, SCALE_SOURCES,
+                                              with_scale_prior)
 from semantic_vtr.core.teach_map import TeachMap
 from semantic_vtr.errors import ConfigError, ConversionError, SchemaError
 from semantic_vtr.nodes.common import declare, latched_qos, reliable_qos, run_node
@@ -55,6 +58,7 @@ class RelocalizerNode(Node):
         self.teach_map = TeachMap.load(path)
         self.core = Relocalizer(ObjectSet.from_objects(self.teach_map.objects), method, cfg)
         self.result: RelocalizationResult | None = None
+        self.slam_map_id = 0
         self.pub_result = self.create_publisher(String, 'vtr/relocalization', latched_qos())
         self.pub_pose = self.create_publisher(PoseStamped, 'vtr/pose', reliable_qos())
         self.pub_path = self.create_publisher(Path, 'vtr/teach_path', latched_qos())
@@ -78,9 +82,18 @@ class RelocalizerNode(Node):
         except SchemaError as err:
             self.get_logger().error(f'dropped a semantic map: {err}', throttle_duration_sec=2.0)
             return
-        if live.metric_scale and self.teach_map.metric_scale:  # odometry scales on both sides
-            self.core.config = replace(self.core.config, expected_scale=(
-                live.metric_scale / self.teach_map.metric_scale))
+        map_id = live.extras.get('slam_map_id', 0)
+        if map_id != self.slam_map_id:  # the repeat map was started anew: the prior is void
+            self.slam_map_id = map_id
+            self.core.reset()
+            self.result = None
+        source, live_scale = live.extras.get('scale_source') or 'odometry', live.metric_scale
+        if source not in SCALE_SOURCES:
+            self.get_logger().error(f'unknown scale_source {source!r} in the semantic map: '
+                                    'no scale prior', throttle_duration_sec=5.0)
+            source, live_scale = 'odometry', None
+        self.core.config = with_scale_prior(self.core.config, live_scale, source,
+                                            self.teach_map.metric_scale)
         result = self.core.update(ObjectSet.from_objects(live.objects))
         self.result = result
         self.pub_result.publish(String(data=result.to_message(live.stamp_ns).to_json()))

@@ -1,7 +1,8 @@
 """``semantic_mapper``: detections + SLAM tracked points -> 3D object landmarks.
 
 Subscribes ``slam/pose``, ``slam/tracked_points`` and ``detections`` (matched by image stamp in a
-bounded buffer), ``slam/keyframes`` (the trajectory), ``slam/scale`` and ``camera/camera_info``.
+bounded buffer), ``slam/keyframes`` (the trajectory), ``slam/scale``, ``camera/camera_info`` and
+``slam/status`` (a new ``map_id``: the SLAM map was started anew, the objects are dropped).
 Publishes ``semantic_map`` (JSON, transient-local) and ``semantic_map/markers``
 (visualization_msgs/MarkerArray: a sphere and a label per object) after every update (at most
 ``publish_hz``). In teach mode (``mode: teach``) the teach map is written atomically to
@@ -12,6 +13,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 import numpy as np
@@ -69,6 +71,7 @@ class SemanticMapperNode(Node):
         self.detector_classes: set[str] = set()
         self._last_publish = 0.0
         self.dropped = 0
+        self.slam_map_id = 0
         group = MutuallyExclusiveCallbackGroup()
         self.pub_map = self.create_publisher(String, 'semantic_map', latched_qos())
         self.pub_markers = self.create_publisher(MarkerArray, 'semantic_map/markers',
@@ -85,6 +88,8 @@ class SemanticMapperNode(Node):
                                  callback_group=group)
         self.create_subscription(CameraInfo, 'camera/camera_info', self._on_info, sensor_qos(),
                                  callback_group=group)
+        self.create_subscription(DiagnosticArray, 'slam/status', self._on_slam_status,
+                                 reliable_qos(30), callback_group=group)
         self.create_service(Trigger, '~/save_map', self._on_save, callback_group=group)
 
     # ------------------------------------------------------------------ inputs
@@ -97,6 +102,19 @@ class SemanticMapperNode(Node):
             self.get_logger().error(f'unusable camera_info: {err}', throttle_duration_sec=5.0)
             return
         self.core = SemanticMapper(self.camera, self.cfg)
+
+    def _on_slam_status(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            value = next((kv.value for kv in status.values if kv.key == 'map_id'), None)
+            if value is None or not value.isdigit() or int(value) == self.slam_map_id:
+                continue
+            self.slam_map_id = int(value)
+            self.sync = StampSync()
+            self.metric_scale = None
+            if self.core is not None:
+                self.core.reset()
+            self.get_logger().warning(f'SLAM started map {value}: the objects so far are '
+                                      'dropped (they are in the old map frame)')
 
     def _on_pose(self, msg: PoseStamped) -> None:
         try:
@@ -155,11 +173,14 @@ class SemanticMapperNode(Node):
     def publish(self, stamp_ns: int) -> None:
         assert self.core is not None
         objs = self.core.objects()
-        scale = self.metric_scale or self.core.metric_scale(self.camera_height_m)
+        scale, source = self.metric_scale, 'odometry'
+        if not scale:
+            scale, source = self.core.metric_scale(self.camera_height_m), 'floor'
         self.pub_map.publish(cv.semantic_map_to_msg(SemanticMapMessage(
             stamp_ns, self.frame_id, objs, scale,
             extras={'scene_depth': self.core.scene_depth, 'stats': self.core.stats,
-                    'expired': self.sync.expired})))
+                    'expired': self.sync.expired, 'slam_map_id': self.slam_map_id,
+                    'scale_source': source if scale else None})))
         arr = MarkerArray()
         arr.markers.append(Marker(action=Marker.DELETEALL))
         for o in objs:

@@ -6,7 +6,8 @@ Subscribes ``camera/image_raw`` (any supported encoding) or ``camera/image_raw/c
 ``slam_map``, stamped with the image stamp), ``slam/tracked_points`` (PointCloud2 x y z u v id:
 the map points matched in that image), ``slam/keyframes`` (nav_msgs/Path, transient-local),
 ``slam/status`` (diagnostic_msgs/DiagnosticArray: INITIALISING / TRACKING / LOST /
-RELOCALISED, inliers, latency, metric scale) and ``slam/scale`` (std_msgs/Float64, metres per
+RELOCALISED, inliers, latency, metric scale, ``map_id``: +1 each time a new map is started
+after a long loss, so that consumers drop what they built in the old frame) and ``slam/scale`` (std_msgs/Float64, metres per
 map unit, once odometry gave one).
 
 Bad input (an unsupported encoding, a frame out of order or a duplicated stamp, missing or
@@ -172,6 +173,8 @@ class SlamFrontendNode(Node):
             values += [KeyValue(key='inliers', value=str(out.inliers)),
                        KeyValue(key='latency_ms', value=f'{out.latency_ms:.2f}'),
                        KeyValue(key='keyframe', value=str(out.keyframe).lower())]
+        if self.slam is not None:
+            values.append(KeyValue(key='map_id', value=str(self.slam.map_id)))
         if self.slam is not None and self.slam.metric_scale:
             values.append(KeyValue(key='metric_scale_m_per_unit',
                                    value=f'{self.slam.metric_scale:.6f}'))

@@ -2,7 +2,7 @@
 relocaliser -> follower -> the simulated Kobuki. No ROS; the same core classes as the nodes."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 import math
 import time
 from typing import Any
@@ -17,7 +17,8 @@ from semantic_vtr.core.follower import (base_pose_from_camera, FollowerConfig, F
 from semantic_vtr.core.geometry import matrix_from_quat, wrap_angle, yaw_from_quat
 from semantic_vtr.core.image_relocalization import ImageRelocalizer
 from semantic_vtr.core.mapper import SemanticMapper
-from semantic_vtr.core.relocalization import ObjectSet, Relocalizer, RobustConfig
+from semantic_vtr.core.relocalization import (ObjectSet, Relocalizer, RobustConfig,
+                                              with_scale_prior)
 from semantic_vtr.core.slam import MonoSlam, SlamState
 from semantic_vtr.core.teach_map import TeachMap
 from semantic_vtr.sim.scenario import Scenario
@@ -123,6 +124,7 @@ class SemanticLocaliser:
         self.fwd_units = _teach_units(teach, CAMERA_FORWARD_M, 0.0)
         self.result = None
         self.k = 0
+        self.map_id = 0
 
     @property
     def status(self) -> str:
@@ -141,6 +143,11 @@ class SemanticLocaliser:
                                 odom[:2])
         self.k += 1
         pose = None
+        if out.map_id != self.map_id:  # SLAM started a new map: the repeat map starts again
+            self.map_id = out.map_id
+            self.mapper.reset()
+            self.reloc.reset()
+            self.result = None
         if out.T_map_cam is not None:
             dets = self.detector.detect(image_bgr, stamp_ns)
             self.mapper.update(out.T_map_cam, out.points_xyz, out.points_uv, dets)
@@ -156,13 +163,12 @@ class SemanticLocaliser:
     def _relocalise(self) -> None:
         # metres per unit of both maps known: the repeat -> teach scale is known. The repeat's
         # from wheel odometry once SLAM has estimated it, until then from the camera's known
-        # height above the floor plane (at once, but rougher: +-15 %)
-        live_scale, tol = self.slam.metric_scale, 0.2
+        # height above the floor plane
+        live_scale, source = self.slam.metric_scale, 'odometry'
         if not live_scale:
-            live_scale, tol = self.mapper.metric_scale(self.camera_height_m), 0.15
-        if self.teach.metric_scale and live_scale:
-            self.reloc.config = replace(self.reloc.config, scale_tolerance=tol,
-                                        expected_scale=live_scale / self.teach.metric_scale)
+            live_scale, source = self.mapper.metric_scale(self.camera_height_m), 'floor'
+        self.reloc.config = with_scale_prior(self.reloc.config, live_scale, source,
+                                             self.teach.metric_scale)
         self.result = self.reloc.update(ObjectSet.from_objects(self.mapper.objects()))
 
 
@@ -269,7 +275,7 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
         if relocalised and reloc_t is None:
             reloc_t = sim.time_s - t0
         cmd = follower.step(sim.time_s, pose, sim.time_s if pose else None,
-                            relocalised and pose is not None, slam_ok or not relocalised)
+                            relocalised and pose is not None, slam_ok)
         sim.command(cmd.linear_mps, cmd.angular_rps)
         frame_ms.append((time.perf_counter() - a) * 1e3)
         s = sim.state

@@ -62,6 +62,13 @@ class SlamConfig:
     ba_max_nfev: int = 12
     lost_frames_before_reset: int = 50
     relocalisation_keyframes: int = 30
+    # a pose from PnP must be plausible for a camera on a ground robot: the inlier points in
+    # front of it, the camera level like the keyframes (it turns about the vertical only), near
+    # the map (relocalisation) and not jumping (tracking); EPnP can return a degenerate pose
+    # with many "inliers" far away
+    max_tilt_change_deg: float = 15.0
+    max_relocalisation_distance_rel: float = 3.0  # x median scene depth from a keyframe
+    max_step_rel: float = 0.5  # translation per frame while tracking, x median scene depth
     camera_pitch_rad: float = 0.0  # positive: looking down
     undistort: bool = True  # remap images of a camera with distortion coefficients
 
@@ -80,6 +87,7 @@ class SlamFrame:
     keyframe: bool = False
     message: str = ''
     latency_ms: float = 0.0
+    map_id: int = 0  # which map the pose is in: +1 each time the front-end starts a new one
 
 
 def T_map_c0(pitch_rad: float) -> NDArray[np.float64]:  # noqa: N802
@@ -129,10 +137,13 @@ class MonoSlam:
             self._undistort_maps = cv2.initUndistortRectifyMap(
                 self.K, np.asarray(camera.distortion, dtype=np.float64), None, self.K,
                 (camera.width, camera.height), cv2.CV_16SC2)
+        self.map_id = -1
         self.reset()
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
+        """Start a new map (a new ``map_id``): poses after it are in another frame."""
+        self.map_id += 1
         self.state = SlamState.INITIALISING
         self.prev_gray: NDArray[np.uint8] | None = None
         self.pts = np.zeros((0, 2), np.float32)  # current track positions
@@ -267,7 +278,7 @@ class MonoSlam:
 
     def _empty(self, stamp_ns: int, msg: str) -> SlamFrame:
         return SlamFrame(stamp_ns, self.state, None, np.zeros((0, 3)), np.zeros((0, 2)),
-                         np.zeros(0, np.int64), message=msg)
+                         np.zeros(0, np.int64), message=msg, map_id=self.map_id)
 
     # ------------------------------------------------------------------ initialisation
     def _initialise(self, gray: NDArray[np.uint8], stamp_ns: int) -> SlamFrame:
@@ -373,10 +384,13 @@ class MonoSlam:
         idx = np.flatnonzero(has)
         guess = self.velocity @ self.T_cw
         T, mask = self._pnp(self.pts[idx].astype(np.float64), self.map_xyz[self.mp[idx]], guess)
-        if T is None or mask.sum() < cfg.min_tracking_inliers:
+        why = '' if T is None else self._implausible(
+            T, self.map_xyz[self.mp[idx[mask]]], self.T_cw)
+        if T is None or mask.sum() < cfg.min_tracking_inliers or why:
             self.state = SlamState.LOST
             self.lost_frames = 0
-            return self._empty(stamp_ns, f'tracking lost: {int(mask.sum())} PnP inliers')
+            return self._empty(stamp_ns, f'tracking lost: {why}' if why else
+                               f'tracking lost: {int(mask.sum())} PnP inliers')
         self.mp[idx[~mask]] = -1  # outliers lose their map point, keep the track
         self.velocity = T @ _inv(self.T_cw)
         self.T_cw = T
@@ -503,6 +517,37 @@ class MonoSlam:
                for u, v in uv]
         kf.kp_uv, kf.kp_ids, kf.descriptors = uv, np.array(ids, np.int64), desc
 
+    def _implausible(self, T_cw: NDArray[np.float64], X: NDArray[np.float64],
+                     previous: NDArray[np.float64] | None) -> str:
+        """Why the PnP pose ``T_cw`` with inlier points ``X`` cannot be right ('' if it can):
+        non-finite, points behind the camera, the camera tilted away from the keyframes'
+        level, too far from the map (``previous`` None: relocalisation) or a jump from
+        ``previous`` (tracking)."""
+        cfg = self.cfg
+        if not np.isfinite(T_cw).all():
+            return 'non-finite pose'
+        z = X @ T_cw[2, :3] + T_cw[2, 3]
+        if len(z) and np.mean(z > 0) < 0.9:
+            return f'{100 * np.mean(z <= 0):.0f} % of the points behind the camera'
+        if self.keyframes:
+            # the camera's y axis (down) in the map: a ground robot keeps it, turning about it
+            down = np.array([k.T_cw[1, :3] for k in self.keyframes[-cfg.ba_window:]])
+            cos = float(np.clip(np.median(down @ T_cw[1, :3]), -1.0, 1.0))
+            tilt = math.degrees(math.acos(cos))
+            if tilt > cfg.max_tilt_change_deg:
+                return f'camera tilted {tilt:.0f} deg from the keyframes'
+        centre = -T_cw[:3, :3].T @ T_cw[:3, 3]
+        if previous is not None:
+            step = float(np.linalg.norm(centre - _inv(previous)[:3, 3]))
+            if step > cfg.max_step_rel * self.median_depth:
+                return f'a jump of {step / self.median_depth:.2f} x the scene depth'
+        elif self.keyframes:
+            centres = np.array([_inv(k.T_cw)[:3, 3] for k in self.keyframes])
+            near = float(np.min(np.linalg.norm(centres - centre, axis=1)))
+            if near > cfg.max_relocalisation_distance_rel * self.median_depth:
+                return f'{near / self.median_depth:.1f} x the scene depth from the map'
+        return ''
+
     # ------------------------------------------------------------------ relocalisation
     def _relocalise(self, gray: NDArray[np.uint8], stamp_ns: int) -> SlamFrame:
         cfg = self.cfg
@@ -555,6 +600,9 @@ class MonoSlam:
         rvec, tvec = cv2.solvePnPRefineLM(self.map_xyz[ids[inl]], uv[inl], self.K, None, rvec,
                                           tvec)
         T[:3, :3], T[:3, 3] = cv2.Rodrigues(rvec)[0], tvec.reshape(3)
+        why = self._implausible(T, self.map_xyz[ids[inl]], None)
+        if why:
+            return self._empty(stamp_ns, f'lost: relocalisation rejected ({why})')
         # restart the tracks from the matched points (unique ids) plus fresh corners
         _, first = np.unique(ids[inl], return_index=True)
         sel = inl[first]
@@ -595,7 +643,7 @@ class MonoSlam:
         sel, ids = sel[alive], ids[alive]
         xyz = self.map_xyz[ids] @ self.T_map_c0[:3, :3].T
         return SlamFrame(stamp_ns, self.state, T_map_cam, xyz, self.pts[sel].astype(np.float64),
-                         ids.copy(), inliers, keyframe, msg)
+                         ids.copy(), inliers, keyframe, msg, map_id=self.map_id)
 
     @property
     def keyframe_poses_map(self) -> list[tuple[int, NDArray[np.float64]]]:
