@@ -60,6 +60,10 @@ class SlamConfig:
     ba_window: int = 7
     ba_fixed: int = 2
     ba_max_nfev: int = 12
+    # with wheel odometry: keyframe baselines held to the odometry distance over the metric
+    # scale in the bundle adjustment (a 10 % scale error costs this x 0.1 px); 0: off
+    odometry_baseline_weight_px: float = 20.0
+    odometry_min_baseline_m: float = 0.1
     lost_frames_before_reset: int = 50
     relocalisation_keyframes: int = 30
     # a pose from PnP must be plausible for a camera on a ground robot: the inlier points in
@@ -165,6 +169,7 @@ class MonoSlam:
         self.median_depth = 1.0
         self.last_odom: tuple[float, float] | None = None
         self.metric_scale: float | None = None
+        self._baseline_scale: float | None = None  # the first metric scale, held by the BA
 
     # ------------------------------------------------------------------ features
     def _detect(self, gray: NDArray[np.uint8], existing: NDArray[np.float32], n: int
@@ -484,7 +489,9 @@ class MonoSlam:
         fixed = [j < min(cfg.ba_fixed, len(window) - 1) for j in range(len(window))]
         poses, X, err = bundle_adjust(self.K, [k.T_cw for k in window], fixed,
                                       self.map_xyz[uniq2], obs_kf, inv2, obs_uv,
-                                      max_nfev=cfg.ba_max_nfev)
+                                      max_nfev=cfg.ba_max_nfev,
+                                      baselines=self._odometry_baselines(window),
+                                      baseline_weight_px=cfg.odometry_baseline_weight_px)
         for kf, T in zip(window, poses):
             kf.T_cw = T
         self.map_xyz[uniq2] = X
@@ -493,6 +500,16 @@ class MonoSlam:
         np.logical_or.at(bad, inv2, err > 2.0 * cfg.max_reprojection_px)
         self.map_alive[uniq2[bad]] = False
         self.T_cw = window[-1].T_cw.copy()
+
+    def _odometry_baselines(self, window: list[_Keyframe]) -> NDArray[np.float64] | None:
+        """``(i, j, d)`` rows for the window's keyframe pairs of :meth:`_odometry_pairs`: their
+        wheel-odometry distance in map units at the map's first metric scale."""
+        if self._baseline_scale is None:
+            self._baseline_scale = self.metric_scale  # the map's scale when it was young
+        if not self._baseline_scale or self.cfg.odometry_baseline_weight_px <= 0:
+            return None
+        rows = [(i, j, d / self._baseline_scale) for i, j, d in self._odometry_pairs(window)]
+        return np.array(rows) if rows else None
 
     def _cull(self) -> None:
         """Points that only two keyframes saw and that nobody tracks any more are dropped."""
@@ -623,14 +640,31 @@ class MonoSlam:
         return out
 
     # ------------------------------------------------------------------ outputs
+    def _odometry_pairs(self, kfs: list[_Keyframe]) -> list[tuple[int, int, float]]:
+        """``(i, j, metres)``: each keyframe with the next one at least
+        ``odometry_min_baseline_m`` of wheel odometry away (keyframes come close together
+        while the robot turns, and short baselines are noisy)."""
+        pairs = []
+        for i, a in enumerate(kfs):
+            if a.odom_xy is None:
+                continue
+            for j in range(i + 1, len(kfs)):
+                b = kfs[j]
+                if b.odom_xy is None:
+                    continue
+                d = math.dist(a.odom_xy, b.odom_xy)
+                if d >= self.cfg.odometry_min_baseline_m:
+                    pairs.append((i, j, d))
+                    break
+        return pairs
+
     def _update_scale(self) -> None:
         """Metres per map unit from keyframe baselines vs wheel-odometry displacements."""
         ratios = []
-        kfs = [k for k in self.keyframes if k.odom_xy is not None]
-        for a, b in zip(kfs[:-1], kfs[1:]):
-            d_odom = math.dist(a.odom_xy, b.odom_xy)  # type: ignore[arg-type]
-            d_map = float(np.linalg.norm(_inv(a.T_cw)[:3, 3] - _inv(b.T_cw)[:3, 3]))
-            if d_odom > 0.05 and d_map > 1e-6:
+        for i, j, d_odom in self._odometry_pairs(self.keyframes):
+            d_map = float(np.linalg.norm(_inv(self.keyframes[i].T_cw)[:3, 3] -
+                                         _inv(self.keyframes[j].T_cw)[:3, 3]))
+            if d_map > 1e-6:
                 ratios.append(d_odom / d_map)
         if len(ratios) >= 3:
             self.metric_scale = float(np.median(ratios))
