@@ -50,8 +50,41 @@ def seen_objects(sc: Scenario, bag: Path, gt: list[tuple[str, str, np.ndarray]],
     return {n for n, k in counts.items() if k >= min_frames}
 
 
+def detector_hits(sc: Scenario, bag: Path, gt: list[tuple[str, str, np.ndarray]],
+                  max_range_m: float = 8.0) -> dict[str, int]:
+    """Per object: the frames in which the real detector fires on it, i.e. a box of its
+    label holds the projection of its centre (at any range in the room). Tells the mapper's
+    misses from the detector's."""
+    from semantic_vtr.core.detector import default_model_path
+    from semantic_vtr.io.offline_teach import make_detector
+    det = make_detector(default_model_path())
+    cam = camera_model(sc)
+    fwd_m, height_m = 0.10, sc.camera.height_m  # the optical centre on base_link
+    hits = {n: 0 for n, _, _ in gt}
+    for fr in BagStreams(bag).frames():
+        if fr.true_pose is None:
+            continue
+        x, y, yaw = fr.true_pose
+        cx, cy = x + fwd_m * math.cos(yaw), y + fwd_m * math.sin(yaw)
+        boxes = [(d.label, d.bbox.corners)
+                 for d in det.detect(fr.image_bgr, fr.stamp_ns).detections]
+        for name, label, c in gt:
+            d = c[:2] - np.array([cx, cy])
+            fwd = d[0] * math.cos(yaw) + d[1] * math.sin(yaw)
+            left = -d[0] * math.sin(yaw) + d[1] * math.cos(yaw)
+            if not 0.3 < fwd < max_range_m:
+                continue
+            u = cam.cx - cam.fx * left / fwd
+            v = cam.cy - cam.fy * (c[2] - height_m) / fwd
+            if any(lbl == label and x0 <= u <= x1 and y0 <= v <= y1
+                   for lbl, (x0, y0, x1, y1) in boxes):
+                hits[name] += 1
+    return hits
+
+
 def evaluate_map(run: Any, gt: list[tuple[str, str, np.ndarray]], seen: set[str],
-                 max_match_m: float = 0.6) -> dict[str, Any]:
+                 max_match_m: float = 0.6, hits: dict[str, int] | None = None,
+                 min_hits: int = 5) -> dict[str, Any]:
     est = np.array(run.camera_positions)
     truth = np.array([[x, y, 0.45] for x, y in run.true_camera_xy])
     s, R, t = umeyama_alignment(est, truth)
@@ -70,6 +103,12 @@ def evaluate_map(run: Any, gt: list[tuple[str, str, np.ndarray]], seen: set[str]
     mapped = {gt[j][0] for _, j, _ in matches}
     errors = [e for _, _, e in matches]
     chairs = [gt[j][0] for i, j, _ in matches if objs[i].label == 'chair']
+    extra: dict[str, Any] = {}
+    if hits is not None:  # the detectable objects the detector fires on in >= min_hits frames
+        fired = {n for n in detectable if hits.get(n, 0) >= min_hits}
+        extra = {'detector_frames_per_object': {n: hits.get(n, 0) for n in sorted(detectable)},
+                 'detected_objects': sorted(fired),
+                 'detected_mapped_fraction': round(len(fired & mapped) / max(1, len(fired)), 3)}
     return {
         'objects_in_map': len(objs), 'matched': len(matches),
         'median_position_error_m': round(statistics.median(errors), 3) if errors else None,
@@ -80,7 +119,7 @@ def evaluate_map(run: Any, gt: list[tuple[str, str, np.ndarray]], seen: set[str]
         'spurious_landmarks': len(objs) - len(matches),
         'distinct_chairs_mapped': len(set(chairs)),
         'mapping_ms_median': round(statistics.median(run.mapping_ms), 3) if run.mapping_ms
-        else None,
+        else None, **extra,
     }
 
 
@@ -91,12 +130,13 @@ def run(scenario: str = 'lab', bag: Path | None = None) -> dict[str, Any]:
     bag = bag or share_dir() / 'bags' / f'{sc.name}_teach.mcap'
     gt = ground_truth_objects(sc)
     seen = seen_objects(sc, bag, gt)
+    hits = detector_hits(sc, bag, gt)
     out: dict[str, Any] = {'bag': bag.name, 'scenario': sc.name, 'methods': {}}
     for name, cfg, dets in (('robust', MapperConfig(), 'detector'),
                             ('paper', MapperConfig(lifting='paper', fusion='paper'), 'detector'),
                             ('robust_ground_truth_boxes', MapperConfig(), 'ground_truth')):
         r = teach_from_bag(bag, mapper_config=cfg, detections=dets)
-        row = evaluate_map(r, gt, seen)
+        row = evaluate_map(r, gt, seen, hits=hits if dets == 'detector' else None)
         with tempfile.TemporaryDirectory() as tmp:
             row['map_file_bytes'] = r.teach_map.save(Path(tmp) / 'm.json').stat().st_size
         out['methods'][name] = row
