@@ -263,7 +263,7 @@ def test_the_prior_breaks_a_tie_but_never_a_deficit():
 def test_scale_prior_from_both_maps_metric_scales():
     cfg = RobustConfig()
     odo = with_scale_prior(cfg, 0.02, 'odometry', 0.01)
-    assert odo.expected_scale == pytest.approx(2.0) and odo.scale_tolerance == 0.2
+    assert odo.expected_scale == pytest.approx(2.0) and odo.scale_tolerance == 0.1
     floor = with_scale_prior(cfg, 0.02, 'floor', 0.01)
     assert floor.expected_scale == pytest.approx(2.0) and floor.scale_tolerance == 0.15
     for live, teach in ((None, 0.01), (0.02, None), (float('nan'), 0.01), (-1.0, 0.01)):

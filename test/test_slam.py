@@ -34,8 +34,9 @@ def test_teach_bag_accuracy(teach_run):
     assert sum(f.T_map_cam is not None for f in after) / len(after) >= 0.98
     gt = np.array([teach_run.true_camera_xy[i] for i in idx])
     rmse, scale, _ = ate_sim3(teach_run.positions()[:, :2], gt)
-    # measured 0.87 % of the 8.9 m path (docs/benchmarks.md); the target is 1 %
-    assert rmse / path_length(gt) < 0.012
+    # measured 0.11 % of the 8.9 m path with the odometry baselines in the BA (0.87 % without;
+    # docs/benchmarks.md); the target is 1 %
+    assert rmse / path_length(gt) < 0.004
     # z up: a level camera on a flat floor stays at one height
     z = teach_run.positions()[:, 2] * scale
     assert np.ptp(z) < 0.2  # measured 0.11 m of height drift over 8.9 m

@@ -321,10 +321,11 @@ class RobustConfig:
 
 
 # where the repeat map's metres per unit came from, and how far the repeat -> teach scale may
-# then be from the expected one: wheel odometry against keyframe baselines (within 1.5 % on the
-# bags, but monocular scale drifts while driving), or the camera's known height above the
-# fitted floor plane (at once, rougher)
-SCALE_SOURCES = {'odometry': 0.2, 'floor': 0.15}
+# then be from the expected one: wheel odometry against keyframe baselines, which the SLAM's
+# bundle adjustment also holds (within 3 % on the bags), or the camera's known height above
+# the fitted floor plane (at once, rougher). 0.2 for odometry let a wrong 4-object fix through
+# on fwd07 (it ended 3.1 m off); 0.1 refuses it
+SCALE_SOURCES = {'odometry': 0.1, 'floor': 0.15}
 
 
 def with_scale_prior(cfg: RobustConfig, repeat_m_per_unit: float | None, source: str | None,

@@ -59,7 +59,7 @@ class SlamConfig:
     max_reprojection_px: float = 2.5
     ba_window: int = 7
     ba_fixed: int = 2
-    ba_max_nfev: int = 12
+    ba_max_nfev: int = 3  # teach bag: ATE 0.0055 m, p90 113 ms (12: 0.0096 m, 246 ms)
     # with wheel odometry: keyframe baselines held to the odometry distance over the metric
     # scale in the bundle adjustment (a 10 % scale error costs this x 0.1 px); 0: off
     odometry_baseline_weight_px: float = 20.0
