@@ -1,0 +1,69 @@
+"""Windowed bundle adjustment: reprojection refinement and the wheel-odometry baseline term."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from semantic_vtr.core.slam.bundle import bundle_adjust
+
+K = np.array([[300.0, 0.0, 320.0], [0.0, 300.0, 180.0], [0.0, 0.0, 1.0]])
+
+
+def _scene(rng):
+    """Four cameras 0.2 apart along x looking along z at 80 points 3-6 units ahead."""
+    centres = np.array([[0.2 * k, 0.0, 0.0] for k in range(4)])
+    poses = []
+    for c in centres:
+        T = np.eye(4)
+        T[:3, 3] = -c  # world -> camera, no rotation
+        poses.append(T)
+    X = np.column_stack([rng.uniform(-2, 2, 80), rng.uniform(-1, 1, 80), rng.uniform(3, 6, 80)])
+    kf, pt, uv = [], [], []
+    for k, T in enumerate(poses):
+        pc = X @ T[:3, :3].T + T[:3, 3]
+        p = pc @ K.T
+        kf += [k] * len(X)
+        pt += list(range(len(X)))
+        uv.append(p[:, :2] / p[:, 2:3] + rng.normal(0, 0.3, (len(X), 2)))
+    return poses, X, np.array(kf), np.array(pt), np.vstack(uv)
+
+
+def _centres(poses):
+    return np.array([-T[:3, :3].T @ T[:3, 3] for T in poses])
+
+
+def test_reprojection_refinement_recovers_the_cameras():
+    rng = np.random.default_rng(0)
+    poses, X, kf, pt, uv = _scene(rng)
+    start = [T.copy() for T in poses]
+    for T in start[2:]:
+        T[:3, 3] += rng.normal(0, 0.03, 3)
+    before = np.abs(_centres(start) - _centres(poses)).max()
+    # small starting errors (about 1 px), as after tracking: with x_scale='jac' the solver
+    # does not move from errors of several pixels (docs/architecture.md)
+    out, _, err = bundle_adjust(K, start, [True, True, False, False], X.copy(), kf, pt, uv,
+                                max_nfev=12)
+    assert np.abs(_centres(out) - _centres(poses)).max() < 0.4 * before
+    assert np.median(err) < 0.5  # the pixel noise is 0.3 px per axis
+
+
+def test_odometry_baselines_are_honoured_not_treated_as_outliers():
+    """A baseline term far from what the images say must still pull (scipy's Huber loss on every
+    residual would cap it like an outlier observation)."""
+    rng = np.random.default_rng(1)
+    poses, X, kf, pt, uv = _scene(rng)
+    fixed = [True, True, False, False]
+    true_d = np.linalg.norm(_centres(poses)[3] - _centres(poses)[2])
+    # odometry says keyframes 2 and 3 are 1.5 x further apart than the images do
+    bl = np.array([[2, 3, 1.5 * true_d]])
+    out, _, _ = bundle_adjust(K, [T.copy() for T in poses], fixed, X.copy(), kf, pt, uv,
+                              max_nfev=30, baselines=bl, baseline_weight_px=20.0)
+    d = np.linalg.norm(_centres(out)[3] - _centres(out)[2])
+    # measured 1.29 x (the images pull back); with the Huber loss on the baseline term too it
+    # was 1.02 x: the term was capped like one outlier pixel
+    assert d > 1.2 * true_d
+    # weight 0: the term is off, the images win
+    out, _, _ = bundle_adjust(K, [T.copy() for T in poses], fixed, X.copy(), kf, pt, uv,
+                              max_nfev=30, baselines=bl, baseline_weight_px=0.0)
+    d = np.linalg.norm(_centres(out)[3] - _centres(out)[2])
+    assert d == pytest.approx(true_d, rel=0.05)
