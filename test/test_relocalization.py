@@ -280,3 +280,33 @@ def test_reset_drops_the_prior():
     assert reloc.update(teach).ok and reloc.last is not None
     reloc.reset()
     assert reloc.last is None
+
+
+def test_a_fix_that_leaves_teach_objects_in_view_unseen_is_refused():
+    from semantic_vtr.core.camera import PinholeCamera
+    cam = PinholeCamera(640, 360, 264.5, 264.5, 319.5, 179.5)
+    # teach objects in a row ahead of a camera at the origin facing +x (1 unit = 1 m)
+    teach_pts = [('chair', (2.0, -0.8, 0.3)), ('tv', (2.5, 0.0, 0.8)), ('plant', (2.2, 0.8, 0.4)),
+                 ('couch', (3.0, -0.3, 0.3)), ('bottle', (2.8, 0.4, 0.2)),
+                 ('clock', (-3.0, 0.0, 0.5)), ('vase', (-3.0, 1.0, 0.3)),
+                 ('laptop', (-3.0, -1.0, 0.4)), ('teddy bear', (-2.5, 0.5, 0.3))]
+    teach = ObjectSet.from_objects([MapObject(i, lbl, 0, p) for i, (lbl, p) in
+                                    enumerate(teach_pts)])
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+    T[:3, 3] = (0.0, 0.0, 0.45)
+    keyframes = np.array([T] * 4)  # the repeat camera looked at the first five all along
+    seen = ObjectSet.from_objects([MapObject(i, lbl, 0, p) for i, (lbl, p) in
+                                   enumerate(teach_pts[:5])])
+    reloc = Relocalizer(teach, camera=cam, teach_m_per_unit=1.0)
+    assert reloc.update(seen, keyframes).ok
+    # the repeat map holds only the four objects behind the camera, which it never faced:
+    # the transform fits them, but the five objects it puts in view are all missing
+    behind = ObjectSet.from_objects([MapObject(i, lbl, 0, p) for i, (lbl, p) in
+                                     enumerate(teach_pts[5:])])
+    reloc = Relocalizer(teach, camera=cam, teach_m_per_unit=1.0)
+    r = reloc.update(behind, keyframes)
+    assert r.state == RelocState.NOT_RELOCALISED and r.reason.startswith('contradicted: 5 of')
+    assert reloc.last is None
+    # without keyframes (or camera, or metric scale) there is no view check
+    assert Relocalizer(teach).update(behind).ok

@@ -82,5 +82,12 @@ def test_relocalizer_node_drops_the_prior_on_a_new_slam_map(ros_context, tmp_pat
             3, 'slam_map', objs, metric_scale=0.02, extras={'slam_map_id': 1,
                                                              'scale_source': 'guess'})))
         assert node.core.config.expected_scale is None and node.result.ok
+        # slam/keyframes feed the view check
+        T = np.eye(4)
+        node._on_keyframes(cv.keyframes_to_path(np.array([T[:3, 3]] * 3),
+                                                np.array([[0.0, 0.0, 0.0, 1.0]] * 3),
+                                                [1, 2, 3], 'slam_map'))
+        assert node.keyframes.shape == (3, 4, 4)
+        np.testing.assert_allclose(node.keyframes[0], T)
     finally:
         node.destroy_node()

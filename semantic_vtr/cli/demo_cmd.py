@@ -202,9 +202,10 @@ def run(args: argparse.Namespace) -> int:
                      f'{r["robust"]["position_error_m"]} | {r["robust"]["yaw_error_deg"]} |')
     lines += ['', f'Relocalised within 0.5 m: paper {ok["paper"]}/{len(rows)}, robust '
                   f'{ok["robust"]}/{len(rows)}. The robust method answers NOT_RELOCALISED or '
-                  'AMBIGUOUS (with a reason) rather than guessing when the short initial motion '
-                  'saw too few objects; the follower\'s initial-motion behaviour (next step) '
-                  'keeps turning until it is relocalised.', '',
+                  'AMBIGUOUS (with a reason) rather than guessing when these recorded 6 s of '
+                  'initial motion saw too few objects (errors are shown for its best candidate '
+                  'even when it refused it); in the closed loop below the follower keeps '
+                  'searching (a widening arc, at most 80 s) until it is relocalised.', '',
               '![relocalisation](relocalisation.png)', '',
               '## Closed-loop repeat in the simulator (Table I style)', '',
               'Systems: `semantic_vtr` (this project), `paper` (the paper\'s best-pair '

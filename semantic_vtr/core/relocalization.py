@@ -31,7 +31,9 @@ from typing import Sequence, TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from semantic_vtr.core.camera import PinholeCamera
 from semantic_vtr.core.geometry import wrap_angle
+from semantic_vtr.core.visibility import check_views
 
 if TYPE_CHECKING:
     from semantic_vtr.core.schemas import RelocalizationMessage
@@ -318,6 +320,15 @@ class RobustConfig:
     scale_tolerance: float = 0.2
     noise_floor_rel: float = 0.25  # assumed position noise >= this fraction of the threshold
     seed: int = 0
+    # negative evidence (core/visibility.py; needs the repeat keyframes, the camera and the
+    # teach map's metric scale): a fix is refused when at least view_min_missed of the teach
+    # objects that its transform puts in view (0.5-3.5 m, 3+ repeat keyframes) are missing
+    # from the repeat map (no object of their label within view_radius_m), and they are more
+    # than view_max_missed_fraction of those expected (moved objects explain a few)
+    view_min_missed: int = 3
+    view_max_missed_fraction: float = 0.5
+    view_radius_m: float = 0.5
+    view_depth_m: tuple[float, float] = (0.5, 3.5)
 
 
 # where the repeat map's metres per unit came from, and how far the repeat -> teach scale may
@@ -596,12 +607,17 @@ class Relocalizer:
     method: str = 'robust'
     config: RobustConfig = field(default_factory=RobustConfig)
     last: RelocalizationResult | None = None
+    camera: PinholeCamera | None = None  # with teach_m_per_unit: the view check is on
+    teach_m_per_unit: float | None = None
 
     def reset(self) -> None:
         """Forget the prior (the repeat map was started anew, in another frame)."""
         self.last = None
 
-    def update(self, repeat: ObjectSet) -> RelocalizationResult:
+    def update(self, repeat: ObjectSet, keyframes: NDArray[np.float64] | None = None
+               ) -> RelocalizationResult:
+        """``keyframes``: the repeat camera poses ``(K, 4, 4)`` (optical frame in the repeat
+        map) for the view check."""
         if self.method == 'paper':
             result = relocalize_paper(self.teach, repeat)
         else:
@@ -610,8 +626,34 @@ class Relocalizer:
             if not result.ok and prior is not None and \
                     result.state == RelocState.NOT_RELOCALISED:
                 result = self._keep_prior(repeat, prior, result)
+            if result.ok and keyframes is not None:
+                result = self._check_views(repeat, result, keyframes)
         if result.ok:
             self.last = result
+        elif result.reason.startswith('contradicted'):
+            self.last = None  # the prior is contradicted too
+        return result
+
+    def _check_views(self, repeat: ObjectSet, result: RelocalizationResult,
+                     keyframes: NDArray[np.float64]) -> RelocalizationResult:
+        """Refuse a fix that leaves too many teach objects that should be in view unseen."""
+        cfg, T = self.config, result.transform
+        if self.camera is None or not self.teach_m_per_unit or T is None or not len(keyframes):
+            return result
+        upm = 1.0 / self.teach_m_per_unit
+        teach, _ = self.teach.finite()
+        rep, _ = repeat.finite()
+        cams = np.array([T.apply_pose(K) for K in np.asarray(keyframes).reshape(-1, 4, 4)])
+        vc = check_views(teach.positions, list(teach.labels), T.apply(rep.positions),
+                         list(rep.labels), cams, self.camera, cfg.view_depth_m[0] * upm,
+                         cfg.view_depth_m[1] * upm, cfg.view_radius_m * upm)
+        if len(vc.missed) >= cfg.view_min_missed and \
+                vc.missed_fraction > cfg.view_max_missed_fraction:
+            names = ', '.join(teach.labels[i] for i in vc.missed)
+            return replace(result, state=RelocState.NOT_RELOCALISED, reason=(
+                f'contradicted: {len(vc.missed)} of the {len(vc.expected)} teach objects '
+                f'that the best transform ({result.inliers} objects agree) puts in view are '
+                f'not in the repeat map ({names})'))
         return result
 
     def _keep_prior(self, repeat: ObjectSet, prior: Similarity4,

@@ -1,8 +1,10 @@
 """``relocalizer``: the live repeat semantic map against the teach map (4-DoF similarity).
 
-Subscribes ``semantic_map`` (the mapper's live repeat map, JSON, transient-local) and
-``slam/pose`` (PoseStamped in ``slam_map``). Publishes ``vtr/relocalization`` (JSON: state,
-reason, transform, matches, inliers, residual, confidence; transient-local), ``vtr/pose`` (the
+Subscribes ``semantic_map`` (the mapper's live repeat map, JSON, transient-local),
+``slam/pose`` (PoseStamped in ``slam_map``) and ``slam/keyframes`` (the repeat keyframes, for the
+view check: a fix is refused when too many teach objects it puts in view were not seen).
+Publishes ``vtr/relocalization`` (JSON: state, reason, transform, matches, inliers, residual,
+confidence; transient-local), ``vtr/pose`` (the
 camera pose in ``teach_map``, stamped with the SLAM pose stamp; only while RELOCALISED) and
 ``vtr/teach_path`` (nav_msgs/Path of the teach keyframes, transient-local) and
 ``vtr/teach_scale`` (std_msgs/Float64, metres per teach-map unit, transient-local; when the teach
@@ -19,6 +21,7 @@ from typing import Any
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
+import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from std_msgs.msg import Float64, String
@@ -56,7 +59,12 @@ class RelocalizerNode(Node):
         if method not in ('robust', 'paper'):
             raise ConfigError(f"parameter method must be 'robust' or 'paper', got {method!r}")
         self.teach_map = TeachMap.load(path)
-        self.core = Relocalizer(ObjectSet.from_objects(self.teach_map.objects), method, cfg)
+        # the view check (negative evidence) needs the camera, the teach map's metric scale
+        # and the repeat keyframes (slam/keyframes)
+        self.core = Relocalizer(ObjectSet.from_objects(self.teach_map.objects), method, cfg,
+                                camera=self.teach_map.camera,
+                                teach_m_per_unit=self.teach_map.metric_scale)
+        self.keyframes: np.ndarray | None = None
         self.result: RelocalizationResult | None = None
         self.slam_map_id = 0
         self.pub_result = self.create_publisher(String, 'vtr/relocalization', latched_qos())
@@ -67,6 +75,8 @@ class RelocalizerNode(Node):
         self.create_subscription(String, 'semantic_map', self._on_map, latched_qos(),
                                  callback_group=group)
         self.create_subscription(PoseStamped, 'slam/pose', self._on_pose, reliable_qos())
+        self.create_subscription(Path, 'slam/keyframes', self._on_keyframes, latched_qos(),
+                                 callback_group=group)
         kf = self.teach_map.keyframes
         if self.teach_map.metric_scale:
             self.pub_scale.publish(Float64(data=float(self.teach_map.metric_scale)))
@@ -87,6 +97,7 @@ class RelocalizerNode(Node):
             self.slam_map_id = map_id
             self.core.reset()
             self.result = None
+            self.keyframes = None  # the old map's; the new ones come on slam/keyframes
         source, live_scale = live.extras.get('scale_source') or 'odometry', live.metric_scale
         if source not in SCALE_SOURCES:
             self.get_logger().error(f'unknown scale_source {source!r} in the semantic map: '
@@ -94,12 +105,19 @@ class RelocalizerNode(Node):
             source, live_scale = 'odometry', None
         self.core.config = with_scale_prior(self.core.config, live_scale, source,
                                             self.teach_map.metric_scale)
-        result = self.core.update(ObjectSet.from_objects(live.objects))
+        result = self.core.update(ObjectSet.from_objects(live.objects), self.keyframes)
         self.result = result
         self.pub_result.publish(String(data=result.to_message(live.stamp_ns).to_json()))
         if result.state != RelocState.RELOCALISED:
             self.get_logger().info(f'{result.state.value}: {result.reason}',
                                    throttle_duration_sec=2.0)
+
+    def _on_keyframes(self, msg: Path) -> None:
+        try:
+            self.keyframes = np.array([cv.pose_to_matrix(p.pose) for p in msg.poses]
+                                      ).reshape(-1, 4, 4)
+        except ConversionError as err:
+            self.get_logger().error(f'dropped slam/keyframes: {err}', throttle_duration_sec=2.0)
 
     def _on_pose(self, msg: PoseStamped) -> None:
         if self.result is None or not self.result.ok or self.result.transform is None:

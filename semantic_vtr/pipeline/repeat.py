@@ -120,7 +120,8 @@ class SemanticLocaliser:
         self.slam = MonoSlam(sim.camera)
         self.mapper = SemanticMapper(sim.camera)
         self.reloc = Relocalizer(ObjectSet.from_objects(teach.objects), method,
-                                 RobustConfig(min_inliers=4, inlier_threshold_rel=0.10))
+                                 RobustConfig(min_inliers=4, inlier_threshold_rel=0.10),
+                                 camera=sim.camera, teach_m_per_unit=teach.metric_scale)
         self.fwd_units = _teach_units(teach, CAMERA_FORWARD_M, 0.0)
         self.result = None
         self.k = 0
@@ -169,7 +170,9 @@ class SemanticLocaliser:
             live_scale, source = self.mapper.metric_scale(self.camera_height_m), 'floor'
         self.reloc.config = with_scale_prior(self.reloc.config, live_scale, source,
                                              self.teach.metric_scale)
-        self.result = self.reloc.update(ObjectSet.from_objects(self.mapper.objects()))
+        keyframes = np.array([T for _, T in self.slam.keyframe_poses_map]).reshape(-1, 4, 4)
+        self.result = self.reloc.update(ObjectSet.from_objects(self.mapper.objects()),
+                                        keyframes)
 
 
 class OdometryLocaliser:
