@@ -227,24 +227,28 @@ def test_lifting_against_real_depth(shared_dir):
     assert checked >= 10
 
 
+def feed_node(node, rng, stamp0, after_frame=lambda: None):
+    """Camera info, then eight frames of a chair and a tv through the node's callbacks."""
+    node._on_info(cv.camera_to_camera_info(CAM))
+    objects = [('chair', np.array([3.0, -1.0, 0.4])), ('tv', np.array([3.5, 0.5, 0.8]))]
+    for k in range(8):
+        T = camera_at(0.1 * k, 0.0, 0.0)
+        xyz, uv = observe(T, np.vstack([cube(c, 0.35, 25, rng) for _, c in objects]))
+        dets = tuple(box_of(T, corners(c, 0.4), lbl) for lbl, c in objects)
+        stamp = stamp0 + k
+        node._on_detections(cv.detections_to_msg(DetectionArray(stamp, 'cam', 640, 360, dets)))
+        node._on_pose(cv.pose_stamped(T, stamp, 'slam_map'))
+        node._on_points(cv.tracked_points_to_cloud(xyz, uv, np.arange(len(xyz)), stamp))
+        after_frame()
+
+
 def test_node_teach_mode_saves_atomically(ros_context, tmp_path):
     from semantic_vtr.nodes.semantic_mapper import SemanticMapperNode
     target = tmp_path / 'route.json'
     node = SemanticMapperNode(context=ros_context, parameter_overrides=[
         Parameter('mode', value='teach'), Parameter('map_path', value=str(target))])
     try:
-        node._on_info(cv.camera_to_camera_info(CAM))
-        rng = np.random.default_rng(4)
-        objects = [('chair', np.array([3.0, -1.0, 0.4])), ('tv', np.array([3.5, 0.5, 0.8]))]
-        for k in range(8):
-            T = camera_at(0.1 * k, 0.0, 0.0)
-            xyz, uv = observe(T, np.vstack([cube(c, 0.35, 25, rng) for _, c in objects]))
-            dets = tuple(box_of(T, corners(c, 0.4), lbl) for lbl, c in objects)
-            stamp = 1_000_000_000 + k
-            node._on_detections(cv.detections_to_msg(DetectionArray(stamp, 'cam', 640, 360,
-                                                                    dets)))
-            node._on_pose(cv.pose_stamped(T, stamp, 'slam_map'))
-            node._on_points(cv.tracked_points_to_cloud(xyz, uv, np.arange(len(xyz)), stamp))
+        feed_node(node, np.random.default_rng(4), 1_000_000_000)
         node._on_detections(String(data='not json'))  # dropped with a log line
         assert node.dropped == 1
         from std_srvs.srv import Trigger
@@ -274,19 +278,8 @@ def test_node_drops_its_objects_when_slam_starts_a_new_map(ros_context):
         return DiagnosticArray(status=[DiagnosticStatus(
             name='slam_frontend', values=[KeyValue(key='map_id', value=str(map_id))])])
     try:
-        node._on_info(cv.camera_to_camera_info(CAM))
-        rng = np.random.default_rng(5)
-        objects = [('chair', np.array([3.0, -1.0, 0.4])), ('tv', np.array([3.5, 0.5, 0.8]))]
-        for k in range(8):
-            T = camera_at(0.1 * k, 0.0, 0.0)
-            xyz, uv = observe(T, np.vstack([cube(c, 0.35, 25, rng) for _, c in objects]))
-            dets = tuple(box_of(T, corners(c, 0.4), lbl) for lbl, c in objects)
-            stamp = 2_000_000_000 + k
-            node._on_detections(cv.detections_to_msg(DetectionArray(stamp, 'cam', 640, 360,
-                                                                    dets)))
-            node._on_pose(cv.pose_stamped(T, stamp, 'slam_map'))
-            node._on_points(cv.tracked_points_to_cloud(xyz, uv, np.arange(len(xyz)), stamp))
-            node._on_slam_status(status(0))
+        feed_node(node, np.random.default_rng(5), 2_000_000_000,
+                  after_frame=lambda: node._on_slam_status(status(0)))
         assert len(node.core.objects()) == 2
         node._on_slam_status(status(1))  # SLAM lost for long and started a new map
         assert node.core.objects() == () and node.slam_map_id == 1
@@ -311,4 +304,3 @@ def test_offline_teach_cli(tmp_path, capsys):
     assert len(m.keyframes) >= 5 and m.metric_scale is not None
     assert (tmp_path / 'm.png').stat().st_size > 5000
     assert cli_main(['map', 'validate', str(out)]) == 0
-
