@@ -79,8 +79,8 @@ def test_relocalizer_node_drops_the_prior_on_a_new_slam_map(ros_context, tmp_pat
         assert node.slam_map_id == 1 and node.core.last is None and not node.result.ok
         # an unknown scale source: no scale prior, no crash
         node._on_map(cv.semantic_map_to_msg(SemanticMapMessage(
-            3, 'slam_map', objs, metric_scale=0.02, extras={'slam_map_id': 1,
-                                                             'scale_source': 'guess'})))
+            3, 'slam_map', objs, metric_scale=0.02,
+            extras={'slam_map_id': 1, 'scale_source': 'guess'})))
         assert node.core.config.expected_scale is None and node.result.ok
         # slam/keyframes feed the view check
         T = np.eye(4)

@@ -7,8 +7,8 @@ Subscribes ``camera/image_raw`` (any supported encoding) or ``camera/image_raw/c
 the map points matched in that image), ``slam/keyframes`` (nav_msgs/Path, transient-local),
 ``slam/status`` (diagnostic_msgs/DiagnosticArray: INITIALISING / TRACKING / LOST /
 RELOCALISED, inliers, latency, metric scale, ``map_id``: +1 each time a new map is started
-after a long loss, so that consumers drop what they built in the old frame) and ``slam/scale`` (std_msgs/Float64, metres per
-map unit, once odometry gave one).
+after a long loss, so that consumers drop what they built in the old frame) and
+``slam/scale`` (std_msgs/Float64, metres per map unit, once odometry gave one).
 
 Bad input (an unsupported encoding, a frame out of order or a duplicated stamp, missing or
 unusable camera_info) is dropped with a status message; a blank or blurred frame makes tracking
