@@ -32,6 +32,13 @@ def ground_truth_objects(sc: Scenario) -> list[tuple[str, str, np.ndarray]]:
              np.array([o.x, o.y, o.z + models[o.model].size_m[2] / 2.0])) for o in sc.objects]
 
 
+def _ahead_left(x: float, y: float, yaw: float, c: np.ndarray) -> tuple[float, float]:
+    """Point ``c`` ahead of and to the left of a viewer at ``(x, y)`` facing ``yaw``."""
+    d = c[:2] - np.array([x, y])
+    return (float(d[0] * math.cos(yaw) + d[1] * math.sin(yaw)),
+            float(-d[0] * math.sin(yaw) + d[1] * math.cos(yaw)))
+
+
 def seen_objects(sc: Scenario, bag: Path, gt: list[tuple[str, str, np.ndarray]],
                  max_range_m: float = 3.5, min_frames: int = 10) -> set[str]:
     """Objects whose centre is in view and within range in enough frames of the run."""
@@ -42,9 +49,7 @@ def seen_objects(sc: Scenario, bag: Path, gt: list[tuple[str, str, np.ndarray]],
             continue
         x, y, yaw = fr.true_pose
         for name, _, c in gt:
-            d = c[:2] - np.array([x, y])
-            fwd = d[0] * math.cos(yaw) + d[1] * math.sin(yaw)
-            left = -d[0] * math.sin(yaw) + d[1] * math.cos(yaw)
+            fwd, left = _ahead_left(x, y, yaw, c)
             if 0.3 < fwd < max_range_m and abs(cam.fx * left / fwd) < cam.width / 2 * 0.9:
                 counts[name] += 1
     return {n for n, k in counts.items() if k >= min_frames}
@@ -69,9 +74,7 @@ def detector_hits(sc: Scenario, bag: Path, gt: list[tuple[str, str, np.ndarray]]
         boxes = [(d.label, d.bbox.corners)
                  for d in det.detect(fr.image_bgr, fr.stamp_ns).detections]
         for name, label, c in gt:
-            d = c[:2] - np.array([cx, cy])
-            fwd = d[0] * math.cos(yaw) + d[1] * math.sin(yaw)
-            left = -d[0] * math.sin(yaw) + d[1] * math.cos(yaw)
+            fwd, left = _ahead_left(cx, cy, yaw, c)
             if not 0.3 < fwd < max_range_m:
                 continue
             u = cam.cx - cam.fx * left / fwd

@@ -217,11 +217,15 @@ class SemanticMapper:
         self.camera = camera
         self.stats = {'frames': 0, 'detections': 0, 'lifted': 0, 'dropped_truncated': 0,
                       'dropped_no_points': 0, 'dropped_bad_input': 0, 'culled': 0,
-                      'resets': -1}
-        self.reset()
+                      'resets': 0}
+        self._clear()
 
     def reset(self) -> None:
         """Forget every landmark and the floor (the SLAM front-end started a new map)."""
+        self._clear()
+        self.stats['resets'] += 1
+
+    def _clear(self) -> None:
         self.landmarks: list[Landmark] = []
         self._next_id = 0
         self.frame = 0
@@ -229,7 +233,6 @@ class SemanticMapper:
         self.floor: NDArray[np.float64] | None = None  # (nx, ny, nz, o): n.X + o = 0, n up
         self.camera_height: float | None = None  # the camera above that floor [map units]
         self._floor_rejected = 0
-        self.stats['resets'] += 1
 
     # ------------------------------------------------------------------ per frame
     def update(self, T_map_cam: NDArray[np.float64], xyz: NDArray[np.float64],
@@ -336,6 +339,14 @@ class SemanticMapper:
         if not camera_height_m > 0 or self.camera_height is None or not self.camera_height > 0:
             return None
         return camera_height_m / self.camera_height
+
+    def live_scale(self, odometry_m_per_unit: float | None, camera_height_m: float
+                   ) -> tuple[float | None, str]:
+        """The map's metres per unit and where they come from: wheel odometry (through SLAM)
+        once known, until then the floor (:meth:`metric_scale`)."""
+        if odometry_m_per_unit:
+            return odometry_m_per_unit, 'odometry'
+        return self.metric_scale(camera_height_m), 'floor'
 
     def _associate(self, o: Observation, T_cam_map: NDArray[np.float64]) -> None:
         cfg = self.cfg

@@ -173,9 +173,7 @@ class SemanticMapperNode(Node):
     def publish(self, stamp_ns: int) -> None:
         assert self.core is not None
         objs = self.core.objects()
-        scale, source = self.metric_scale, 'odometry'
-        if not scale:
-            scale, source = self.core.metric_scale(self.camera_height_m), 'floor'
+        scale, source = self.core.live_scale(self.metric_scale, self.camera_height_m)
         self.pub_map.publish(cv.semantic_map_to_msg(SemanticMapMessage(
             stamp_ns, self.frame_id, objs, scale,
             extras={'scene_depth': self.core.scene_depth, 'stats': self.core.stats,

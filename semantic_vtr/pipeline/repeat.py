@@ -165,9 +165,8 @@ class SemanticLocaliser:
         # metres per unit of both maps known: the repeat -> teach scale is known. The repeat's
         # from wheel odometry once SLAM has estimated it, until then from the camera's known
         # height above the floor plane
-        live_scale, source = self.slam.metric_scale, 'odometry'
-        if not live_scale:
-            live_scale, source = self.mapper.metric_scale(self.camera_height_m), 'floor'
+        live_scale, source = self.mapper.live_scale(self.slam.metric_scale,
+                                                    self.camera_height_m)
         self.reloc.config = with_scale_prior(self.reloc.config, live_scale, source,
                                              self.teach.metric_scale)
         keyframes = np.array([T for _, T in self.slam.keyframe_poses_map]).reshape(-1, 4, 4)

@@ -59,13 +59,19 @@ def bundle_adjust(K: NDArray[np.float64], poses_cw: list[NDArray[np.float64]],
         np.asarray(baselines, dtype=np.float64).reshape(-1, 3)
     bi, bj, bd = bl[:, 0].astype(np.int64), bl[:, 1].astype(np.int64), bl[:, 2]
 
-    def residuals(x: NDArray[np.float64]) -> NDArray[np.float64]:
-        Rs, ts, X = unpack(x)
+    def reprojection(Rs: NDArray[np.float64], ts: NDArray[np.float64],
+                     X: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Per observation: projected minus observed pixel ``(N, 2)``."""
         pc = np.einsum('nij,nj->ni', Rs[obs_kf], X[obs_pt]) + ts[obs_kf]
         z = np.maximum(pc[:, 2], 1e-6)
         r = np.empty((len(obs_kf), 2))
         r[:, 0] = fx * pc[:, 0] / z + cx - obs_uv[:, 0]
         r[:, 1] = fy * pc[:, 1] / z + cy - obs_uv[:, 1]
+        return r
+
+    def residuals(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        Rs, ts, X = unpack(x)
+        r = reprojection(Rs, ts, X)
         if not len(bl):
             return r.reshape(-1)
         # the Huber loss on the reprojections only, by hand (least_squares would apply it to
@@ -101,8 +107,5 @@ def bundle_adjust(K: NDArray[np.float64], poses_cw: list[NDArray[np.float64]],
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = Rs[k], ts[k]
         out.append(T)
-    # the plain reprojection error, not the robustified one
-    pc = np.einsum('nij,nj->ni', Rs[obs_kf], X[obs_pt]) + ts[obs_kf]
-    z = np.maximum(pc[:, 2], 1e-6)
-    err = np.hypot(fx * pc[:, 0] / z + cx - obs_uv[:, 0], fy * pc[:, 1] / z + cy - obs_uv[:, 1])
+    err = np.linalg.norm(reprojection(Rs, ts, X), axis=1)  # plain, not robustified
     return out, X, err

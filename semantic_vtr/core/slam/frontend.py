@@ -504,8 +504,6 @@ class MonoSlam:
     def _odometry_baselines(self, window: list[_Keyframe]) -> NDArray[np.float64] | None:
         """``(i, j, d)`` rows for the window's keyframe pairs of :meth:`_odometry_pairs`: their
         wheel-odometry distance in map units at the map's first metric scale."""
-        if self._baseline_scale is None:
-            self._baseline_scale = self.metric_scale  # the map's scale when it was young
         if not self._baseline_scale or self.cfg.odometry_baseline_weight_px <= 0:
             return None
         rows = [(i, j, d / self._baseline_scale) for i, j, d in self._odometry_pairs(window)]
@@ -553,7 +551,7 @@ class MonoSlam:
             tilt = math.degrees(math.acos(cos))
             if tilt > cfg.max_tilt_change_deg:
                 return f'camera tilted {tilt:.0f} deg from the keyframes'
-        centre = -T_cw[:3, :3].T @ T_cw[:3, 3]
+        centre = _inv(T_cw)[:3, 3]
         if previous is not None:
             step = float(np.linalg.norm(centre - _inv(previous)[:3, 3]))
             if step > cfg.max_step_rel * self.median_depth:
@@ -668,6 +666,8 @@ class MonoSlam:
                 ratios.append(d_odom / d_map)
         if len(ratios) >= 3:
             self.metric_scale = float(np.median(ratios))
+            if self._baseline_scale is None:
+                self._baseline_scale = self.metric_scale  # the map's scale when it was young
 
     def _output(self, stamp_ns: int, inliers: int, keyframe: bool, msg: str) -> SlamFrame:
         T_map_cam = self.T_map_c0 @ _inv(self.T_cw)
