@@ -32,19 +32,33 @@ def _centres(poses):
     return np.array([-T[:3, :3].T @ T[:3, 3] for T in poses])
 
 
-def test_reprojection_refinement_recovers_the_cameras():
+@pytest.mark.parametrize('sigma', [0.03, 0.2])
+def test_reprojection_refinement_recovers_the_cameras(sigma):
+    """From about 1 px (as after tracking) and from tens of pixels of starting error."""
     rng = np.random.default_rng(0)
     poses, X, kf, pt, uv = _scene(rng)
     start = [T.copy() for T in poses]
     for T in start[2:]:
-        T[:3, 3] += rng.normal(0, 0.03, 3)
+        T[:3, 3] += rng.normal(0, sigma, 3)
+    X0 = X + rng.normal(0, sigma, X.shape)
     before = np.abs(_centres(start) - _centres(poses)).max()
-    # small starting errors (about 1 px), as after tracking: with x_scale='jac' the solver
-    # does not move from errors of several pixels (docs/architecture.md)
-    out, _, err = bundle_adjust(K, start, [True, True, False, False], X.copy(), kf, pt, uv,
-                                max_nfev=12)
-    assert np.abs(_centres(out) - _centres(poses)).max() < 0.4 * before
+    out, Xo, err = bundle_adjust(K, start, [True, True, False, False], X0, kf, pt, uv,
+                                 max_iterations=15)
+    # the noise-limited optimum: measured 0.007 from both starts
+    assert np.abs(_centres(out) - _centres(poses)).max() < min(0.02, 0.4 * before)
+    assert np.median(np.linalg.norm(Xo - X, axis=1)) < 0.05
     assert np.median(err) < 0.5  # the pixel noise is 0.3 px per axis
+
+
+def test_fixed_poses_stay_and_no_free_pose_refines_points_only():
+    rng = np.random.default_rng(3)
+    poses, X, kf, pt, uv = _scene(rng)
+    X0 = X + rng.normal(0, 0.1, X.shape)
+    out, Xo, _ = bundle_adjust(K, [T.copy() for T in poses], [True] * 4, X0, kf, pt, uv)
+    for a, b in zip(out, poses):
+        assert np.array_equal(a, b)
+    assert np.median(np.linalg.norm(Xo - X, axis=1)) < 0.3 * np.median(
+        np.linalg.norm(X0 - X, axis=1))
 
 
 def test_odometry_baselines_are_honoured_not_treated_as_outliers():
@@ -57,13 +71,13 @@ def test_odometry_baselines_are_honoured_not_treated_as_outliers():
     # odometry says keyframes 2 and 3 are 1.5 x further apart than the images do
     bl = np.array([[2, 3, 1.5 * true_d]])
     out, _, _ = bundle_adjust(K, [T.copy() for T in poses], fixed, X.copy(), kf, pt, uv,
-                              max_nfev=30, baselines=bl, baseline_weight_px=20.0)
+                              max_iterations=30, baselines=bl, baseline_weight_px=20.0)
     d = np.linalg.norm(_centres(out)[3] - _centres(out)[2])
-    # measured 1.29 x (the images pull back); with the Huber loss on the baseline term too it
-    # was 1.02 x: the term was capped like one outlier pixel
+    # measured 1.29 x (the images pull back; scipy's solver found the same optimum); with the
+    # Huber loss on the baseline term too it was 1.02 x: the term was capped like one outlier
     assert d > 1.2 * true_d
     # weight 0: the term is off, the images win
     out, _, _ = bundle_adjust(K, [T.copy() for T in poses], fixed, X.copy(), kf, pt, uv,
-                              max_nfev=30, baselines=bl, baseline_weight_px=0.0)
+                              max_iterations=30, baselines=bl, baseline_weight_px=0.0)
     d = np.linalg.norm(_centres(out)[3] - _centres(out)[2])
     assert d == pytest.approx(true_d, rel=0.05)

@@ -1,19 +1,91 @@
-"""Windowed bundle adjustment: keyframe poses and map points, scipy least_squares (sparse)."""
+"""Windowed bundle adjustment: Levenberg-Marquardt with analytic Jacobians and the Schur complement.
+
+The unknowns are the free keyframe poses (a left perturbation ``(w, v)`` of each world->camera
+transform: ``R <- Exp(w) R``, ``t <- Exp(w) t + v``) and the map points. Each step solves the
+normal equations with the points eliminated (the reduced camera system is at most ``6 x window``
+square), so one iteration costs a few milliseconds of vectorised numpy for thousands of
+observations. The Huber loss on the reprojections is applied as iteratively reweighted least
+squares; the wheel-odometry baseline terms are plain least squares.
+"""
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
-from scipy.sparse import lil_matrix
 from scipy.spatial.transform import Rotation
 
 __all__ = ['bundle_adjust']
 
+_MIN_DEPTH = 1e-6
+
+
+def _skew(p: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``(N, 3)`` vectors -> ``(N, 3, 3)`` cross-product matrices."""
+    S = np.zeros(p.shape[:-1] + (3, 3))
+    S[..., 0, 1], S[..., 0, 2] = -p[..., 2], p[..., 1]
+    S[..., 1, 0], S[..., 1, 2] = p[..., 2], -p[..., 0]
+    S[..., 2, 0], S[..., 2, 1] = -p[..., 1], p[..., 0]
+    return S
+
+
+class _Problem:
+    """Residuals, robust weights and Jacobian blocks of one window."""
+
+    def __init__(self, K: NDArray[np.float64], obs_kf: NDArray[np.int64],
+                 obs_pt: NDArray[np.int64], obs_uv: NDArray[np.float64], huber_px: float,
+                 baselines: NDArray[np.float64], baseline_weight_px: float) -> None:
+        self.fx, self.fy, self.cx, self.cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+        self.kf, self.pt, self.uv = obs_kf, obs_pt, obs_uv
+        self.huber = huber_px
+        self.bi = baselines[:, 0].astype(np.int64)
+        self.bj = baselines[:, 1].astype(np.int64)
+        self.bd = baselines[:, 2]
+        self.bw = baseline_weight_px
+
+    def camera_points(self, Rs: NDArray[np.float64], ts: NDArray[np.float64],
+                      X: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.einsum('nij,nj->ni', Rs[self.kf], X[self.pt]) + ts[self.kf]
+
+    def reprojection(self, pc: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Projected minus observed pixel ``(N, 2)``."""
+        z = np.maximum(pc[:, 2], _MIN_DEPTH)
+        return np.column_stack([self.fx * pc[:, 0] / z + self.cx - self.uv[:, 0],
+                                self.fy * pc[:, 1] / z + self.cy - self.uv[:, 1]])
+
+    def baseline(self, Rs: NDArray[np.float64], ts: NDArray[np.float64]
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Baseline residuals and the unit vectors ``c_i - c_j``."""
+        c = -np.einsum('nji,nj->ni', Rs, ts)  # camera centres
+        diff = c[self.bi] - c[self.bj]
+        length = np.maximum(np.linalg.norm(diff, axis=1), 1e-12)
+        return self.bw * (length / self.bd - 1.0), diff / length[:, None]
+
+    def cost(self, Rs: NDArray[np.float64], ts: NDArray[np.float64],
+             X: NDArray[np.float64]) -> float:
+        e = np.linalg.norm(self.reprojection(self.camera_points(Rs, ts, X)), axis=1)
+        h = self.huber
+        rho = np.where(e <= h, e * e, 2.0 * h * e - h * h)
+        total = float(rho.sum())
+        if len(self.bi):
+            rb, _ = self.baseline(Rs, ts)
+            total += float(rb @ rb)
+        return total
+
+
+def _unpack(Rs: NDArray[np.float64], ts: NDArray[np.float64], free: NDArray[np.int64],
+            dpose: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Apply the left perturbations ``dpose (F, 6)`` to the free poses."""
+    Rs, ts = Rs.copy(), ts.copy()
+    dR = Rotation.from_rotvec(dpose[:, :3]).as_matrix()
+    Rs[free] = dR @ Rs[free]
+    ts[free] = np.einsum('nij,nj->ni', dR, ts[free]) + dpose[:, 3:]
+    return Rs, ts
+
 
 def bundle_adjust(K: NDArray[np.float64], poses_cw: list[NDArray[np.float64]],
                   fixed: list[bool], points: NDArray[np.float64], obs_kf: NDArray[np.int64],
-                  obs_pt: NDArray[np.int64], obs_uv: NDArray[np.float64], max_nfev: int = 15,
-                  huber_px: float = 2.0, baselines: NDArray[np.float64] | None = None,
+                  obs_pt: NDArray[np.int64], obs_uv: NDArray[np.float64],
+                  max_iterations: int = 10, huber_px: float = 2.0,
+                  baselines: NDArray[np.float64] | None = None,
                   baseline_weight_px: float = 0.0
                   ) -> tuple[list[NDArray[np.float64]], NDArray[np.float64], NDArray[np.float64]]:
     """Refine world->camera poses (4x4) and points ``(P, 3)`` from observations.
@@ -21,9 +93,11 @@ def bundle_adjust(K: NDArray[np.float64], poses_cw: list[NDArray[np.float64]],
     Args:
         K: intrinsics.
         poses_cw: one 4x4 world->camera transform per keyframe of the window.
-        fixed: which poses stay fixed (gauge).
+        fixed: which poses stay fixed (gauge; two fixed poses also fix the scale).
         points: initial points.
         obs_kf, obs_pt, obs_uv: per observation: keyframe index, point index, pixel.
+        max_iterations: Levenberg-Marquardt iterations (a rejected step counts as one).
+        huber_px: the Huber loss's threshold on the reprojection error.
         baselines: optional ``(B, 3)`` rows ``(i, j, d)``: the camera centres of keyframes i and
             j should be ``d`` apart (wheel odometry over the map's metric scale); each adds a
             residual ``baseline_weight_px * (|c_i - c_j| / d - 1)``, which holds the scale of
@@ -33,79 +107,124 @@ def bundle_adjust(K: NDArray[np.float64], poses_cw: list[NDArray[np.float64]],
         Refined poses, refined points and the final per-observation reprojection error [px].
     """
     n_kf = len(poses_cw)
-    free = [i for i in range(n_kf) if not fixed[i]]
-    rv0 = [Rotation.from_matrix(T[:3, :3]).as_rotvec() for T in poses_cw]
-    x0 = np.concatenate([np.concatenate([rv0[k], poses_cw[k][:3, 3]]) for k in free] +
-                        [points.reshape(-1)]) if free else points.reshape(-1).copy()
-    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
-    fixed_R = {k: poses_cw[k][:3, :3] for k in range(n_kf) if fixed[k]}
-    fixed_t = {k: poses_cw[k][:3, 3] for k in range(n_kf) if fixed[k]}
-    n_pose = 6 * len(free)
-
-    def unpack(x: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64],
-                                                NDArray[np.float64]]:
-        Rs = np.empty((n_kf, 3, 3))
-        ts = np.empty((n_kf, 3))
-        if free:
-            p = x[:n_pose].reshape(-1, 6)
-            Rf = Rotation.from_rotvec(p[:, :3]).as_matrix()
-            for j, k in enumerate(free):
-                Rs[k], ts[k] = Rf[j], p[j, 3:]
-        for k in fixed_R:
-            Rs[k], ts[k] = fixed_R[k], fixed_t[k]
-        return Rs, ts, x[n_pose:].reshape(-1, 3)
-
+    Rs = np.array([T[:3, :3] for T in poses_cw], dtype=np.float64)
+    ts = np.array([T[:3, 3] for T in poses_cw], dtype=np.float64)
+    X = np.asarray(points, dtype=np.float64).reshape(-1, 3).copy()
+    obs_kf = np.asarray(obs_kf, dtype=np.int64)
+    obs_pt = np.asarray(obs_pt, dtype=np.int64)
+    obs_uv = np.asarray(obs_uv, dtype=np.float64)
     bl = np.zeros((0, 3)) if baselines is None or baseline_weight_px <= 0 else \
         np.asarray(baselines, dtype=np.float64).reshape(-1, 3)
-    bi, bj, bd = bl[:, 0].astype(np.int64), bl[:, 1].astype(np.int64), bl[:, 2]
-
-    def reprojection(Rs: NDArray[np.float64], ts: NDArray[np.float64],
-                     X: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Per observation: projected minus observed pixel ``(N, 2)``."""
-        pc = np.einsum('nij,nj->ni', Rs[obs_kf], X[obs_pt]) + ts[obs_kf]
-        z = np.maximum(pc[:, 2], 1e-6)
-        r = np.empty((len(obs_kf), 2))
-        r[:, 0] = fx * pc[:, 0] / z + cx - obs_uv[:, 0]
-        r[:, 1] = fy * pc[:, 1] / z + cy - obs_uv[:, 1]
-        return r
-
-    def residuals(x: NDArray[np.float64]) -> NDArray[np.float64]:
-        Rs, ts, X = unpack(x)
-        r = reprojection(Rs, ts, X)
-        if not len(bl):
-            return r.reshape(-1)
-        # the Huber loss on the reprojections only, by hand (least_squares would apply it to
-        # the baseline terms too and treat a large one as an outlier)
-        e = np.linalg.norm(r, axis=1)
-        big = e > huber_px
-        r[big] *= np.sqrt((2.0 * huber_px * e[big] - huber_px ** 2))[:, None] / e[big, None]
-        c = -np.einsum('nji,nj->ni', Rs, ts)  # camera centres
-        rb = baseline_weight_px * (np.linalg.norm(c[bi] - c[bj], axis=1) / bd - 1.0)
-        return np.concatenate([r.reshape(-1), rb])
-
-    m = 2 * len(obs_kf) + len(bl)
-    A = lil_matrix((m, len(x0)), dtype=np.int8)
-    for row, (i, j) in enumerate(zip(bi, bj)):
-        for k in (i, j):
-            if k in free:
-                A[2 * len(obs_kf) + row, 6 * free.index(k):6 * free.index(k) + 6] = 1
-    rows = np.arange(len(obs_kf))
-    for j, k in enumerate(free):
-        sel = rows[obs_kf == k]
-        for c in range(6):
-            A[2 * sel, 6 * j + c] = 1
-            A[2 * sel + 1, 6 * j + c] = 1
-    for c in range(3):
-        A[2 * rows, n_pose + 3 * obs_pt + c] = 1
-        A[2 * rows + 1, n_pose + 3 * obs_pt + c] = 1
-    res = least_squares(residuals, x0, jac_sparsity=A, method='trf',
-                        loss='linear' if len(bl) else 'huber', f_scale=huber_px,
-                        max_nfev=max_nfev, x_scale='jac')
-    Rs, ts, X = unpack(res.x)
+    prob = _Problem(K, obs_kf, obs_pt, obs_uv, huber_px, bl, baseline_weight_px)
+    free = np.array([k for k in range(n_kf) if not fixed[k]], dtype=np.int64)
+    slot = np.full(n_kf, -1, dtype=np.int64)
+    slot[free] = np.arange(len(free))
+    n_free, n_pt = len(free), len(X)
+    cost = prob.cost(Rs, ts, X)
+    lam = 1e-3
+    for _ in range(max_iterations):
+        if n_pt == 0 or not len(obs_kf):
+            break
+        step = _lm_step(prob, Rs, ts, X, slot, n_free, lam)
+        if step is None:
+            break
+        dpose, dX = step
+        Rs_new, ts_new = _unpack(Rs, ts, free, dpose) if n_free else (Rs, ts)
+        X_new = X + dX
+        new_cost = prob.cost(Rs_new, ts_new, X_new)
+        if np.isfinite(new_cost) and new_cost < cost:
+            converged = cost - new_cost < 1e-6 * cost
+            Rs, ts, X, cost = Rs_new, ts_new, X_new, new_cost
+            lam = max(lam / 3.0, 1e-7)
+            if converged:
+                break
+        else:
+            lam *= 8.0
+            if lam > 1e6:
+                break
     out = []
     for k in range(n_kf):
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = Rs[k], ts[k]
         out.append(T)
-    err = np.linalg.norm(reprojection(Rs, ts, X), axis=1)  # plain, not robustified
+    err = np.linalg.norm(prob.reprojection(prob.camera_points(Rs, ts, X)), axis=1)
     return out, X, err
+
+
+def _lm_step(prob: _Problem, Rs: NDArray[np.float64], ts: NDArray[np.float64],
+             X: NDArray[np.float64], slot: NDArray[np.int64], n_free: int, lam: float
+             ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """One damped Gauss-Newton step ``(dpose (F, 6), dX (P, 3))`` by the Schur complement."""
+    n_pt = len(X)
+    pc = prob.camera_points(Rs, ts, X)
+    r = prob.reprojection(pc)
+    e = np.linalg.norm(r, axis=1)
+    w = np.where(e <= prob.huber, 1.0, prob.huber / np.maximum(e, 1e-12))
+    w[pc[:, 2] <= _MIN_DEPTH] = 0.0  # behind the camera: no gradient
+    z = np.maximum(pc[:, 2], _MIN_DEPTH)
+    # d(pixel)/d(camera point), (N, 2, 3)
+    Jp = np.zeros((len(pc), 2, 3))
+    Jp[:, 0, 0] = prob.fx / z
+    Jp[:, 0, 2] = -prob.fx * pc[:, 0] / (z * z)
+    Jp[:, 1, 1] = prob.fy / z
+    Jp[:, 1, 2] = -prob.fy * pc[:, 1] / (z * z)
+    J_pt = Jp @ Rs[prob.kf]  # (N, 2, 3)
+    # pose perturbation: d(pc) = -[pc]x dw + dv
+    J_pose = np.concatenate([-Jp @ _skew(pc), Jp], axis=2)  # (N, 2, 6)
+    wJ_pt = J_pt * w[:, None, None]
+    # point blocks
+    H_ll = np.zeros((n_pt, 3, 3))
+    np.add.at(H_ll, prob.pt, np.einsum('nai,naj->nij', wJ_pt, J_pt))
+    g_l = np.zeros((n_pt, 3))
+    np.add.at(g_l, prob.pt, np.einsum('nai,na->ni', wJ_pt, r))
+    H_ll += (lam * np.einsum('pii->pi', H_ll) + 1e-9)[:, :, None] * np.eye(3)
+    try:
+        H_ll_inv = np.linalg.inv(H_ll)
+    except np.linalg.LinAlgError:
+        return None
+    if n_free == 0:
+        return np.zeros((0, 6)), -np.einsum('pij,pj->pi', H_ll_inv, g_l)
+    s = slot[prob.kf]
+    on = s >= 0  # observations from free keyframes
+    H_pp = np.zeros((n_free, 6, 6))
+    g_p = np.zeros((n_free, 6))
+    wJ_pose = J_pose[on] * w[on, None, None]
+    np.add.at(H_pp, s[on], np.einsum('nai,naj->nij', wJ_pose, J_pose[on]))
+    np.add.at(g_p, s[on], np.einsum('nai,na->ni', wJ_pose, r[on]))
+    # pose-point coupling, one (6, 3) block per observation (a keyframe sees a point once)
+    H_pl = np.einsum('nai,naj->nij', wJ_pose, J_pt[on])  # (M, 6, 3)
+    H = np.zeros((n_free, 6, n_free, 6))
+    H[np.arange(n_free), :, np.arange(n_free), :] = H_pp
+    if len(prob.bi):
+        rb, u = prob.baseline(Rs, ts)
+        # d(c)/d(v) = -R^T (to first order; the rotation part does not move the centre)
+        Jb = np.zeros((len(rb), n_free, 6))
+        for idx, sign in ((prob.bi, 1.0), (prob.bj, -1.0)):
+            sl = slot[idx]
+            ok = sl >= 0
+            # d rb / d v = bw / d * sign * u^T (-R^T) = -sign * bw / d * (R u)^T
+            Ru = np.einsum('nij,nj->ni', Rs[idx[ok]], u[ok])
+            Jb[np.flatnonzero(ok), sl[ok], 3:] += (-sign * prob.bw / prob.bd[ok])[:, None] * Ru
+        Jb = Jb.reshape(len(rb), -1)
+        H += (Jb.T @ Jb).reshape(n_free, 6, n_free, 6)
+        g_p += (Jb.T @ rb).reshape(n_free, 6)
+    H = H.reshape(6 * n_free, 6 * n_free)
+    H[np.diag_indices_from(H)] += lam * np.maximum(np.diag(H), 1e-9)
+    # Schur complement: S = H_pp - sum_p H_pl H_ll^-1 H_lp over pairs of observations of p
+    pts = prob.pt[on]
+    dense = np.zeros((n_pt, n_free, 6, 3))
+    dense[pts, s[on]] = H_pl
+    dense = dense.reshape(n_pt, 6 * n_free, 3)
+    Y = dense @ H_ll_inv  # (P, 6F, 3)
+    S = H - np.einsum('pai,pbi->ab', Y, dense, optimize=True)
+    b = -g_p.reshape(-1) + np.einsum('pai,pi->a', Y, g_l, optimize=True)
+    try:
+        dp = np.linalg.solve(S, b)
+    except np.linalg.LinAlgError:
+        return None
+    if not np.all(np.isfinite(dp)):
+        return None
+    # back-substitution: dX_p = H_ll^-1 (-g_l - H_lp dp)
+    rhs = -g_l - np.einsum('pai,a->pi', dense, dp)
+    dX = np.einsum('pij,pj->pi', H_ll_inv, rhs)
+    return dp.reshape(n_free, 6), dX

@@ -59,7 +59,7 @@ class SlamConfig:
     max_reprojection_px: float = 2.5
     ba_window: int = 7
     ba_fixed: int = 2
-    ba_max_nfev: int = 3  # teach bag: ATE 0.0055 m, p90 113 ms (12: 0.0096 m, 246 ms)
+    ba_iterations: int = 10  # Levenberg-Marquardt iterations per keyframe
     # with wheel odometry: keyframe baselines held to the odometry distance over the metric
     # scale in the bundle adjustment (a 10 % scale error costs this x 0.1 px); 0: off
     odometry_baseline_weight_px: float = 20.0
@@ -489,7 +489,7 @@ class MonoSlam:
         fixed = [j < min(cfg.ba_fixed, len(window) - 1) for j in range(len(window))]
         poses, X, err = bundle_adjust(self.K, [k.T_cw for k in window], fixed,
                                       self.map_xyz[uniq2], obs_kf, inv2, obs_uv,
-                                      max_nfev=cfg.ba_max_nfev,
+                                      max_iterations=cfg.ba_iterations,
                                       baselines=self._odometry_baselines(window),
                                       baseline_weight_px=cfg.odometry_baseline_weight_px)
         for kf, T in zip(window, poses):
