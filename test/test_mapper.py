@@ -1,6 +1,7 @@
 """The semantic mapper: lifting, fusion, repeated labels, bad input, real depth, the node."""
 from __future__ import annotations
 
+from collections import deque
 from pathlib import Path
 
 import cv2
@@ -12,8 +13,8 @@ from std_msgs.msg import String
 from semantic_vtr import conversions as cv
 from semantic_vtr.bench.paths import read_tum_poses
 from semantic_vtr.core.camera import PinholeCamera
-from semantic_vtr.core.mapper import (lift_paper, lift_robust, MapperConfig, SemanticMapper,
-                                      StampSync)
+from semantic_vtr.core.mapper import (Landmark, lift_paper, lift_robust, MapperConfig,
+                                      SemanticMapper, StampSync)
 from semantic_vtr.core.schemas import BoundingBox, Detection, DetectionArray
 from semantic_vtr.core.teach_map import TeachMap
 
@@ -159,6 +160,25 @@ def test_fusion_keeps_repeated_labels_apart():
     unique = SemanticMapper(CAM, MapperConfig(unique_labels_only=True, gate_rel=0.8))
     run_frames(unique, objects, poses, np.random.default_rng(2))
     assert [o.label for o in unique.objects()].count('chair') <= 2
+
+
+def test_a_few_sightings_beside_a_well_seen_object_are_left_out_as_its_shadow():
+    mapper = SemanticMapper(CAM)  # scene depth 1: the shadow reach is 2 gates = 0.7
+
+    def landmark(i, label, x, y, count):
+        return Landmark(i, label, 56, deque([np.array([x, y, 0.4])]), count=count)
+
+    mapper.landmarks = [landmark(0, 'chair', 3.0, 0.0, 40),
+                        landmark(1, 'chair', 3.5, 0.0, 4),    # 0.5 away, 10 x fewer: shadow
+                        landmark(2, 'chair', 3.0, 1.5, 4),    # too far to be one object
+                        landmark(3, 'tv', 3.3, 0.0, 4),       # another label
+                        landmark(4, 'chair', 6.0, 0.0, 20),
+                        landmark(5, 'chair', 6.5, 0.0, 5)]    # only 4 x fewer: kept
+    assert sorted(o.id for o in mapper.objects()) == [0, 2, 3, 4, 5]
+    assert len(mapper.objects(promoted_only=False)) == 6
+    off = SemanticMapper(CAM, MapperConfig(shadow_ratio=0.0))
+    off.landmarks = mapper.landmarks
+    assert len(off.objects()) == 6
 
 
 def test_bad_input_is_dropped():

@@ -106,6 +106,16 @@ def evaluate_map(run: Any, gt: list[tuple[str, str, np.ndarray]], seen: set[str]
     mapped = {gt[j][0] for _, j, _ in matches}
     errors = [e for _, _, e in matches]
     chairs = [gt[j][0] for i, j, _ in matches if objs[i].label == 'chair']
+    matched_objs = {i for i, _, _ in matches}
+    spurious = []  # each unmatched landmark: label, the nearest true object of its label [m]
+    for i, o in enumerate(objs):
+        if i in matched_objs:
+            continue
+        same = [(float(np.linalg.norm(pos[i, :2] - c[:2])), n) for n, lbl, c in gt
+                if lbl == o.label]
+        d, n = min(same) if same else (float('nan'), None)
+        spurious.append({'label': o.label, 'nearest': n, 'distance_m': round(d, 3),
+                         'observations': o.observations})
     extra: dict[str, Any] = {}
     if hits is not None:  # the detectable objects the detector fires on in >= min_hits frames
         fired = {n for n in detectable if hits.get(n, 0) >= min_hits}
@@ -120,6 +130,7 @@ def evaluate_map(run: Any, gt: list[tuple[str, str, np.ndarray]], seen: set[str]
         'detectable_mapped_fraction': round(len(detectable & mapped) / max(1, len(detectable)),
                                             3),
         'spurious_landmarks': len(objs) - len(matches),
+        'spurious': spurious,
         'distinct_chairs_mapped': len(set(chairs)),
         'mapping_ms_median': round(statistics.median(run.mapping_ms), 3) if run.mapping_ms
         else None, **extra,

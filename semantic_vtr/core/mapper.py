@@ -59,6 +59,9 @@ class MapperConfig:
     cull_after_frames: int = 40  # a landmark seen fewer than promote_after times by then goes
     max_spread_rel: float = 0.3  # spread / median scene depth above this: inconsistent
     max_observations: int = 60
+    # a landmark seen this many times fewer than a landmark of its label within 2 gates is its
+    # shadow (the same object lifted from a few bad frames) and is left out of the map; 0: off
+    shadow_ratio: float = 8.0
     max_detections_per_frame: int = 50
     # ground contact (robust lifting): the floor from the tracked points below the horizon
     ground_contact: bool = True
@@ -422,10 +425,15 @@ class SemanticMapper:
 
     # ------------------------------------------------------------------ results
     def objects(self, promoted_only: bool = True) -> tuple[MapObject, ...]:
+        cfg = self.cfg
+        lms = [lm for lm in self.landmarks if not promoted_only or lm.count >= cfg.promote_after]
+        if promoted_only and cfg.fusion == 'robust' and cfg.shadow_ratio > 0:
+            reach = 2.0 * cfg.gate_rel * self.scene_depth
+            lms = [a for a in lms if not any(
+                b.label == a.label and b.count >= cfg.shadow_ratio * a.count and
+                np.linalg.norm(a.estimate - b.estimate) < reach for b in lms)]
         out = []
-        for lm in self.landmarks:
-            if promoted_only and lm.count < self.cfg.promote_after:
-                continue
+        for lm in lms:
             e = lm.estimate
             out.append(MapObject(lm.id, lm.label, lm.class_id, (float(e[0]), float(e[1]),
                                                                  float(e[2])),
