@@ -6,6 +6,7 @@ slam_frontend:
     camera_pitch_deg: 0.0      # positive: looking down; 0 for a level camera on a ground robot
     map_frame_id: slam_map
     max_features: 500
+    camera_forward_m: 0.10     # optical centre ahead of base_link: odometry gives the camera's path
     # intrinsics when no camera_info is published (all zero: wait for camera_info)
     fx: 0.0
     fy: 0.0

@@ -135,6 +135,25 @@ def test_blur_and_saturation_do_not_break_it():
         slam.process(np.zeros((360, 640, 3), np.uint8), 10**12)
 
 
+def test_odometry_scale_on_the_search_arc_is_measured_on_the_camera_path():
+    """On an arc the camera, 0.10 m ahead of the base, travels further than the base: the
+    odometry pose is moved to the camera before the metric scale is taken from it."""
+    run = run_slam(BAGS / 'lab_fwd01.mcap')
+    idx = run.tracked()
+    gt = np.array([run.true_camera_xy[i] for i in idx])
+    _, scale, _ = ate_sim3(run.positions()[:, :2], gt)
+    # measured -0.2 %; with the base's x, y as the camera's it was -2.5 %
+    assert run.slam.metric_scale == pytest.approx(scale, rel=0.012)
+    slam = MonoSlam(BagStreams(BAGS / 'lab_fwd01.mcap').camera)
+    gray = np.zeros((360, 640), np.uint8)
+    slam.process(gray, 0, (1.0, 2.0, np.pi / 2))
+    assert slam.last_odom == pytest.approx((1.0, 2.1))
+    slam.process(gray, 1, (1.0, 2.0))  # (x, y): the camera's position already
+    assert slam.last_odom == pytest.approx((1.0, 2.0))
+    slam.process(gray, 2, (np.nan, 2.0, 0.0))  # not finite: ignored
+    assert slam.last_odom == pytest.approx((1.0, 2.0))
+
+
 def test_offline_cli_writes_tum(tmp_path, capsys):
     out = tmp_path / 't.tum'
     assert cli_main(['slam', '--bag', str(BAGS / 'lab_bwd01.mcap'), '--out', str(out),

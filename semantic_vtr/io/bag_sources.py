@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from semantic_vtr import conversions as cv
 from semantic_vtr.core.camera import PinholeCamera
-from semantic_vtr.core.geometry import yaw_from_quat
+from semantic_vtr.core.geometry import wrap_angle, yaw_from_quat
 from semantic_vtr.errors import BagError, ConversionError
 from semantic_vtr.io.bag import BagReader, deserialize
 
@@ -26,7 +26,7 @@ LOG = logging.getLogger(__name__)
 class CameraFrame:
     stamp_ns: int
     image_bgr: NDArray[np.uint8]
-    odom_xy: tuple[float, float] | None  # wheel odometry position at this stamp (interpolated)
+    odom: tuple[float, float, float] | None  # wheel odometry x, y, yaw at this stamp (interpolated)
     true_pose: tuple[float, float, float] | None  # ground truth base x, y, yaw (simulator)
 
 
@@ -73,17 +73,22 @@ class BagStreams:
 
     def _odometry(self) -> NDArray[np.float64]:
         if self.odom_topic is None:
-            return np.zeros((0, 3))
-        rows = [(t, m.pose.pose.position.x, m.pose.pose.position.y)
-                for _, t, m in self.reader.read_all([self.odom_topic])]
-        return np.array(rows, dtype=np.float64).reshape(-1, 3)
+            return np.zeros((0, 4))
+        rows = []
+        for _, t, m in self.reader.read_all([self.odom_topic]):
+            p, q = m.pose.pose.position, m.pose.pose.orientation
+            rows.append((t, p.x, p.y, yaw_from_quat([q.x, q.y, q.z, q.w])))
+        o = np.array(rows, dtype=np.float64).reshape(-1, 4)
+        o[:, 3] = np.unwrap(o[:, 3])  # so that the heading interpolates across +-pi
+        return o
 
-    def odom_at(self, stamp_ns: int) -> tuple[float, float] | None:
+    def odom_at(self, stamp_ns: int) -> tuple[float, float, float] | None:
+        """The wheel odometry's base ``(x, y, yaw)`` at a stamp, interpolated."""
         o = self.odom
         if len(o) < 2 or stamp_ns < o[0, 0] - 1e8 or stamp_ns > o[-1, 0] + 1e8:
             return None
-        return (float(np.interp(stamp_ns, o[:, 0], o[:, 1])),
-                float(np.interp(stamp_ns, o[:, 0], o[:, 2])))
+        x, y, yaw = (float(np.interp(stamp_ns, o[:, 0], o[:, k])) for k in (1, 2, 3))
+        return x, y, float(wrap_angle(yaw))
 
     def frames(self) -> Iterator[CameraFrame]:
         """Camera frames in time order (undecodable images are skipped with a log line)."""

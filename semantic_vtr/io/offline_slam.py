@@ -36,7 +36,7 @@ def run_slam(bag: str | Path, config: SlamConfig | None = None,
     run = SlamRun(slam=slam)
     for fr in streams.frames():
         out = slam.process(cv2.cvtColor(fr.image_bgr, cv2.COLOR_BGR2GRAY), fr.stamp_ns,
-                           fr.odom_xy)
+                           fr.odom)
         run.frames.append(out)
         run.true_camera_xy.append(None if fr.true_pose is None else
                                   camera_position_from_base(fr.true_pose, camera_forward_m))

@@ -83,7 +83,7 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
             break
         run.frames += 1
         out = slam.process(cv2.cvtColor(fr.image_bgr, cv2.COLOR_BGR2GRAY), fr.stamp_ns,
-                           fr.odom_xy)
+                           fr.odom)
         if out.map_id != map_id:  # a new SLAM map: the objects so far are in another frame
             map_id = out.map_id
             LOG.warning('SLAM started a new map at frame %d: the objects so far are dropped',

@@ -31,7 +31,7 @@ from std_msgs.msg import Float64
 
 from semantic_vtr import conversions as cv
 from semantic_vtr.core.camera import PinholeCamera
-from semantic_vtr.core.geometry import quat_from_matrix
+from semantic_vtr.core.geometry import quat_from_matrix, yaw_from_quat
 from semantic_vtr.core.slam import MonoSlam, SlamConfig, SlamFrame, SlamState
 from semantic_vtr.errors import ConversionError
 from semantic_vtr.nodes.common import declare, latched_qos, reliable_qos, run_node, sensor_qos
@@ -65,12 +65,15 @@ class SlamFrontendNode(Node):
                     int_range=(0, 100000))]
         self.max_features = declare(self, 'max_features', 500, 'Tracked features.',
                                     int_range=(50, 5000))
+        forward = declare(self, 'camera_forward_m', 0.10,
+                          'Optical centre ahead of the odometry frame (base_link) [m].',
+                          float_range=(-5.0, 5.0))
         self.cfg = SlamConfig(camera_pitch_rad=math.radians(pitch),
-                              max_features=self.max_features)
+                              max_features=self.max_features, camera_forward_m=forward)
         self.slam: MonoSlam | None = None
         self.camera: PinholeCamera | None = None
         self.last_stamp = -1
-        self.odom_xy: tuple[float, float] | None = None
+        self.odom: tuple[float, float, float] | None = None  # base x, y, yaw
         self.dropped = 0
         self.frames = 0
         self.last: SlamFrame | None = None
@@ -111,9 +114,10 @@ class SlamFrontendNode(Node):
             self._status(DiagnosticStatus.ERROR, 'CAMERA_INFO', f'unusable camera_info: {err}')
 
     def _on_odom(self, msg: Odometry) -> None:
-        p = msg.pose.pose.position
-        if math.isfinite(p.x) and math.isfinite(p.y):
-            self.odom_xy = (p.x, p.y)
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        odom = (p.x, p.y, yaw_from_quat([q.x, q.y, q.z, q.w]))
+        if all(math.isfinite(v) for v in odom):
+            self.odom = odom
 
     def _on_image(self, msg: Image | CompressedImage) -> None:
         stamp = cv.stamp_to_ns(msg.header.stamp)
@@ -141,7 +145,7 @@ class SlamFrontendNode(Node):
                          f'{self.camera.width}x{self.camera.height}: dropped')
             return
         self.last_stamp = stamp
-        out = self.slam.process(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY), stamp, self.odom_xy)
+        out = self.slam.process(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY), stamp, self.odom)
         self.frames += 1
         self.last = out
         self._publish(out, msg.header.frame_id)

@@ -140,8 +140,7 @@ class SemanticLocaliser:
              odom: tuple[float, float, float]) -> tuple[tuple[float, float, float] | None,
                                                         bool, bool]:
         """(pose in the teach map, relocalised, SLAM tracking)."""
-        out = self.slam.process(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY), stamp_ns,
-                                odom[:2])
+        out = self.slam.process(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY), stamp_ns, odom)
         self.k += 1
         pose = None
         if out.map_id != self.map_id:  # SLAM started a new map: the repeat map starts again

@@ -64,6 +64,9 @@ class SlamConfig:
     # scale in the bundle adjustment (a 10 % scale error costs this x 0.1 px); 0: off
     odometry_baseline_weight_px: float = 20.0
     odometry_min_baseline_m: float = 0.1
+    # the optical centre ahead of the odometry frame's origin (base_link) [m]: with an odometry
+    # heading the scale is measured on the camera's own path (on an arc it is longer)
+    camera_forward_m: float = 0.10
     lost_frames_before_reset: int = 50
     relocalisation_keyframes: int = 30
     # a pose from PnP must be plausible for a camera on a ground robot: the inlier points in
@@ -259,9 +262,9 @@ class MonoSlam:
 
     # ------------------------------------------------------------------ public
     def process(self, gray: NDArray[np.uint8], stamp_ns: int,
-                odom_xy: tuple[float, float] | None = None) -> SlamFrame:
-        """One image (uint8 gray, the camera's size). ``odom_xy``: wheel odometry position at
-        this stamp (for the metric scale)."""
+                odom: tuple[float, ...] | None = None) -> SlamFrame:
+        """One image (uint8 gray, the camera's size). ``odom``: the wheel odometry at this
+        stamp, ``(x, y, yaw)`` of the base or ``(x, y)`` of the camera (for the metric scale)."""
         t0 = time.perf_counter()
         if gray.ndim != 2 or gray.dtype != np.uint8:
             raise ValueError(f'MonoSlam needs uint8 gray images, got {gray.dtype} {gray.shape}')
@@ -269,8 +272,13 @@ class MonoSlam:
         if self._undistort_maps is not None:  # work on the undistorted image, same K
             gray = cv2.remap(gray, self._undistort_maps[0], self._undistort_maps[1],
                              cv2.INTER_LINEAR)
-        if odom_xy is not None:
-            self.last_odom = odom_xy
+        if odom is not None and all(math.isfinite(v) for v in odom):
+            if len(odom) >= 3:  # the base's pose: the camera is camera_forward_m ahead
+                f = self.cfg.camera_forward_m
+                self.last_odom = (odom[0] + f * math.cos(odom[2]),
+                                  odom[1] + f * math.sin(odom[2]))
+            else:
+                self.last_odom = (float(odom[0]), float(odom[1]))
         if self.state == SlamState.INITIALISING:
             out = self._initialise(gray, stamp_ns)
         elif self.state == SlamState.LOST:
