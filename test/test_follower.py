@@ -44,7 +44,7 @@ def test_forward_repeat_from_a_reversed_start(controller):
     f = GoalFollower(l_path(), FollowerConfig(controller=controller))
     end, cmds = drive(f, (0.5, -0.6, math.pi))  # off the path, facing the wrong way
     assert f.state == FollowerState.ARRIVED
-    assert math.hypot(end.x - 3.0, end.y - 2.0) < 0.1
+    assert math.hypot(end.x - 3.0, end.y - 2.0) < 0.04  # arrival tolerance 0.03 m
     assert abs(math.remainder(end.yaw - math.pi / 2, 2 * math.pi)) < math.radians(3)
     assert max(abs(c.linear_mps) for c in cmds) <= 0.3 + 1e-9
     assert max(abs(c.angular_rps) for c in cmds) <= 1.2 + 1e-9
@@ -54,7 +54,7 @@ def test_backward_repeat_ends_at_the_start_facing_home():
     f = GoalFollower(l_path(), FollowerConfig(direction='backward'))
     end, _ = drive(f, (2.6, 1.5, 0.0))
     assert f.state == FollowerState.ARRIVED
-    assert math.hypot(end.x, end.y) < 0.1
+    assert math.hypot(end.x, end.y) < 0.04
     # the teach start heading (east) reversed: facing west, as a robot returning home
     assert abs(math.remainder(end.yaw - math.pi, 2 * math.pi)) < math.radians(3)
 
@@ -63,7 +63,7 @@ def test_map_units_with_an_unknown_or_odd_scale():
     f = GoalFollower(l_path(scale=0.25), FollowerConfig())
     end, _ = drive(f, (0.0, 0.3, 0.0), scale=0.25)
     assert f.state == FollowerState.ARRIVED
-    assert math.hypot(end.x - 3.0, end.y - 2.0) < 0.1
+    assert math.hypot(end.x - 3.0, end.y - 2.0) < 0.04  # arrival tolerance 0.03 m
 
 
 def test_first_goal_is_the_closest_point_and_goals_move_forward():

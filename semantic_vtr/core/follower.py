@@ -52,7 +52,9 @@ class FollowerConfig:
     max_linear_accel: float = 0.5  # [m/s^2]
     max_angular_accel: float = 3.0  # [rad/s^2]
     lookahead_m: float = 0.5
-    arrival_tolerance_m: float = 0.08
+    arrival_tolerance_m: float = 0.03
+    # or the end point is already behind the robot and this near (it passed beside it)
+    arrival_passed_m: float = 0.12
     heading_tolerance_rad: float = math.radians(2.0)
     paper_turn_threshold_rad: float = math.radians(10.0)
     rotate_in_place_rad: float = math.radians(60.0)
@@ -262,8 +264,11 @@ class GoalFollower:
             self.progress
         end = route.xy[-1]
         dist_end_m = self._to_m(float(np.linalg.norm(end - xy)))
+        to_end = end - xy
+        passed = dist_end_m < cfg.arrival_passed_m and \
+            abs(float(wrap_angle(math.atan2(to_end[1], to_end[0]) - yaw))) > math.pi / 2
         if self.state in (FollowerState.ALIGNING,) or (
-                dist_end_m < cfg.arrival_tolerance_m and
+                (dist_end_m < cfg.arrival_tolerance_m or passed) and
                 self.progress > route.along[-1] - self._spacing_units()):
             err = float(wrap_angle(self.final_heading - yaw))
             if abs(err) < cfg.heading_tolerance_rad:
@@ -299,7 +304,7 @@ class GoalFollower:
                 L = max(dist_goal_m, 0.2)
                 curvature = 2.0 * math.sin(heading_err) / L
                 v = cfg.max_linear_mps / (1.0 + 0.5 * abs(curvature))
-                v = min(v, max(0.05, 0.8 * dist_end_m))  # slow down toward the end
+                v = min(v, max(0.03, 0.8 * dist_end_m))  # slow down toward the end
                 w = v * curvature
         return self._out(v, w, 'following the taught path', dt,
                          goal=(float(goal[0]), float(goal[1])), dist_end=dist_end_m)
