@@ -7,6 +7,8 @@ path_follower:
     goal_spacing_m: 1.0
     max_linear_mps: 0.3         # the Kobuki allows 0.7
     max_angular_rps: 1.2        # the Kobuki allows pi
+    arrival_tolerance_m: 0.03   # arrived within this of the end point (or once it is behind, within 0.12 m)
+    heading_tolerance_deg: 2.0  # then aligned to the final heading within this
     stale_timeout_s: 0.5
     recovery_after_s: 2.0       # relocalisation lost this long: search with the slow arc (< 0: stay stopped)
     recovery_max_s: 30.0        # then give up (zero velocity, GAVE_UP on vtr/status)

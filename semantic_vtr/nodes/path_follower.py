@@ -46,6 +46,12 @@ class PathFollowerNode(Node):
                                    float_range=(0.0, 0.7)),
             max_angular_rps=declare(self, 'max_angular_rps', 1.2, 'Turn rate limit [rad/s].',
                                     float_range=(0.0, math.pi)),
+            arrival_tolerance_m=declare(self, 'arrival_tolerance_m', 0.03,
+                                        'Arrived within this of the end point [m].',
+                                        float_range=(0.005, 2.0)),
+            heading_tolerance_rad=math.radians(declare(
+                self, 'heading_tolerance_deg', 2.0, 'Final alignment tolerance [deg].',
+                float_range=(0.1, 45.0))),
             stale_timeout_s=declare(self, 'stale_timeout_s', 0.5,
                                     'Stop when the pose is older than this [s].',
                                     float_range=(0.05, 10.0)),
