@@ -26,7 +26,7 @@ LOG = logging.getLogger(__name__)
 class CameraFrame:
     stamp_ns: int
     image_bgr: NDArray[np.uint8]
-    odom: tuple[float, float, float] | None  # wheel odometry x, y, yaw at this stamp (interpolated)
+    odom: tuple[float, float, float] | None  # wheel odometry x, y, yaw here (interpolated)
     true_pose: tuple[float, float, float] | None  # ground truth base x, y, yaw (simulator)
 
 

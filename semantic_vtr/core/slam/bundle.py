@@ -1,4 +1,4 @@
-"""Windowed bundle adjustment: Levenberg-Marquardt with analytic Jacobians and the Schur complement.
+"""Windowed bundle adjustment: Levenberg-Marquardt, analytic Jacobians, the Schur complement.
 
 The unknowns are the free keyframe poses (a left perturbation ``(w, v)`` of each world->camera
 transform: ``R <- Exp(w) R``, ``t <- Exp(w) t + v``) and the map points. Each step solves the
@@ -6,8 +6,14 @@ normal equations with the points eliminated (the reduced camera system is at mos
 square), so one iteration costs a few milliseconds of vectorised numpy for thousands of
 observations. The Huber loss on the reprojections is applied as iteratively reweighted least
 squares; the wheel-odometry baseline terms are plain least squares.
+
+The solve runs with one BLAS thread: the matrices are small, and OpenBLAS's worker threads, left
+spinning after each call, slowed the KLT tracking of the following frames by 20-40 % on two cores.
 """
 from __future__ import annotations
+
+import contextlib
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -16,6 +22,14 @@ from scipy.spatial.transform import Rotation
 __all__ = ['bundle_adjust']
 
 _MIN_DEPTH = 1e-6
+
+
+def _one_blas_thread() -> Any:
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # a declared dependency; without it BLAS keeps its own threads
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api='blas')
 
 
 def _skew(p: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -119,11 +133,27 @@ def bundle_adjust(K: NDArray[np.float64], poses_cw: list[NDArray[np.float64]],
     free = np.array([k for k in range(n_kf) if not fixed[k]], dtype=np.int64)
     slot = np.full(n_kf, -1, dtype=np.int64)
     slot[free] = np.arange(len(free))
+    with _one_blas_thread():
+        Rs, ts, X = _solve(prob, Rs, ts, X, free, slot, max_iterations)
+    out = []
+    for k in range(n_kf):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = Rs[k], ts[k]
+        out.append(T)
+    err = np.linalg.norm(prob.reprojection(prob.camera_points(Rs, ts, X)), axis=1)
+    return out, X, err
+
+
+def _solve(prob: _Problem, Rs: NDArray[np.float64], ts: NDArray[np.float64],
+           X: NDArray[np.float64], free: NDArray[np.int64], slot: NDArray[np.int64],
+           max_iterations: int
+           ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The Levenberg-Marquardt iterations."""
     n_free, n_pt = len(free), len(X)
     cost = prob.cost(Rs, ts, X)
     lam = 1e-3
     for _ in range(max_iterations):
-        if n_pt == 0 or not len(obs_kf):
+        if n_pt == 0 or not len(prob.kf):
             break
         step = _lm_step(prob, Rs, ts, X, slot, n_free, lam)
         if step is None:
@@ -142,13 +172,7 @@ def bundle_adjust(K: NDArray[np.float64], poses_cw: list[NDArray[np.float64]],
             lam *= 8.0
             if lam > 1e6:
                 break
-    out = []
-    for k in range(n_kf):
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = Rs[k], ts[k]
-        out.append(T)
-    err = np.linalg.norm(prob.reprojection(prob.camera_points(Rs, ts, X)), axis=1)
-    return out, X, err
+    return Rs, ts, X
 
 
 def _lm_step(prob: _Problem, Rs: NDArray[np.float64], ts: NDArray[np.float64],
