@@ -89,6 +89,25 @@ def test_robust_refuses_too_little_evidence():
     assert two.state == RelocState.NOT_RELOCALISED and 'need 3' in two.reason
 
 
+def test_objects_of_one_label_alone_do_not_relocalise():
+    """Five chairs fit exactly under a transform, but chairs permute among themselves: without
+    a second label the fix is refused; one more label, also matched, makes it."""
+    chairs = [[0, 0, 0.4], [3, 0.5, 0.4], [1, 3, 0.4], [4, 3.5, 0.4], [2, 1.5, 0.4]]
+    teach = objects(['chair'] * 5 + ['tv'], chairs + [[5, 1, 0.8]])
+    truth = Similarity4(1.0, 0.7, (1.0, -2.0, 0.0))
+    rep = truth.inverse().apply(np.array(chairs, dtype=float))
+    res = relocalize_robust(teach, objects(['chair'] * 5, rep, id0=10))
+    assert res.state == RelocState.NOT_RELOCALISED and 'label' in res.reason
+    one = relocalize_robust(teach, objects(['chair'] * 5, rep, id0=10),
+                            RobustConfig(min_labels=1))
+    assert one.state == RelocState.RELOCALISED
+    tv = truth.inverse().apply(np.array([[5, 1, 0.8]], dtype=float))
+    both = relocalize_robust(teach, objects(['chair'] * 5 + ['tv'], np.vstack([rep, tv]),
+                                            id0=10))
+    assert both.state == RelocState.RELOCALISED
+    assert abs(wrap_angle(both.transform.yaw_rad - 0.7)) < 1e-6
+
+
 def test_empty_and_non_finite_maps():
     teach = objects(['chair', 'tv', 'plant', 'cup'], [[0, 0, 0], [2, 0, 0], [0, 2, 0], [3, 3, 0]])
     empty = objects([], np.zeros((0, 3)))

@@ -300,6 +300,10 @@ class RobustConfig:
     inlier_threshold_rel: float = 0.08  # inlier distance as a fraction of the teach map's size
     inlier_threshold_m: float | None = None  # absolute [teach units], overrides the relative one
     min_inliers: int = 3
+    # the agreeing objects must carry this many distinct labels: objects of one label (the
+    # chairs) can be permuted among themselves, so a fit of chairs alone is weak evidence
+    # (moved_fwd01 and moved_fwd07 once arrived 3.7 m off on four chairs)
+    min_labels: int = 2
     min_margin: int = 1  # best must explain this many more inliers than any distinct rival
     # ... and this many for a first fix (no prior yet): a wrong first fix sends the robot off,
     # a later one only delays it (the search motion keeps adding objects)
@@ -568,6 +572,12 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
         return RelocalizationResult(RelocState.NOT_RELOCALISED,
                                     f'only {n_in} consistent objects (need {cfg.min_inliers})'
                                     f'{note}', confidence=0.0, **common_kwargs)  # type: ignore
+    labels = sorted({teach.labels[a[1]] for a in assignment})
+    if len(labels) < cfg.min_labels:
+        return RelocalizationResult(RelocState.NOT_RELOCALISED,
+                                    f'{n_in} objects agree but of {len(labels)} label(s) '
+                                    f'({", ".join(labels)}; need {cfg.min_labels}){note}',
+                                    confidence=0.0, **common_kwargs)  # type: ignore[arg-type]
     spread = float(np.ptp(T[[a[1] for a in assignment]], axis=0).max())
     if spread < cfg.min_spread_rel * tau:
         return RelocalizationResult(RelocState.NOT_RELOCALISED,

@@ -50,6 +50,9 @@ class RelocalizerNode(Node):
                                          float_range=(0.001, 1.0)),
             min_inliers=declare(self, 'min_inliers', 4, 'Objects that must agree.',
                                 int_range=(2, 100)),
+            min_labels=declare(self, 'min_labels', 2,
+                               'Distinct labels among the agreeing objects.',
+                               int_range=(1, 100)),
             max_hypotheses=declare(self, 'max_hypotheses', 600,
                                    'Hypothesis budget (exhaustive below it).',
                                    int_range=(10, 100000)))
