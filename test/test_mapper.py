@@ -73,6 +73,23 @@ def test_robust_lifting_rejects_the_background_seen_through_the_box():
     assert np.linalg.norm(naive - obj_c) > 0.8  # what averaging all points would give
 
 
+def test_a_textureless_screen_on_the_wall_is_lifted_from_its_frame():
+    """A TV on the wall, its bottom edge near the horizon (no ground contact): the tracked
+    points are on its frame and the wall around it, none in the shrunk upper box."""
+    rng = np.random.default_rng(4)
+    T = camera_at(0, 0, 0)
+    tv_c = np.array([3.0, 0.0, 0.6])  # 0.8 x 0.5 m screen facing the camera
+    frame = np.r_[np.c_[np.full(10, 3.0), rng.uniform(-0.4, 0.4, 10), np.full(10, 0.36)],
+                  np.c_[np.full(10, 3.0), np.full(10, 0.39), rng.uniform(0.35, 0.85, 10)],
+                  np.c_[np.full(10, 3.0), np.full(10, -0.39), rng.uniform(0.35, 0.85, 10)]]
+    xyz, uv = observe(T, frame)
+    det = box_of(T, np.array([tv_c + [0, sy * 0.4, sz * 0.25] for sy in (-1, 1)
+                              for sz in (-1, 1)]), label='tv', cid=62)
+    p, n = lift_robust(det, xyz, uv, np.linalg.inv(T), MapperConfig(), CAM)
+    assert n >= 3
+    assert abs(p[0] - 3.0) < 0.15 and np.linalg.norm(p[1:] - tv_c[1:]) < 0.1
+
+
 def floor_points(rng, n=200):
     return np.c_[rng.uniform(0.8, 3.0, n), rng.uniform(-1.0, 1.0, n), np.zeros(n)]
 

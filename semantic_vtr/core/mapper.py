@@ -26,7 +26,7 @@ map statistic), so the mapper works at any monocular scale.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import logging
 import math
 
@@ -166,6 +166,11 @@ def lift_robust(det: Detection, xyz: NDArray[np.float64], uv: NDArray[np.float64
     front, n = _front_depth(det, xyz, uv, T_cam_map, cfg)
     if contact is not None and (front is None or front > cfg.elevated_ratio * contact):
         front, n = contact, 0  # on the floor: its points, if any, are no nearer than its foot
+    if front is None:
+        # no ground contact (a TV on the wall) and too few points in the shrunk upper box (a
+        # screen has no texture): the points of the whole box, its frame and the wall around it
+        front, n = _front_depth(det, xyz, uv, T_cam_map,
+                                replace(cfg, box_shrink=0.0, upper_fraction=1.0))
     if front is None:
         return None
     x1, y1, x2, y2 = det.bbox.corners
