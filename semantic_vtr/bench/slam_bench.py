@@ -153,7 +153,8 @@ def orbslam3_side_by_side(bag: Path, ours: dict[str, Any]) -> dict[str, Any]:
     import tempfile
 
     from semantic_vtr.bench.orbslam3_compare import run_orbslam3
-    from semantic_vtr.io.bag_sources import BagStreams, camera_position_from_base
+    from semantic_vtr.core.geometry import camera_position_from_base
+    from semantic_vtr.io.bag_sources import BagStreams
     streams = BagStreams(bag)
     frames, gt = [], {}
     for f in streams.frames():

@@ -263,8 +263,8 @@ class GoalFollower:
             np.linalg.norm(route.point_at(s_here) - xy) < self._spacing_units() else \
             self.progress
         end = route.xy[-1]
-        dist_end_m = self._to_m(float(np.linalg.norm(end - xy)))
         to_end = end - xy
+        dist_end_m = self._to_m(float(np.linalg.norm(to_end)))
         passed = dist_end_m < cfg.arrival_passed_m and \
             abs(float(wrap_angle(math.atan2(to_end[1], to_end[0]) - yaw))) > math.pi / 2
         if self.state in (FollowerState.ALIGNING,) or (

@@ -8,7 +8,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     'quat_from_matrix', 'matrix_from_quat', 'yaw_from_quat', 'quat_from_yaw', 'wrap_angle',
-    'umeyama_alignment', 'transform_points',
+    'umeyama_alignment', 'transform_points', 'camera_position_from_base',
 ]
 
 
@@ -70,6 +70,12 @@ def yaw_from_quat(q_xyzw: NDArray[np.floating] | list[float]) -> float:
     """Heading about +z [rad] of a quaternion ``(x, y, z, w)``."""
     x, y, z, w = (float(v) for v in q_xyzw)
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def camera_position_from_base(pose: tuple[float, ...], forward_m: float) -> tuple[float, float]:
+    """The ``(x, y)`` of a camera ``forward_m`` ahead of a base at ``(x, y, yaw)``."""
+    x, y, yaw = pose[0], pose[1], pose[2]
+    return x + forward_m * math.cos(yaw), y + forward_m * math.sin(yaw)
 
 
 def transform_points(T: NDArray[np.floating], points: NDArray[np.floating]) -> NDArray[np.float64]:

@@ -26,7 +26,7 @@ map statistic), so the mapper works at any monocular scale.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 import logging
 import math
 
@@ -163,14 +163,13 @@ def lift_robust(det: Detection, xyz: NDArray[np.float64], uv: NDArray[np.float64
     if cfg.ground_contact and floor is not None:
         contact = ground_contact_depth(det, T_cam_map, floor, camera,
                                        cfg.min_contact_rows_px)
-    front, n = _front_depth(det, xyz, uv, T_cam_map, cfg)
+    front, n = _front_depth(det, xyz, uv, T_cam_map, cfg, cfg.box_shrink, cfg.upper_fraction)
     if contact is not None and (front is None or front > cfg.elevated_ratio * contact):
         front, n = contact, 0  # on the floor: its points, if any, are no nearer than its foot
     if front is None:
         # no ground contact (a TV on the wall) and too few points in the shrunk upper box (a
         # screen has no texture): the points of the whole box, its frame and the wall around it
-        front, n = _front_depth(det, xyz, uv, T_cam_map,
-                                replace(cfg, box_shrink=0.0, upper_fraction=1.0))
+        front, n = _front_depth(det, xyz, uv, T_cam_map, cfg, shrink=0.0, upper=1.0)
     if front is None:
         return None
     x1, y1, x2, y2 = det.bbox.corners
@@ -186,12 +185,14 @@ def lift_robust(det: Detection, xyz: NDArray[np.float64], uv: NDArray[np.float64
 
 
 def _front_depth(det: Detection, xyz: NDArray[np.float64], uv: NDArray[np.float64],
-                 T_cam_map: NDArray[np.float64], cfg: MapperConfig) -> tuple[float | None, int]:
-    """Median depth of the nearest depth cluster of the points in the shrunk upper box."""
+                 T_cam_map: NDArray[np.float64], cfg: MapperConfig, shrink: float, upper: float
+                 ) -> tuple[float | None, int]:
+    """Median depth of the nearest depth cluster of the points in the box shrunk by ``shrink``
+    of its size on each side, down to ``upper`` of its height."""
     x1, y1, x2, y2 = det.bbox.corners
-    sx, sy = cfg.box_shrink * (x2 - x1), cfg.box_shrink * (y2 - y1)
+    sx, sy = shrink * (x2 - x1), shrink * (y2 - y1)
     # the upper part of the box: its bottom holds the floor in front of and under the object
-    bottom = y1 + cfg.upper_fraction * (y2 - y1)
+    bottom = y1 + upper * (y2 - y1)
     inside = _inside(uv, (x1 + sx, y1 + sy, x2 - sx, min(y2 - sy, bottom)))
     if inside.sum() < cfg.min_points:
         return None, 0
@@ -431,15 +432,15 @@ class SemanticMapper:
     # ------------------------------------------------------------------ results
     def objects(self, promoted_only: bool = True) -> tuple[MapObject, ...]:
         cfg = self.cfg
-        lms = [lm for lm in self.landmarks if not promoted_only or lm.count >= cfg.promote_after]
+        lms = [(lm, lm.estimate) for lm in self.landmarks
+               if not promoted_only or lm.count >= cfg.promote_after]
         if promoted_only and cfg.fusion == 'robust' and cfg.shadow_ratio > 0:
             reach = 2.0 * cfg.gate_rel * self.scene_depth
-            lms = [a for a in lms if not any(
+            lms = [(a, ea) for a, ea in lms if not any(
                 b.label == a.label and b.count >= cfg.shadow_ratio * a.count and
-                np.linalg.norm(a.estimate - b.estimate) < reach for b in lms)]
+                np.linalg.norm(ea - eb) < reach for b, eb in lms)]
         out = []
-        for lm in lms:
-            e = lm.estimate
+        for lm, e in lms:
             out.append(MapObject(lm.id, lm.label, lm.class_id, (float(e[0]), float(e[1]),
                                                                  float(e[2])),
                                  lm.count, lm.spread))

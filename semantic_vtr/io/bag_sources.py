@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass
 import logging
-import math
 from pathlib import Path
 
 import numpy as np
@@ -115,9 +114,3 @@ class BagStreams:
                 yield CameraFrame(t, im, self.odom_at(t), last_gt.pop(t, None))
         for t, im in pending:
             yield CameraFrame(t, im, self.odom_at(t), last_gt.pop(t, None))
-
-
-def camera_position_from_base(pose: tuple[float, float, float], forward_m: float
-                              ) -> tuple[float, float]:
-    x, y, yaw = pose
-    return x + forward_m * math.cos(yaw), y + forward_m * math.sin(yaw)

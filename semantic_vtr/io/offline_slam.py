@@ -8,8 +8,9 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from semantic_vtr.core.geometry import camera_position_from_base
 from semantic_vtr.core.slam import MonoSlam, SlamConfig, SlamFrame
-from semantic_vtr.io.bag_sources import BagStreams, camera_position_from_base
+from semantic_vtr.io.bag_sources import BagStreams
 
 __all__ = ['SlamRun', 'run_slam']
 

@@ -11,13 +11,13 @@ import cv2
 import numpy as np
 
 from semantic_vtr.core.detector import Detector, DetectorConfig, load_class_names
-from semantic_vtr.core.geometry import quat_from_matrix
+from semantic_vtr.core.geometry import camera_position_from_base, quat_from_matrix
 from semantic_vtr.core.image_relocalization import keyframe_features
 from semantic_vtr.core.mapper import MapperConfig, SemanticMapper
 from semantic_vtr.core.schemas import DetectionArray
 from semantic_vtr.core.slam import MonoSlam, SlamConfig
 from semantic_vtr.core.teach_map import Keyframe, TeachMap
-from semantic_vtr.io.bag_sources import BagStreams, camera_position_from_base
+from semantic_vtr.io.bag_sources import BagStreams
 
 __all__ = ['TeachRun', 'teach_from_bag', 'make_detector']
 

@@ -150,11 +150,11 @@ def _solve(prob: _Problem, Rs: NDArray[np.float64], ts: NDArray[np.float64],
            ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """The Levenberg-Marquardt iterations."""
     n_free, n_pt = len(free), len(X)
+    if n_pt == 0 or not len(prob.kf):
+        return Rs, ts, X
     cost = prob.cost(Rs, ts, X)
     lam = 1e-3
     for _ in range(max_iterations):
-        if n_pt == 0 or not len(prob.kf):
-            break
         step = _lm_step(prob, Rs, ts, X, slot, n_free, lam)
         if step is None:
             break

@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from semantic_vtr.core.camera import PinholeCamera
+from semantic_vtr.core.geometry import camera_position_from_base
 from semantic_vtr.core.slam.bundle import bundle_adjust
 
 __all__ = ['SlamState', 'SlamConfig', 'SlamFrame', 'MonoSlam', 'T_map_c0']
@@ -274,9 +275,7 @@ class MonoSlam:
                              cv2.INTER_LINEAR)
         if odom is not None and all(math.isfinite(v) for v in odom):
             if len(odom) >= 3:  # the base's pose: the camera is camera_forward_m ahead
-                f = self.cfg.camera_forward_m
-                self.last_odom = (odom[0] + f * math.cos(odom[2]),
-                                  odom[1] + f * math.sin(odom[2]))
+                self.last_odom = camera_position_from_base(odom, self.cfg.camera_forward_m)
             else:
                 self.last_odom = (float(odom[0]), float(odom[1]))
         if self.state == SlamState.INITIALISING:
