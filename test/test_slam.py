@@ -12,6 +12,7 @@ from sensor_msgs.msg import Image
 from semantic_vtr import conversions as cv
 from semantic_vtr.bench.trajectory import ate_sim3, path_length
 from semantic_vtr.cli.main import main as cli_main
+from semantic_vtr.core.geometry import camera_position_from_base
 from semantic_vtr.core.slam import MonoSlam, SlamState
 from semantic_vtr.io.bag_sources import BagStreams
 from semantic_vtr.io.offline_slam import run_slam
@@ -95,6 +96,28 @@ def test_a_long_loss_starts_a_new_map_with_a_new_map_id():
     assert outs[30].map_id == 0 and outs[30].T_map_cam is not None
     assert outs[-1].map_id == 1 and outs[-1].T_map_cam is not None  # a new map, a new frame
     assert all(o.map_id == 0 for o in outs[:40])
+
+
+def test_with_odometry_a_long_loss_is_bridged_in_the_same_map():
+    """The camera is covered for 8 s while the robot drives 2.4 m on: with wheel odometry the
+    map goes on from the dead-reckoned pose (same map_id, same frame and scale)."""
+    s = BagStreams(BAGS / 'lab_teach.mcap')
+    slam = MonoSlam(s.camera)
+    xy, gt, ids = [], [], []
+    for k, fr in enumerate(s.frames()):
+        if k >= 240:
+            break
+        g = cv2.cvtColor(fr.image_bgr, cv2.COLOR_BGR2GRAY)
+        out = slam.process(np.zeros_like(g) if 60 <= k < 140 else g, fr.stamp_ns, fr.odom)
+        ids.append(out.map_id)
+        if out.T_map_cam is not None:
+            xy.append(out.T_map_cam[:2, 3])
+            gt.append(camera_position_from_base(fr.true_pose, 0.10))
+    assert set(ids) == {0} and slam.bridges == 1
+    assert slam.state == SlamState.TRACKING
+    # one similarity for the frames before and after the gap: measured 0.025 m
+    rmse, _, _ = ate_sim3(np.array(xy), np.array(gt))
+    assert rmse < 0.06
 
 
 def test_implausible_pnp_poses_are_rejected(teach_run):

@@ -2,7 +2,8 @@
 
 Subscribes ``camera/image_raw`` (any supported encoding) or ``camera/image_raw/compressed``,
 ``camera/camera_info`` (intrinsics; or the ``camera_*`` parameters) and optionally ``odom``
-(metric scale). Publishes ``slam/pose`` (PoseStamped of the camera optical frame in
+(metric scale; and over a long loss the dead-reckoned pose from which the map goes on).
+Publishes ``slam/pose`` (PoseStamped of the camera optical frame in
 ``slam_map``, stamped with the image stamp), ``slam/tracked_points`` (PointCloud2 x y z u v id:
 the map points matched in that image), ``slam/keyframes`` (nav_msgs/Path, transient-local),
 ``slam/status`` (diagnostic_msgs/DiagnosticArray: INITIALISING / TRACKING / LOST /
@@ -68,8 +69,13 @@ class SlamFrontendNode(Node):
         forward = declare(self, 'camera_forward_m', 0.10,
                           'Optical centre ahead of the odometry frame (base_link) [m].',
                           float_range=(-5.0, 5.0))
+        bridge = declare(self, 'odometry_bridge_after_frames', 20,
+                         'Lost this many frames with odometry: continue the map from the '
+                         'dead-reckoned pose instead of starting a new one (0: never).',
+                         int_range=(0, 100000))
         self.cfg = SlamConfig(camera_pitch_rad=math.radians(pitch),
-                              max_features=self.max_features, camera_forward_m=forward)
+                              max_features=self.max_features, camera_forward_m=forward,
+                              odometry_bridge_after_frames=bridge)
         self.slam: MonoSlam | None = None
         self.camera: PinholeCamera | None = None
         self.last_stamp = -1

@@ -1,5 +1,8 @@
 """Monocular SLAM front-end: KLT tracking, two-view initialisation, PnP tracking, keyframes,
-triangulation, windowed bundle adjustment, culling, relocalisation after tracking loss.
+triangulation, windowed bundle adjustment, culling, relocalisation after tracking loss, and
+with wheel odometry a bridge over a longer loss: the pose is dead-reckoned from the last
+tracked one and a new two-view initialisation is placed there, in the same map and scale (a
+new segment of keyframes), so that what was built before (the objects) stays valid.
 
 Internally poses are world->camera transforms ``T_cw`` in the first camera's optical frame
 (``c0``). Outputs are expressed in ``slam_map``: gravity aligned (z up, x along the first
@@ -20,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from semantic_vtr.core.camera import PinholeCamera
-from semantic_vtr.core.geometry import camera_position_from_base
+from semantic_vtr.core.geometry import camera_position_from_base, wrap_angle
 from semantic_vtr.core.slam.bundle import bundle_adjust
 
 __all__ = ['SlamState', 'SlamConfig', 'SlamFrame', 'MonoSlam', 'T_map_c0']
@@ -69,6 +72,10 @@ class SlamConfig:
     # heading the scale is measured on the camera's own path (on an arc it is longer)
     camera_forward_m: float = 0.10
     lost_frames_before_reset: int = 50
+    # with a metric scale and the odometry heading: after this many lost frames the map is
+    # not started anew but continued from the dead-reckoned pose (0: never); a search arc
+    # that turns to a blank wall otherwise loses every object the repeat map held
+    odometry_bridge_after_frames: int = 20
     relocalisation_keyframes: int = 30
     # a pose from PnP must be plausible for a camera on a ground robot: the inlier points in
     # front of it, the camera level like the keyframes (it turns about the vertical only), near
@@ -172,6 +179,13 @@ class MonoSlam:
         self.last_kf_tracked = 0
         self.median_depth = 1.0
         self.last_odom: tuple[float, float] | None = None
+        self.last_base_odom: tuple[float, float, float] | None = None  # base (x, y, yaw)
+        # the last tracked T_cw and the base odometry then: the dead reckoning's anchor
+        self._anchor: tuple[NDArray[np.float64], tuple[float, float, float]] | None = None
+        self._bridge_ref: NDArray[np.float64] | None = None  # dead-reckoned reference T_cw
+        self._bridging = False  # initialising a new segment of this map from odometry
+        self._segment_start = 0  # first keyframe of the current segment (the BA window's floor)
+        self.bridges = 0
         self.metric_scale: float | None = None
         self._baseline_scale: float | None = None  # the first metric scale, held by the BA
 
@@ -276,8 +290,12 @@ class MonoSlam:
         if odom is not None and all(math.isfinite(v) for v in odom):
             if len(odom) >= 3:  # the base's pose: the camera is camera_forward_m ahead
                 self.last_odom = camera_position_from_base(odom, self.cfg.camera_forward_m)
+                self.last_base_odom = (float(odom[0]), float(odom[1]), float(odom[2]))
             else:
                 self.last_odom = (float(odom[0]), float(odom[1]))
+                self.last_base_odom = None
+        else:
+            self.last_base_odom = None
         if self.state == SlamState.INITIALISING:
             out = self._initialise(gray, stamp_ns)
         elif self.state == SlamState.LOST:
@@ -300,6 +318,8 @@ class MonoSlam:
             self.ref_gray = gray
             self.ref_stamp = stamp_ns
             self.ref_odom = self.last_odom
+            if self._bridging:
+                self._bridge_ref = self._dead_reckoned()
             self.pts = np.zeros((0, 2), np.float32)
             self.mp = np.zeros(0, np.int64)
             self.kf_of = np.zeros(0, np.int64)
@@ -329,40 +349,59 @@ class MonoSlam:
                                          '(rotation or plane), waiting for parallax')
         n_good, R, t, pmask = cv2.recoverPose(E, p0, p1, self.K, mask=emask.copy())
         T1 = np.eye(4)
-        T2 = np.eye(4)
-        T2[:3, :3], T2[:3, 3] = R, t.reshape(3)
+        rel = np.eye(4)
+        rel[:3, :3], rel[:3, 3] = R, t.reshape(3)
+        bridged = self._bridging
+        if bridged:  # the reference frame where odometry puts it, the baseline as odometry says
+            baseline_m = math.dist(self.ref_odom, self.last_odom) \
+                if self.ref_odom is not None and self.last_odom is not None else 0.0
+            if self._bridge_ref is None or not self.metric_scale:
+                return self._empty(stamp_ns, 'initialising (bridged): no dead-reckoned pose '
+                                             'of the reference frame')
+            if baseline_m < cfg.odometry_min_baseline_m:
+                return self._empty(stamp_ns, f'initialising (bridged): odometry baseline '
+                                             f'{baseline_m:.2f} m')
+            T1 = self._bridge_ref.copy()
+            rel[:3, 3] *= baseline_m / self.metric_scale
+        T2 = rel @ T1
         inl = pmask.reshape(-1) > 0
         X, good = self._triangulate(T1, T2, p0, p1)
         good &= inl
         if good.sum() < cfg.init_min_points:
             return self._empty(stamp_ns, f'initialising: only {int(good.sum())} good points')
-        depth = X[good, 2]
-        med = float(np.median(depth))
-        X /= med
-        T2[:3, 3] /= med
-        # the two keyframes, the map, the tracks
+        if not bridged:  # a new map: unit median depth
+            med = float(np.median(X[good, 2]))
+            X /= med
+            T2[:3, 3] /= med
+        # the two keyframes (a new map, or a new segment of this one), the points, the tracks
+        n = len(self.keyframes)
+        self._segment_start = n
         ids = self._new_points(X[good])
-        self.keyframes = [
-            _Keyframe(0, self.ref_stamp, T1, ids.copy(), p0[good].copy(), odom_xy=self.ref_odom),
-            _Keyframe(1, stamp_ns, T2, ids.copy(), p1[good].copy(), odom_xy=self.last_odom)]
+        self.keyframes += [
+            _Keyframe(n, self.ref_stamp, T1, ids.copy(), p0[good].copy(), odom_xy=self.ref_odom),
+            _Keyframe(n + 1, stamp_ns, T2, ids.copy(), p1[good].copy(), odom_xy=self.last_odom)]
         self.mp[:] = -1
         self.mp[np.flatnonzero(good)] = ids
-        self.kf_of[:] = 1
+        self.kf_of[:] = n + 1
         self.uv0 = self.pts.copy()
         self._keep(good | True)
         self.T_cw = T2
-        self.velocity = T2.copy()
+        self.velocity = T2 @ _inv(T1)
         self.velocity[:3, 3] /= max(1, self.ref_frames)
-        self.median_depth = 1.0
+        self.median_depth = 1.0 if not bridged else \
+            float(np.median((X[good] @ T1[:3, :3].T + T1[:3, 3])[:, 2]))
         self.state = SlamState.TRACKING
+        self._bridging, self._bridge_ref = False, None
         self.frames_since_kf = 0
-        self._describe_keyframe(self.keyframes[0], self.ref_gray)
-        self._describe_keyframe(self.keyframes[1], gray)
-        self._refill(gray, 1)
+        self._describe_keyframe(self.keyframes[n], self.ref_gray)
+        self._describe_keyframe(self.keyframes[n + 1], gray)
+        self._refill(gray, n + 1)
         self.last_kf_tracked = int((self.mp >= 0).sum())
+        if bridged:
+            self.bridges += 1
         return self._output(stamp_ns, int(good.sum()), True,
-                            f'initialised: {int(good.sum())} points, E inliers {s_e}, '
-                            f'H inliers {s_h}')
+                            f'{"bridged on odometry, " if bridged else ""}initialised: '
+                            f'{int(good.sum())} points, E inliers {s_e}, H inliers {s_h}')
 
     # ------------------------------------------------------------------ tracking
     def _pnp(self, uv: NDArray[np.float64], X: NDArray[np.float64], guess: NDArray[np.float64]
@@ -474,7 +513,8 @@ class MonoSlam:
 
     def _local_ba(self) -> None:
         cfg = self.cfg
-        window = self.keyframes[-cfg.ba_window:]
+        # within the current segment: one bridged on odometry shares no points with the last
+        window = self.keyframes[max(self._segment_start, len(self.keyframes) - cfg.ba_window):]
         if len(window) < 3:
             return
         kf_ids, pt_ids, uvs = [], [], []
@@ -574,6 +614,12 @@ class MonoSlam:
     def _relocalise(self, gray: NDArray[np.uint8], stamp_ns: int) -> SlamFrame:
         cfg = self.cfg
         self.lost_frames += 1
+        if 0 < cfg.odometry_bridge_after_frames < self.lost_frames and \
+                self._dead_reckoned() is not None:
+            LOG.info('lost for %d frames: continuing the map from wheel odometry',
+                     self.lost_frames)
+            self._start_bridge()
+            return self._initialise(gray, stamp_ns)
         if self.lost_frames > cfg.lost_frames_before_reset:
             LOG.warning('lost for %d frames: starting a new map', self.lost_frames)
             self.reset()
@@ -586,13 +632,16 @@ class MonoSlam:
             return self._empty(stamp_ns, 'lost: too few features to relocalise')
         kp_uv = np.array([k.pt for k in kps])
         guided = self.lost_frames <= 20  # a short dropout: the camera is near its last pose
+        predicted = self._dead_reckoned()  # ... or where the wheels say it went
+        if predicted is None:
+            predicted = self.T_cw
         cand_uv, cand_ids = [], []
         seen: set[int] = set()
         for kf in self.keyframes[-cfg.relocalisation_keyframes:][::-1]:
             if kf.descriptors is None or len(kf.descriptors) < 10:
                 continue
             pairs = self._matcher.knnMatch(kf.descriptors, desc, k=2)
-            pred, z = (self._project(self.T_cw, self.map_xyz[kf.kp_ids]) if guided
+            pred, z = (self._project(predicted, self.map_xyz[kf.kp_ids]) if guided
                        else (None, None))
             for p in pairs:
                 if len(p) < 2 or p[0].distance >= 0.8 * p[1].distance or p[0].distance > 70:
@@ -644,6 +693,43 @@ class MonoSlam:
         self.uv0[self.mp < 0] = self.pts[self.mp < 0]
         return out
 
+    # ------------------------------------------------------------------ odometry bridge
+    def _dead_reckoned(self) -> NDArray[np.float64] | None:
+        """``T_cw`` now: the last tracked pose moved by the wheel odometry since (the camera
+        turns about the map's vertical with the base), or None without a metric scale, an
+        odometry heading or a tracked pose in this map."""
+        if self._anchor is None or not self.metric_scale or self.last_base_odom is None:
+            return None
+        T_a, odom_a = self._anchor
+        fwd = self.cfg.camera_forward_m
+        pa = np.array(camera_position_from_base(odom_a, fwd))
+        pb = np.array(camera_position_from_base(self.last_base_odom, fwd))
+        c, s = math.cos(odom_a[2]), math.sin(odom_a[2])
+        d = np.array([c * (pb[0] - pa[0]) + s * (pb[1] - pa[1]),  # forward, left at a [m]
+                      -s * (pb[0] - pa[0]) + c * (pb[1] - pa[1])])
+        turn = float(wrap_angle(self.last_base_odom[2] - odom_a[2]))
+        M = self.T_map_c0 @ _inv(T_a)  # camera a in slam_map (z up)
+        heading = math.atan2(M[1, 2], M[0, 2])  # its optical axis on the floor
+        ch, sh = math.cos(heading), math.sin(heading)
+        ct, st = math.cos(turn), math.sin(turn)
+        M_b = np.eye(4)
+        M_b[:3, :3] = np.array([[ct, -st, 0.0], [st, ct, 0.0], [0.0, 0.0, 1.0]]) @ M[:3, :3]
+        M_b[:3, 3] = M[:3, 3]
+        M_b[:2, 3] += np.array([[ch, -sh], [sh, ch]]) @ d / self.metric_scale
+        return _inv(M_b) @ self.T_map_c0
+
+    def _start_bridge(self) -> None:
+        """Initialise anew from the dead-reckoned pose, keeping the map, its keyframes and
+        its id (their points stay for relocalisation)."""
+        self.state = SlamState.INITIALISING
+        self._bridging = True
+        self.ref_gray = None
+        self.pts = np.zeros((0, 2), np.float32)
+        self.mp = np.zeros(0, np.int64)
+        self.kf_of = np.zeros(0, np.int64)
+        self.uv0 = np.zeros((0, 2), np.float32)
+        self.lost_frames = 0
+
     # ------------------------------------------------------------------ outputs
     def _odometry_pairs(self, kfs: list[_Keyframe]) -> list[tuple[int, int, float]]:
         """``(i, j, metres)``: each keyframe with the next one at least
@@ -677,6 +763,8 @@ class MonoSlam:
                 self._baseline_scale = self.metric_scale  # the map's scale when it was young
 
     def _output(self, stamp_ns: int, inliers: int, keyframe: bool, msg: str) -> SlamFrame:
+        if self.last_base_odom is not None:
+            self._anchor = (self.T_cw.copy(), self.last_base_odom)
         T_map_cam = self.T_map_c0 @ _inv(self.T_cw)
         sel = np.flatnonzero(self.mp >= 0)
         ids = self.mp[sel]
