@@ -143,6 +143,48 @@ def test_initial_spiral_widens_after_the_first_turn():
     assert cmds[-1].state == FollowerState.GAVE_UP  # still bounded
 
 
+def _search(cfg, depth_at, seconds=60.0, dt=0.1):
+    """The initial motion on the Kobuki model, SLAM's view depth given by the true heading."""
+    f = GoalFollower(l_path(), cfg)
+    base = KobukiBase(RobotConfig(), 0.0, 0.0, 0.0)
+    xy, cmds, t = [], [], 0.0
+    for _ in range(int(seconds / dt)):
+        c = f.step(t, None, None, relocalised=False, view_depth_m=depth_at(base.state.yaw))
+        cmds.append(c)
+        base.command(c.linear_mps, c.angular_rps, t)
+        for _ in range(5):
+            base.step(dt / 5, t)
+        t += dt
+        xy.append((base.state.x, base.state.y))
+    return np.array(xy), cmds
+
+
+def test_initial_motion_leaves_toward_the_deepest_view():
+    """In a corner the search leaves, after its first turn, toward where the view was deepest
+    (the room), for half that depth at most initial_leave_max_m; it does not with no deep
+    view, and without depth it is the spiral of before."""
+    cfg = FollowerConfig(initial_motion_max_s=60.0)
+    deep = math.radians(200.0)
+
+    def room_at_200_deg(yaw):
+        return 4.0 if abs(math.remainder(yaw - deep, 2 * math.pi)) < math.radians(25) else 1.0
+    xy, cmds = _search(cfg, room_at_200_deg)
+    straight = [i for i, c in enumerate(cmds) if c.reason.startswith('initial motion: leaving')]
+    assert straight and all(cmds[i].angular_rps == pytest.approx(0.0, abs=1e-6)
+                            for i in straight[2:])
+    a, b = xy[straight[0]], xy[straight[-1]]
+    run = b - a
+    assert np.linalg.norm(run) == pytest.approx(cfg.initial_leave_max_m, abs=0.1)
+    assert abs(math.remainder(math.atan2(run[1], run[0]) - deep, 2 * math.pi)) < \
+        math.radians(25)
+    assert straight[0] * 0.1 >= 2 * math.pi / cfg.initial_turn_rps - 1.0  # after a whole turn
+    assert cmds[-1].state == FollowerState.INITIAL_MOTION  # the arc again
+    for depth_at in (lambda yaw: 1.0, lambda yaw: None):  # nowhere deep / no depth: no leaving
+        xy2, cmds2 = _search(cfg, depth_at)
+        assert not any(c.reason.startswith('initial motion: leaving') for c in cmds2)
+        assert np.linalg.norm(xy2, axis=1).max() < 1.7
+
+
 def test_bad_paths_and_config():
     with pytest.raises(ValueError, match='two keyframes'):
         TaughtPath(np.zeros((1, 2)), np.zeros(1))

@@ -64,9 +64,18 @@ class FollowerConfig:
     # translation to initialise and to place objects (radius v / w = 0.4 m, so the robot stays
     # within 0.8 m of its start; a tighter 0.23 m arc mapped the objects too poorly)
     # after the first turn the arc widens by this much per turn (a spiral: new viewpoints,
-    # longer baselines), within about 1.6 m of the start at the default bounds
+    # longer baselines), within about 1.6 m of where it began (the start, or where it left to)
     initial_radius_growth_m: float = 0.3
     initial_flip_after_s: float = 3.0  # SLAM not tracking this long: turn the other way (once)
+    # after this much turning without a fix the robot leaves its place (a corner, a wall):
+    # where the first turn saw the walls and furniture farthest (SLAM's median depth of the
+    # points above the floor, 30 deg sectors),
+    # the arc is straightened for half that depth, at most initial_leave_max_m, then the tight
+    # arc starts again there (0: never leave)
+    initial_leave_after_rad: float = 2.0 * math.pi
+    initial_leave_max_m: float = 1.2
+    initial_leave_min_depth_m: float = 1.5  # no direction this deep: stay
+    initial_leave_mps: float = 0.2
     initial_motion_max_s: float = 80.0
     initial_motion_max_rad: float = 4.5 * math.pi
     # relocalisation lost or ambiguous while driving: stop at once; after recovery_after_s
@@ -158,6 +167,10 @@ class GoalFollower:
         self._initial_turned = 0.0
         self._turn_sign = 1.0  # +1: the search arc turns left
         self._untracked_since: float | None = None
+        self._search_yaw = 0.0  # heading since the search began, from the commanded turn
+        self._depths: list[tuple[float, float]] = []  # (search yaw, view depth [m])
+        self._leave_left_m: float | None = None  # driving out: distance still to go
+        self._left = False  # the search has left its first place
         self.ever_relocalised = False
         self._lost_since: float | None = None
 
@@ -174,7 +187,7 @@ class GoalFollower:
     # ------------------------------------------------------------------ main
     def step(self, now_s: float, pose: tuple[float, float, float] | None,
              pose_stamp_s: float | None, relocalised: bool, slam_ok: bool = True,
-             external_stop: bool = False) -> Command:
+             external_stop: bool = False, view_depth_m: float | None = None) -> Command:
         """One control step.
 
         Args:
@@ -184,6 +197,8 @@ class GoalFollower:
             relocalised: the relocaliser's state is RELOCALISED (not AMBIGUOUS, not lost).
             slam_ok: SLAM is TRACKING / RELOCALISED.
             external_stop: an operator's stop (std_msgs/Bool).
+            view_depth_m: SLAM's median depth of the tracked points [m], if known (where the
+                initial motion may leave a wall for).
         """
         dt = 0.05 if self._last_t is None else max(1e-3, min(0.5, now_s - self._last_t))
         self._last_t = now_s
@@ -194,7 +209,7 @@ class GoalFollower:
         if self.state == FollowerState.GAVE_UP:
             return self._out(0.0, 0.0, 'gave up: not relocalised', dt, smooth=False)
         if not self.ever_relocalised and not relocalised:
-            return self._initial_motion(now_s, dt, slam_ok)
+            return self._initial_motion(now_s, dt, slam_ok, view_depth_m)
         if not relocalised:
             return self._recover(now_s, dt, slam_ok)
         self._lost_since = None
@@ -209,12 +224,17 @@ class GoalFollower:
         self.ever_relocalised = True
         return self._drive(np.array(pose[:2]), float(pose[2]), dt)
 
-    def _initial_motion(self, now_s: float, dt: float, slam_ok: bool) -> Command:
+    def _initial_motion(self, now_s: float, dt: float, slam_ok: bool,
+                        view_depth_m: float | None = None) -> Command:
         cfg = self.config
         if self._initial_t0 is None:
             self._initial_t0 = now_s
         self.state = FollowerState.INITIAL_MOTION
         self._initial_turned += abs(self.w) * dt
+        self._search_yaw += self.w * dt
+        if not self._left and slam_ok and view_depth_m is not None and \
+                math.isfinite(view_depth_m) and view_depth_m > 0:
+            self._depths.append((self._search_yaw, float(view_depth_m)))
         if now_s - self._initial_t0 > cfg.initial_motion_max_s or \
                 self._initial_turned > cfg.initial_motion_max_rad:
             self.state = FollowerState.GAVE_UP
@@ -230,12 +250,59 @@ class GoalFollower:
                 now_s - self._untracked_since > cfg.initial_flip_after_s:
             self._turn_sign = -1.0  # once only: flipping back and forth drives straight on
             self._untracked_since = now_s
+        leave = self._leave(dt)
+        if leave is not None:
+            return leave
         # after the first turn the arc may widen (a spiral), to see the room from new places
         turns = max(0.0, self._initial_turned / (2.0 * math.pi) - 1.0)
         v = cfg.initial_linear_mps + cfg.initial_radius_growth_m * turns * cfg.initial_turn_rps
         return self._out(v, self._turn_sign * cfg.initial_turn_rps,
                          'initial motion: a slow tight arc to initialise SLAM and see objects' +
                          ('' if slam_ok else ' (SLAM initialising)'), dt)
+
+    def _leave(self, dt: float) -> Command | None:
+        """The drive out of the first place (a corner, a wall) toward the deepest view, or
+        None while arcing."""
+        cfg = self.config
+        if self._leave_left_m is not None:
+            self._leave_left_m -= abs(self.v) * dt
+            if self._leave_left_m > 0:
+                return self._out(cfg.initial_leave_mps, 0.0, 'initial motion: leaving toward '
+                                 'the deepest view', dt)
+            self._leave_left_m, self._left = None, True
+            self._initial_turned = 0.0  # a tight arc again, with the whole turn budget
+            return None
+        if self._left or cfg.initial_leave_after_rad <= 0 or \
+                self._initial_turned < cfg.initial_leave_after_rad:
+            return None
+        target = self._deepest_view()
+        if target is None:  # nowhere deep enough seen yet: go on arcing (and looking)
+            return None
+        yaw, depth = target
+        if abs(float(wrap_angle(self._search_yaw - yaw))) < math.radians(8.0):
+            self._leave_left_m = min(cfg.initial_leave_max_m, 0.5 * depth)
+            return self._out(cfg.initial_leave_mps, 0.0, 'initial motion: leaving toward the '
+                             'deepest view', dt)
+        return None
+
+    def _deepest_view(self) -> tuple[float, float] | None:
+        """(search yaw, depth [m]) of the 30-degree sector with the deepest median view,
+        from the samples of the first turn; None below ``initial_leave_min_depth_m``."""
+        if len(self._depths) < 10:
+            return None
+        d = np.array(self._depths)
+        sector = np.floor(np.mod(d[:, 0], 2.0 * math.pi) / math.radians(30.0)).astype(int)
+        best: tuple[float, float] | None = None
+        for k in np.unique(sector):
+            sel = sector == k
+            if sel.sum() < 3:
+                continue
+            depth = float(np.median(d[sel, 1]))
+            if best is None or depth > best[1]:
+                best = ((k + 0.5) * math.radians(30.0), depth)
+        if best is None or best[1] < self.config.initial_leave_min_depth_m:
+            return None
+        return best
 
     def _recover(self, now_s: float, dt: float, slam_ok: bool) -> Command:
         cfg = self.config

@@ -2,7 +2,8 @@
 
 Subscribes ``vtr/pose`` (the camera pose in ``teach_map``), ``vtr/relocalization`` (JSON),
 ``vtr/teach_path`` (nav_msgs/Path of the teach keyframes, transient-local), ``slam/status``
-(DiagnosticArray: LOST stops the robot), ``vtr/teach_scale`` (metres per teach-map unit,
+(DiagnosticArray: LOST stops the robot; its view depth steers the search out of corners),
+``vtr/teach_scale`` (metres per teach-map unit,
 transient-local, from the relocalizer) and ``vtr/stop``
 (std_msgs/Bool, an operator's stop). A ``control_hz`` timer on the node clock (sim time with
 ``use_sim_time``) publishes ``cmd_vel`` (geometry_msgs/Twist; remap to ``commands/velocity``
@@ -74,7 +75,15 @@ class PathFollowerNode(Node):
             initial_flip_after_s=declare(
                 self, 'initial_flip_after_s', 3.0,
                 'SLAM not tracking this long in the search: turn the other way, once [s] '
-                '(0: never).', float_range=(0.0, 60.0)))
+                '(0: never).', float_range=(0.0, 60.0)),
+            initial_leave_after_rad=2.0 * math.pi * declare(
+                self, 'initial_leave_after_turns', 1.0,
+                'Search turns without a fix before the robot leaves toward the deepest view '
+                '(0: never).', float_range=(0.0, 10.0)),
+            initial_leave_max_m=declare(
+                self, 'initial_leave_max_m', 1.2,
+                'The drive out toward the deepest view: at most this far (and half its '
+                'depth) [m].', float_range=(0.0, 5.0)))
         self.camera_forward_m = declare(self, 'camera_forward_m', 0.10,
                                         'Optical centre ahead of base_link [m].',
                                         float_range=(-1.0, 1.0))
@@ -85,6 +94,7 @@ class PathFollowerNode(Node):
         self.pose_stamp_s: float | None = None
         self.relocalised = False
         self.slam_ok = True
+        self.view_depth_m: float | None = None
         self.stop = False
         self.metric_scale: float | None = None  # metres per teach-map unit
         self._path_msg: Path | None = None
@@ -142,8 +152,13 @@ class PathFollowerNode(Node):
 
     def _on_slam(self, msg: DiagnosticArray) -> None:
         if msg.status:
-            state = next((kv.value for kv in msg.status[0].values if kv.key == 'state'), '')
-            self.slam_ok = state in ('TRACKING', 'RELOCALISED')
+            values = {kv.key: kv.value for kv in msg.status[0].values}
+            self.slam_ok = values.get('state', '') in ('TRACKING', 'RELOCALISED')
+            try:
+                depth = float(values.get('view_depth_m', 'nan'))
+            except ValueError:
+                depth = math.nan
+            self.view_depth_m = depth if math.isfinite(depth) and depth > 0 else None
 
     def _on_scale(self, msg: Float64) -> None:
         if math.isfinite(msg.data) and msg.data > 0:
@@ -164,7 +179,7 @@ class PathFollowerNode(Node):
             state, reason = FollowerState.WAITING.value, 'no taught path yet'
         else:
             c = self.core.step(now, self.pose, self.pose_stamp_s, self.relocalised, self.slam_ok,
-                               self.stop)
+                               self.stop, self.view_depth_m)
             twist.linear.x, twist.angular.z = c.linear_mps, c.angular_rps
             state, reason = c.state.value, c.reason
             if c.goal_xy is not None:

@@ -26,7 +26,7 @@ from semantic_vtr.core.camera import PinholeCamera
 from semantic_vtr.core.geometry import camera_position_from_base, wrap_angle
 from semantic_vtr.core.slam.bundle import bundle_adjust
 
-__all__ = ['SlamState', 'SlamConfig', 'SlamFrame', 'MonoSlam', 'T_map_c0']
+__all__ = ['SlamState', 'SlamConfig', 'SlamFrame', 'MonoSlam', 'T_map_c0', 'view_depth_m']
 
 LOG = logging.getLogger(__name__)
 
@@ -103,6 +103,29 @@ class SlamFrame:
     message: str = ''
     latency_ms: float = 0.0
     map_id: int = 0  # which map the pose is in: +1 each time the front-end starts a new one
+
+    def median_depth(self, min_height: float = -math.inf) -> float | None:
+        """Median depth of the tracked points in front of the camera that are at least
+        ``min_height`` above it (map z; negative: below) [map units]: with a height that leaves
+        the floor out, how far the walls and furniture are. None without a pose or with fewer
+        than 10 such points."""
+        if self.T_map_cam is None or len(self.points_xyz) < 10:
+            return None
+        rel = self.points_xyz - self.T_map_cam[:3, 3]
+        z = rel @ self.T_map_cam[:3, 2]
+        z = z[(z > 0) & (rel[:, 2] >= min_height)]
+        return float(np.median(z)) if len(z) >= 10 else None
+
+
+def view_depth_m(frame: SlamFrame, metric_scale: float | None,
+                 floor_below_m: float = 0.15) -> float | None:
+    """How far the walls and furniture in view are [m]: the median depth of the tracked points
+    higher than ``floor_below_m`` below the camera (the floor's points left out), or None
+    without a metric scale."""
+    if not metric_scale:
+        return None
+    depth = frame.median_depth(-floor_below_m / metric_scale)
+    return None if depth is None else depth * metric_scale
 
 
 def T_map_c0(pitch_rad: float) -> NDArray[np.float64]:  # noqa: N802
