@@ -13,7 +13,7 @@ from semantic_vtr import conversions as cv
 from semantic_vtr.bench.trajectory import ate_sim3, path_length
 from semantic_vtr.cli.main import main as cli_main
 from semantic_vtr.core.geometry import camera_position_from_base
-from semantic_vtr.core.slam import MonoSlam, SlamState
+from semantic_vtr.core.slam import MonoSlam, SlamFrame, SlamState, view_depth_m
 from semantic_vtr.io.bag_sources import BagStreams
 from semantic_vtr.io.offline_slam import run_slam
 from semantic_vtr.nodes.slam_frontend import SlamFrontendNode
@@ -120,6 +120,23 @@ def test_with_odometry_a_long_loss_is_bridged_in_the_same_map():
     assert rmse < 0.06
 
 
+def test_view_depth_leaves_the_floor_out():
+    """The search leaves walls by the depth of what stands in view, not of the floor."""
+    T = np.eye(4)
+    T[:3, :3] = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # looks along x
+    rng = np.random.default_rng(0)
+    floor = np.c_[rng.uniform(0.8, 1.5, 40), rng.uniform(-0.5, 0.5, 40), np.full(40, -0.45)]
+    wall = np.c_[np.full(20, 3.0), rng.uniform(-1, 1, 20), rng.uniform(-0.1, 1.0, 20)]
+    behind = np.c_[np.full(20, -2.0), rng.uniform(-1, 1, 20), np.zeros(20)]
+    xyz = np.vstack([floor, wall, behind]) / 2.0  # map units of 2 m
+    frame = SlamFrame(0, SlamState.TRACKING, T, xyz, np.zeros((80, 2)), np.arange(80))
+    assert frame.median_depth() < 0.75  # the floor's points are the most
+    assert view_depth_m(frame, 2.0) == pytest.approx(3.0)
+    assert view_depth_m(frame, None) is None  # no metric scale yet
+    assert SlamFrame(0, SlamState.LOST, None, xyz, np.zeros((80, 2)),
+                     np.arange(80)).median_depth() is None
+
+
 def test_implausible_pnp_poses_are_rejected(teach_run):
     slam = teach_run.slam
     T = slam.T_cw.copy()
@@ -208,6 +225,9 @@ def test_node_over_dds_on_a_repeat_bag():
     xyz, uv, ids = cv.cloud_to_tracked_points(clouds[-1])
     assert len(ids) > 50
     assert any(s.message.startswith('TRACKING') for s in status)
+    # once odometry gave the scale: how far the walls and furniture in view are, in metres
+    depths = [float(kv.value) for s in status for kv in s.values if kv.key == 'view_depth_m']
+    assert depths and all(0.2 < d < 10.0 for d in depths)
 
 
 def test_node_bad_input(ros_context):
