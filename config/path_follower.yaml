@@ -16,7 +16,8 @@ path_follower:
     initial_motion_max_turns: 2.25  # ... widening by initial_radius_growth_m per turn after the first
     initial_radius_growth_m: 0.3   # (within about 1.6 m of where it began: the start, or where it left to)
     initial_flip_after_s: 3.0   # SLAM not tracking this long: turn the other way (once; 0: never)
-    initial_leave_after_turns: 1.0  # then leave toward the deepest view (walls/furniture from slam/status; 0: never)
+    initial_leave_after_turns: 1.0  # then leave toward the most free room seen (free_ahead_m on slam/status; 0: never)
     initial_leave_max_m: 1.2    # ... for half that depth, at most this far; then the tight arc again
+    search_clearance_m: 0.5     # the search turns in place while SLAM sees something this near ahead (free_ahead_m)
     camera_forward_m: 0.10
     control_hz: 20.0

@@ -132,9 +132,10 @@ def test_initial_arc_turns_away_when_slam_cannot_track():
 
 def test_initial_spiral_widens_after_the_first_turn():
     cfg = FollowerConfig(initial_radius_growth_m=0.3, initial_motion_max_s=100.0,
-                         initial_motion_max_rad=4.0 * math.pi)
+                         initial_motion_max_rad=4.0 * math.pi, initial_leave_after_rad=0.0)
     f = GoalFollower(l_path(), cfg)
-    cmds = [f.step(0.1 * k, None, None, relocalised=False) for k in range(600)]
+    cmds = [f.step(0.1 * k, None, None, relocalised=False, free_ahead_m=3.0)  # an open room
+            for k in range(600)]
     first_turn = int(2 * math.pi / cfg.initial_turn_rps / 0.1)
     radius = [c.linear_mps / c.angular_rps for c in cmds if c.angular_rps > 0.2]
     assert radius[first_turn - 20] == pytest.approx(cfg.initial_linear_mps /
@@ -143,13 +144,15 @@ def test_initial_spiral_widens_after_the_first_turn():
     assert cmds[-1].state == FollowerState.GAVE_UP  # still bounded
 
 
-def _search(cfg, depth_at, seconds=60.0, dt=0.1):
-    """The initial motion on the Kobuki model, SLAM's view depth given by the true heading."""
+def _search(cfg, depth_at, seconds=60.0, dt=0.1, yaws=None):
+    """The initial motion on the Kobuki model, SLAM's free room ahead given by the heading."""
     f = GoalFollower(l_path(), cfg)
     base = KobukiBase(RobotConfig(), 0.0, 0.0, 0.0)
     xy, cmds, t = [], [], 0.0
     for _ in range(int(seconds / dt)):
-        c = f.step(t, None, None, relocalised=False, view_depth_m=depth_at(base.state.yaw))
+        c = f.step(t, None, None, relocalised=False, free_ahead_m=depth_at(base.state.yaw))
+        if yaws is not None:
+            yaws.append(base.state.yaw)
         cmds.append(c)
         base.command(c.linear_mps, c.angular_rps, t)
         for _ in range(5):
@@ -183,6 +186,32 @@ def test_initial_motion_leaves_toward_the_deepest_view():
         xy2, cmds2 = _search(cfg, depth_at)
         assert not any(c.reason.startswith('initial motion: leaving') for c in cmds2)
         assert np.linalg.norm(xy2, axis=1).max() < 1.7
+    # SLAM never sees anything: it drives search_blind_m blind (to initialise), then only turns
+    xy3, cmds3 = _search(cfg, lambda yaw: None, seconds=30.0)
+    path = np.linalg.norm(np.diff(xy3, axis=0), axis=1).sum()
+    assert path == pytest.approx(cfg.search_blind_m, abs=0.05)
+    assert 'no view has shown free room ahead' in cmds3[-1].reason
+    assert cmds3[-1].linear_mps == 0.0 and cmds3[-1].angular_rps > 0
+
+
+def test_search_turns_in_place_before_a_near_wall():
+    """Something 0.3 m ahead (a wall north of the start): the arc does not drive on toward
+    it, it turns in place until the view is free again."""
+    cfg = FollowerConfig(initial_motion_max_s=40.0, search_clearance_m=0.5)
+    north = math.pi / 2
+
+    def wall_north(yaw):
+        return 0.3 if abs(math.remainder(yaw - north, 2 * math.pi)) < math.radians(40) else 3.0
+    yaws = []
+    _, cmds = _search(cfg, wall_north, seconds=40.0, yaws=yaws)
+    facing = [c for c, y in zip(cmds, yaws) if abs(math.remainder(y - north, 2 * math.pi)) <
+              math.radians(15)]
+    assert facing and all(c.linear_mps < 0.01 for c in facing)
+    assert all(c.angular_rps > 0 for c in facing)  # still turning
+    assert any('an obstacle 0.30 m ahead' in c.reason for c in facing)
+    free = [c for c, y in zip(cmds, yaws) if abs(math.remainder(y + north, 2 * math.pi)) <
+            math.radians(15)]
+    assert free and all(c.linear_mps > 0.1 for c in free)  # facing away it drives
 
 
 def test_bad_paths_and_config():

@@ -13,7 +13,7 @@ from semantic_vtr import conversions as cv
 from semantic_vtr.bench.trajectory import ate_sim3, path_length
 from semantic_vtr.cli.main import main as cli_main
 from semantic_vtr.core.geometry import camera_position_from_base
-from semantic_vtr.core.slam import MonoSlam, SlamFrame, SlamState, view_depth_m
+from semantic_vtr.core.slam import MonoSlam, SlamFrame, SlamState, free_ahead_m
 from semantic_vtr.io.bag_sources import BagStreams
 from semantic_vtr.io.offline_slam import run_slam
 from semantic_vtr.nodes.slam_frontend import SlamFrontendNode
@@ -120,21 +120,52 @@ def test_with_odometry_a_long_loss_is_bridged_in_the_same_map():
     assert rmse < 0.06
 
 
-def test_view_depth_leaves_the_floor_out():
-    """The search leaves walls by the depth of what stands in view, not of the floor."""
+def test_without_a_usable_essential_matrix_odometry_gives_the_initial_pose(monkeypatch):
+    """On a turning arc the homography often explains the image motion and two-view
+    initialisation waits; with wheel odometry the relative pose comes from the wheels once the
+    camera moved 0.1 m. Here the essential matrix is never available: only odometry can start
+    the map, and the map it starts tracks like the ground truth."""
+    monkeypatch.setattr(cv2, 'findEssentialMat', lambda *a, **k: (None, None))
+    s = BagStreams(BAGS / 'lab_teach.mcap')
+    xy, gt, first = [], [], None
+    for use_odometry in (False, True):
+        slam = MonoSlam(s.camera)
+        for k, fr in enumerate(s.frames()):
+            if k >= 120:
+                break
+            out = slam.process(cv2.cvtColor(fr.image_bgr, cv2.COLOR_BGR2GRAY), fr.stamp_ns,
+                               fr.odom if use_odometry else None)
+            if use_odometry and out.T_map_cam is not None:
+                first = k if first is None else first
+                xy.append(out.T_map_cam[:2, 3])
+                gt.append(camera_position_from_base(fr.true_pose, 0.10))
+        if not use_odometry:
+            assert slam.state == SlamState.INITIALISING  # no relative pose, no map
+    assert first is not None and first <= 15 and len(xy) >= 0.9 * (120 - first)
+    rmse, _, _ = ate_sim3(np.array(xy), np.array(gt))
+    assert rmse < 0.03  # measured 0.003 m over 3.4 m
+
+
+def test_free_ahead_is_the_near_obstacle_in_the_corridor_not_the_floor():
+    """The search keeps off walls by what stands ahead of the robot, not by the floor or by
+    what stands beside its path."""
     T = np.eye(4)
     T[:3, :3] = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # looks along x
     rng = np.random.default_rng(0)
-    floor = np.c_[rng.uniform(0.8, 1.5, 40), rng.uniform(-0.5, 0.5, 40), np.full(40, -0.45)]
-    wall = np.c_[np.full(20, 3.0), rng.uniform(-1, 1, 20), rng.uniform(-0.1, 1.0, 20)]
+    floor = np.c_[rng.uniform(0.6, 1.5, 40), rng.uniform(-0.2, 0.2, 40), np.full(40, -0.45)]
+    aside = np.c_[rng.uniform(0.8, 1.2, 30), rng.uniform(1.0, 1.5, 30), np.zeros(30)]  # 60 deg
+    wall = np.c_[np.full(20, 3.0), rng.uniform(-0.5, 0.5, 20), rng.uniform(-0.1, 1.0, 20)]
     behind = np.c_[np.full(20, -2.0), rng.uniform(-1, 1, 20), np.zeros(20)]
-    xyz = np.vstack([floor, wall, behind]) / 2.0  # map units of 2 m
-    frame = SlamFrame(0, SlamState.TRACKING, T, xyz, np.zeros((80, 2)), np.arange(80))
-    assert frame.median_depth() < 0.75  # the floor's points are the most
-    assert view_depth_m(frame, 2.0) == pytest.approx(3.0)
-    assert view_depth_m(frame, None) is None  # no metric scale yet
-    assert SlamFrame(0, SlamState.LOST, None, xyz, np.zeros((80, 2)),
-                     np.arange(80)).median_depth() is None
+    xyz = np.vstack([floor, aside, wall, behind]) / 2.0  # map units of 2 m
+    frame = SlamFrame(0, SlamState.TRACKING, T, xyz, np.zeros((110, 2)), np.arange(110))
+    assert free_ahead_m(frame, 2.0) == pytest.approx(3.0)
+    assert free_ahead_m(frame, None) is None  # no metric scale yet
+    chair = np.c_[rng.uniform(0.6, 0.7, 10), rng.uniform(-0.2, 0.2, 10), np.zeros(10)]
+    near = SlamFrame(0, SlamState.TRACKING, T, np.vstack([xyz, chair / 2.0]),
+                     np.zeros((120, 2)), np.arange(120))
+    assert free_ahead_m(near, 2.0) < 0.8
+    assert free_ahead_m(SlamFrame(0, SlamState.LOST, None, xyz, np.zeros((110, 2)),
+                                  np.arange(110)), 2.0) is None
 
 
 def test_implausible_pnp_poses_are_rejected(teach_run):
@@ -225,9 +256,9 @@ def test_node_over_dds_on_a_repeat_bag():
     xyz, uv, ids = cv.cloud_to_tracked_points(clouds[-1])
     assert len(ids) > 50
     assert any(s.message.startswith('TRACKING') for s in status)
-    # once odometry gave the scale: how far the walls and furniture in view are, in metres
-    depths = [float(kv.value) for s in status for kv in s.values if kv.key == 'view_depth_m']
-    assert depths and all(0.2 < d < 10.0 for d in depths)
+    # once odometry gave the scale: how far the robot could drive on, in metres
+    free = [float(kv.value) for s in status for kv in s.values if kv.key == 'free_ahead_m']
+    assert free and all(0.2 < d < 10.0 for d in free)
 
 
 def test_node_bad_input(ros_context):

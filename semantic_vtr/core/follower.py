@@ -8,6 +8,7 @@ them when known. Without it, distances are measured in keyframe spacings of the 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import collections
 import enum
 import math
 
@@ -68,14 +69,22 @@ class FollowerConfig:
     initial_radius_growth_m: float = 0.3
     initial_flip_after_s: float = 3.0  # SLAM not tracking this long: turn the other way (once)
     # after this much turning without a fix the robot leaves its place (a corner, a wall):
-    # where the first turn saw the walls and furniture farthest (SLAM's median depth of the
-    # points above the floor, 30 deg sectors),
+    # where the first turn saw the most free room ahead (SLAM's points that are not the floor,
+    # the median per 30 deg sector),
     # the arc is straightened for half that depth, at most initial_leave_max_m, then the tight
     # arc starts again there (0: never leave)
     initial_leave_after_rad: float = 2.0 * math.pi
     initial_leave_max_m: float = 1.2
     initial_leave_min_depth_m: float = 1.5  # no direction this deep: stay
     initial_leave_mps: float = 0.2
+    # The search moves blind but for the camera: the arcs and the drive out turn in place
+    # while SLAM's points (not the floor) are nearer than search_clearance_m ahead (the last
+    # view at this heading, within 3 s), and they drive on only where a view showed free room
+    # (search_lookahead_m ahead of the base lies on a seen free ray), or for search_blind_m
+    # in all before SLAM has seen anything (it needs to move to initialise)
+    search_clearance_m: float = 0.5
+    search_lookahead_m: float = 0.35
+    search_blind_m: float = 0.6
     initial_motion_max_s: float = 80.0
     initial_motion_max_rad: float = 4.5 * math.pi
     # relocalisation lost or ambiguous while driving: stop at once; after recovery_after_s
@@ -167,8 +176,13 @@ class GoalFollower:
         self._initial_turned = 0.0
         self._turn_sign = 1.0  # +1: the search arc turns left
         self._untracked_since: float | None = None
-        self._search_yaw = 0.0  # heading since the search began, from the commanded turn
-        self._depths: list[tuple[float, float]] = []  # (search yaw, view depth [m])
+        # the base's pose since the follower began, dead-reckoned from its own commands
+        self._search_xy = np.zeros(2)
+        self._search_yaw = 0.0
+        self._blind_m = 0.0  # driven where no view had shown free room
+        # (x, y, yaw, free room ahead [m], time [s]) of the recent views, in that frame
+        self._views: collections.deque[tuple[float, float, float, float, float]] = \
+            collections.deque(maxlen=4000)
         self._leave_left_m: float | None = None  # driving out: distance still to go
         self._left = False  # the search has left its first place
         self.ever_relocalised = False
@@ -187,7 +201,7 @@ class GoalFollower:
     # ------------------------------------------------------------------ main
     def step(self, now_s: float, pose: tuple[float, float, float] | None,
              pose_stamp_s: float | None, relocalised: bool, slam_ok: bool = True,
-             external_stop: bool = False, view_depth_m: float | None = None) -> Command:
+             external_stop: bool = False, free_ahead_m: float | None = None) -> Command:
         """One control step.
 
         Args:
@@ -197,11 +211,19 @@ class GoalFollower:
             relocalised: the relocaliser's state is RELOCALISED (not AMBIGUOUS, not lost).
             slam_ok: SLAM is TRACKING / RELOCALISED.
             external_stop: an operator's stop (std_msgs/Bool).
-            view_depth_m: SLAM's median depth of the tracked points [m], if known (where the
-                initial motion may leave a wall for).
+            free_ahead_m: how far the robot could drive straight on before SLAM's points
+                that are not the floor [m], if known: the search arcs keep off walls and
+                leave them with it.
         """
         dt = 0.05 if self._last_t is None else max(1e-3, min(0.5, now_s - self._last_t))
         self._last_t = now_s
+        self._search_yaw += self.w * dt
+        self._search_xy += self.v * dt * np.array([math.cos(self._search_yaw),
+                                                   math.sin(self._search_yaw)])
+        if slam_ok and free_ahead_m is not None and math.isfinite(free_ahead_m) and \
+                free_ahead_m > 0:
+            self._views.append((float(self._search_xy[0]), float(self._search_xy[1]),
+                                self._search_yaw, float(free_ahead_m), now_s))
         if external_stop:
             return self._stop('external stop requested')
         if self.state == FollowerState.ARRIVED:
@@ -209,7 +231,7 @@ class GoalFollower:
         if self.state == FollowerState.GAVE_UP:
             return self._out(0.0, 0.0, 'gave up: not relocalised', dt, smooth=False)
         if not self.ever_relocalised and not relocalised:
-            return self._initial_motion(now_s, dt, slam_ok, view_depth_m)
+            return self._initial_motion(now_s, dt, slam_ok)
         if not relocalised:
             return self._recover(now_s, dt, slam_ok)
         self._lost_since = None
@@ -224,17 +246,12 @@ class GoalFollower:
         self.ever_relocalised = True
         return self._drive(np.array(pose[:2]), float(pose[2]), dt)
 
-    def _initial_motion(self, now_s: float, dt: float, slam_ok: bool,
-                        view_depth_m: float | None = None) -> Command:
+    def _initial_motion(self, now_s: float, dt: float, slam_ok: bool) -> Command:
         cfg = self.config
         if self._initial_t0 is None:
             self._initial_t0 = now_s
         self.state = FollowerState.INITIAL_MOTION
         self._initial_turned += abs(self.w) * dt
-        self._search_yaw += self.w * dt
-        if not self._left and slam_ok and view_depth_m is not None and \
-                math.isfinite(view_depth_m) and view_depth_m > 0:
-            self._depths.append((self._search_yaw, float(view_depth_m)))
         if now_s - self._initial_t0 > cfg.initial_motion_max_s or \
                 self._initial_turned > cfg.initial_motion_max_rad:
             self.state = FollowerState.GAVE_UP
@@ -250,29 +267,57 @@ class GoalFollower:
                 now_s - self._untracked_since > cfg.initial_flip_after_s:
             self._turn_sign = -1.0  # once only: flipping back and forth drives straight on
             self._untracked_since = now_s
-        leave = self._leave(dt)
-        if leave is not None:
-            return leave
         # after the first turn the arc may widen (a spiral), to see the room from new places
         turns = max(0.0, self._initial_turned / (2.0 * math.pi) - 1.0)
         v = cfg.initial_linear_mps + cfg.initial_radius_growth_m * turns * cfg.initial_turn_rps
-        return self._out(v, self._turn_sign * cfg.initial_turn_rps,
+        hold = self._hold(now_s, v * dt)
+        leave = self._leave(dt, hold)
+        if leave is not None:
+            return leave
+        return self._out(0.0 if hold else v, self._turn_sign * cfg.initial_turn_rps,
                          'initial motion: a slow tight arc to initialise SLAM and see objects' +
+                         (f' ({hold}: turning in place)' if hold else '') +
                          ('' if slam_ok else ' (SLAM initialising)'), dt)
 
-    def _leave(self, dt: float) -> Command | None:
+    def _hold(self, now_s: float, step_m: float) -> str:
+        """Why the search must not drive on now ('' if it may): an obstacle in SLAM's last
+        view at this heading (within 3 s), or no view has shown free room ahead and the
+        blind allowance is spent (then ``step_m`` is taken from it)."""
+        cfg = self.config
+        for _, _, yaw, free, t in reversed(self._views):
+            if now_s - t > 3.0:
+                break
+            if abs(float(wrap_angle(self._search_yaw - yaw))) < math.radians(20.0):
+                if free < cfg.search_clearance_m:
+                    return f'an obstacle {free:.2f} m ahead'
+                break
+        if self._views:  # is the point ahead on a ray a view saw free?
+            r = np.array(self._views)
+            u = np.stack([np.cos(r[:, 2]), np.sin(r[:, 2])], axis=1)
+            d = self._search_xy + cfg.search_lookahead_m * np.array(
+                [math.cos(self._search_yaw), math.sin(self._search_yaw)]) - r[:, :2]
+            along = (d * u).sum(axis=1)
+            lateral = np.abs(d[:, 0] * u[:, 1] - d[:, 1] * u[:, 0])
+            if np.any((along >= 0.0) & (along <= r[:, 3]) & (lateral < 0.15)):
+                return ''
+        if self._blind_m < cfg.search_blind_m:
+            self._blind_m += step_m
+            return ''
+        return 'no view has shown free room ahead'
+
+    def _leave(self, dt: float, blocked: str) -> Command | None:
         """The drive out of the first place (a corner, a wall) toward the deepest view, or
         None while arcing."""
         cfg = self.config
         if self._leave_left_m is not None:
             self._leave_left_m -= abs(self.v) * dt
-            if self._leave_left_m > 0:
+            if self._leave_left_m > 0 and not blocked:
                 return self._out(cfg.initial_leave_mps, 0.0, 'initial motion: leaving toward '
                                  'the deepest view', dt)
             self._leave_left_m, self._left = None, True
             self._initial_turned = 0.0  # a tight arc again, with the whole turn budget
             return None
-        if self._left or cfg.initial_leave_after_rad <= 0 or \
+        if self._left or blocked or cfg.initial_leave_after_rad <= 0 or \
                 self._initial_turned < cfg.initial_leave_after_rad:
             return None
         target = self._deepest_view()
@@ -286,11 +331,11 @@ class GoalFollower:
         return None
 
     def _deepest_view(self) -> tuple[float, float] | None:
-        """(search yaw, depth [m]) of the 30-degree sector with the deepest median view,
-        from the samples of the first turn; None below ``initial_leave_min_depth_m``."""
-        if len(self._depths) < 10:
+        """(search yaw, free room [m]) of the 30-degree sector with the most free room ahead
+        (the median of its views); None below ``initial_leave_min_depth_m``."""
+        if len(self._views) < 10:
             return None
-        d = np.array(self._depths)
+        d = np.array(self._views)[:, 2:4]  # (yaw, free room)
         sector = np.floor(np.mod(d[:, 0], 2.0 * math.pi) / math.radians(30.0)).astype(int)
         best: tuple[float, float] | None = None
         for k in np.unique(sector):
@@ -316,8 +361,11 @@ class GoalFollower:
             return self._out(0.0, 0.0, 'recovery gave up: relocalisation not regained', dt,
                              smooth=False)
         self.state = FollowerState.RECOVERING
-        return self._out(cfg.initial_linear_mps, self._turn_sign * cfg.initial_turn_rps,
+        hold = self._hold(now_s, cfg.initial_linear_mps * dt)
+        return self._out(0.0 if hold else cfg.initial_linear_mps,
+                         self._turn_sign * cfg.initial_turn_rps,
                          'relocalisation lost or ambiguous: searching with the slow arc' +
+                         (f' ({hold}: turning in place)' if hold else '') +
                          ('' if slam_ok else ' (SLAM not tracking)'), dt)
 
     def _drive(self, xy: NDArray[np.float64], yaw: float, dt: float) -> Command:

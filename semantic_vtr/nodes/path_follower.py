@@ -83,7 +83,11 @@ class PathFollowerNode(Node):
             initial_leave_max_m=declare(
                 self, 'initial_leave_max_m', 1.2,
                 'The drive out toward the deepest view: at most this far (and half its '
-                'depth) [m].', float_range=(0.0, 5.0)))
+                'depth) [m].', float_range=(0.0, 5.0)),
+            search_clearance_m=declare(
+                self, 'search_clearance_m', 0.5,
+                'The search turns in place while SLAM sees something nearer than this ahead '
+                '(not the floor) [m].', float_range=(0.0, 5.0)))
         self.camera_forward_m = declare(self, 'camera_forward_m', 0.10,
                                         'Optical centre ahead of base_link [m].',
                                         float_range=(-1.0, 1.0))
@@ -94,7 +98,7 @@ class PathFollowerNode(Node):
         self.pose_stamp_s: float | None = None
         self.relocalised = False
         self.slam_ok = True
-        self.view_depth_m: float | None = None
+        self.free_ahead_m: float | None = None
         self.stop = False
         self.metric_scale: float | None = None  # metres per teach-map unit
         self._path_msg: Path | None = None
@@ -155,10 +159,10 @@ class PathFollowerNode(Node):
             values = {kv.key: kv.value for kv in msg.status[0].values}
             self.slam_ok = values.get('state', '') in ('TRACKING', 'RELOCALISED')
             try:
-                depth = float(values.get('view_depth_m', 'nan'))
+                depth = float(values.get('free_ahead_m', 'nan'))
             except ValueError:
                 depth = math.nan
-            self.view_depth_m = depth if math.isfinite(depth) and depth > 0 else None
+            self.free_ahead_m = depth if math.isfinite(depth) and depth > 0 else None
 
     def _on_scale(self, msg: Float64) -> None:
         if math.isfinite(msg.data) and msg.data > 0:
@@ -179,7 +183,7 @@ class PathFollowerNode(Node):
             state, reason = FollowerState.WAITING.value, 'no taught path yet'
         else:
             c = self.core.step(now, self.pose, self.pose_stamp_s, self.relocalised, self.slam_ok,
-                               self.stop, self.view_depth_m)
+                               self.stop, self.free_ahead_m)
             twist.linear.x, twist.angular.z = c.linear_mps, c.angular_rps
             state, reason = c.state.value, c.reason
             if c.goal_xy is not None:

@@ -7,7 +7,8 @@ Publishes ``slam/pose`` (PoseStamped of the camera optical frame in
 ``slam_map``, stamped with the image stamp), ``slam/tracked_points`` (PointCloud2 x y z u v id:
 the map points matched in that image), ``slam/keyframes`` (nav_msgs/Path, transient-local),
 ``slam/status`` (diagnostic_msgs/DiagnosticArray: INITIALISING / TRACKING / LOST /
-RELOCALISED, inliers, latency, metric scale, the view's median point depth in metres,
+RELOCALISED, inliers, latency, metric scale, ``free_ahead_m``: how far the robot could drive
+straight on before the points ahead that are not the floor,
 ``map_id``: +1 each time a new map is started after a long loss, so that consumers drop what
 they built in the old frame) and
 ``slam/scale`` (std_msgs/Float64, metres per map unit, once odometry gave one).
@@ -34,7 +35,7 @@ from std_msgs.msg import Float64
 from semantic_vtr import conversions as cv
 from semantic_vtr.core.camera import PinholeCamera
 from semantic_vtr.core.geometry import quat_from_matrix, yaw_from_quat
-from semantic_vtr.core.slam import MonoSlam, SlamConfig, SlamFrame, SlamState, view_depth_m
+from semantic_vtr.core.slam import MonoSlam, SlamConfig, SlamFrame, SlamState, free_ahead_m
 from semantic_vtr.errors import ConversionError
 from semantic_vtr.nodes.common import declare, latched_qos, reliable_qos, run_node, sensor_qos
 
@@ -189,9 +190,9 @@ class SlamFrontendNode(Node):
         if self.slam is not None and self.slam.metric_scale:
             values.append(KeyValue(key='metric_scale_m_per_unit',
                                    value=f'{self.slam.metric_scale:.6f}'))
-            depth = None if out is None else view_depth_m(out, self.slam.metric_scale)
-            if depth is not None:  # how deep the view is (the follower's search leaves walls)
-                values.append(KeyValue(key='view_depth_m', value=f'{depth:.3f}'))
+            depth = None if out is None else free_ahead_m(out, self.slam.metric_scale)
+            if depth is not None:  # the follower's search stays off walls and leaves them
+                values.append(KeyValue(key='free_ahead_m', value=f'{depth:.3f}'))
         status = DiagnosticStatus(level=bytes([level]) if isinstance(level, int) else level,
                                   name='slam_frontend', message=f'{state}: {message}',
                                   hardware_id='camera', values=values)

@@ -19,7 +19,7 @@ from semantic_vtr.core.image_relocalization import ImageRelocalizer
 from semantic_vtr.core.mapper import SemanticMapper
 from semantic_vtr.core.relocalization import (ObjectSet, Relocalizer, RobustConfig,
                                               with_scale_prior)
-from semantic_vtr.core.slam import MonoSlam, SlamState, view_depth_m
+from semantic_vtr.core.slam import MonoSlam, SlamState, free_ahead_m
 from semantic_vtr.core.teach_map import TeachMap
 from semantic_vtr.sim.scenario import Scenario
 from semantic_vtr.sim.simulator import Simulator
@@ -126,7 +126,7 @@ class SemanticLocaliser:
         self.result = None
         self.k = 0
         self.map_id = 0
-        self.view_depth_m: float | None = None  # SLAM's median point depth, for the search
+        self.free_ahead_m: float | None = None  # how far it could drive on (the search)
 
     @property
     def status(self) -> str:
@@ -143,7 +143,7 @@ class SemanticLocaliser:
         """(pose in the teach map, relocalised, SLAM tracking)."""
         out = self.slam.process(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY), stamp_ns, odom)
         self.k += 1
-        self.view_depth_m = view_depth_m(out, self.slam.metric_scale)
+        self.free_ahead_m = free_ahead_m(out, self.slam.metric_scale)
         pose = None
         if out.map_id != self.map_id:  # SLAM started a new map: the repeat map starts again
             self.map_id = out.map_id
@@ -186,7 +186,7 @@ class OdometryLocaliser:
         self.track = _OdometryDelta((float(path.xy[i, 0]), float(path.xy[i, 1]),
                                      float(path.heading[i])), (0.0, 0.0, 0.0), upm)
         self.status, self.objects = 'assumed at the start of the route', 0
-        self.view_depth_m = None
+        self.free_ahead_m = None
 
     def step(self, image_bgr: NDArray[np.uint8], stamp_ns: int,
              odom: tuple[float, float, float]) -> tuple[tuple[float, float, float] | None,
@@ -208,7 +208,7 @@ class ImageLocaliser:
         self.k = 0
         self.fixes = 0
         self.status, self.objects = 'no image fix yet', 0
-        self.view_depth_m = None
+        self.free_ahead_m = None
 
     def step(self, image_bgr: NDArray[np.uint8], stamp_ns: int,
              odom: tuple[float, float, float]) -> tuple[tuple[float, float, float] | None,
@@ -281,7 +281,7 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
             reloc_t = sim.time_s - t0
         cmd = follower.step(sim.time_s, pose, sim.time_s if pose else None,
                             relocalised and pose is not None, slam_ok,
-                            view_depth_m=loc.view_depth_m)
+                            free_ahead_m=loc.free_ahead_m)
         sim.command(cmd.linear_mps, cmd.angular_rps)
         frame_ms.append((time.perf_counter() - a) * 1e3)
         s = sim.state

@@ -26,7 +26,7 @@ from semantic_vtr.core.camera import PinholeCamera
 from semantic_vtr.core.geometry import camera_position_from_base, wrap_angle
 from semantic_vtr.core.slam.bundle import bundle_adjust
 
-__all__ = ['SlamState', 'SlamConfig', 'SlamFrame', 'MonoSlam', 'T_map_c0', 'view_depth_m']
+__all__ = ['SlamState', 'SlamConfig', 'SlamFrame', 'MonoSlam', 'T_map_c0', 'free_ahead_m']
 
 LOG = logging.getLogger(__name__)
 
@@ -104,28 +104,22 @@ class SlamFrame:
     latency_ms: float = 0.0
     map_id: int = 0  # which map the pose is in: +1 each time the front-end starts a new one
 
-    def median_depth(self, min_height: float = -math.inf) -> float | None:
-        """Median depth of the tracked points in front of the camera that are at least
-        ``min_height`` above it (map z; negative: below) [map units]: with a height that leaves
-        the floor out, how far the walls and furniture are. None without a pose or with fewer
-        than 10 such points."""
-        if self.T_map_cam is None or len(self.points_xyz) < 10:
-            return None
-        rel = self.points_xyz - self.T_map_cam[:3, 3]
-        z = rel @ self.T_map_cam[:3, 2]
-        z = z[(z > 0) & (rel[:, 2] >= min_height)]
-        return float(np.median(z)) if len(z) >= 10 else None
 
-
-def view_depth_m(frame: SlamFrame, metric_scale: float | None,
-                 floor_below_m: float = 0.15) -> float | None:
-    """How far the walls and furniture in view are [m]: the median depth of the tracked points
-    higher than ``floor_below_m`` below the camera (the floor's points left out), or None
-    without a metric scale."""
-    if not metric_scale:
+def free_ahead_m(frame: SlamFrame, metric_scale: float | None, floor_below_m: float = 0.15,
+                 half_width_m: float = 0.3, half_angle_rad: float = math.radians(15.0),
+                 percentile: float = 20.0) -> float | None:
+    """How far the robot could drive straight on [m]: a low percentile of the depths of the
+    tracked points ahead that are not the floor (higher than ``floor_below_m`` below the
+    camera), within a corridor ``half_width_m`` wide near the camera and ``half_angle_rad``
+    wide far from it. None without a pose, a metric scale or 5 such points (a blank wall)."""
+    if not metric_scale or frame.T_map_cam is None or len(frame.points_xyz) < 5:
         return None
-    depth = frame.median_depth(-floor_below_m / metric_scale)
-    return None if depth is None else depth * metric_scale
+    rel = (frame.points_xyz - frame.T_map_cam[:3, 3]) * metric_scale
+    z = rel @ frame.T_map_cam[:3, 2]
+    x = rel @ frame.T_map_cam[:3, 0]
+    keep = (z > 0) & (rel[:, 2] >= -floor_below_m) & \
+        (np.abs(x) < np.maximum(half_width_m, z * math.tan(half_angle_rad)))
+    return float(np.percentile(z[keep], percentile)) if keep.sum() >= 5 else None
 
 
 def T_map_c0(pitch_rad: float) -> NDArray[np.float64]:  # noqa: N802
@@ -156,6 +150,29 @@ def _inv(T: NDArray[np.float64]) -> NDArray[np.float64]:
     Ti[:3, :3] = T[:3, :3].T
     Ti[:3, 3] = -T[:3, :3].T @ T[:3, 3]
     return Ti
+
+
+def _moved(T_a: NDArray[np.float64], odom_a: tuple[float, float, float],
+           odom_b: tuple[float, float, float], metres_per_unit: float,
+           T_map_c0: NDArray[np.float64], camera_forward_m: float) -> NDArray[np.float64]:
+    """``T_cw`` of camera b: camera a (``T_a``, in the c0 frame) moved as the base moved
+    from odometry pose a to b (the camera turns about the map's vertical with the base; its
+    optical centre is ``camera_forward_m`` ahead of the base)."""
+    pa = np.array(camera_position_from_base(odom_a, camera_forward_m))
+    pb = np.array(camera_position_from_base(odom_b, camera_forward_m))
+    c, s = math.cos(odom_a[2]), math.sin(odom_a[2])
+    d = np.array([c * (pb[0] - pa[0]) + s * (pb[1] - pa[1]),  # forward, left at a [m]
+                  -s * (pb[0] - pa[0]) + c * (pb[1] - pa[1])])
+    turn = float(wrap_angle(odom_b[2] - odom_a[2]))
+    M = T_map_c0 @ _inv(T_a)  # camera a in slam_map (z up)
+    heading = math.atan2(M[1, 2], M[0, 2])  # its optical axis on the floor
+    ch, sh = math.cos(heading), math.sin(heading)
+    ct, st = math.cos(turn), math.sin(turn)
+    M_b = np.eye(4)
+    M_b[:3, :3] = np.array([[ct, -st, 0.0], [st, ct, 0.0], [0.0, 0.0, 1.0]]) @ M[:3, :3]
+    M_b[:3, 3] = M[:3, 3]
+    M_b[:2, 3] += np.array([[ch, -sh], [sh, ch]]) @ d / metres_per_unit
+    return _inv(M_b) @ T_map_c0
 
 
 class MonoSlam:
@@ -341,6 +358,7 @@ class MonoSlam:
             self.ref_gray = gray
             self.ref_stamp = stamp_ns
             self.ref_odom = self.last_odom
+            self.ref_base_odom = self.last_base_odom
             if self._bridging:
                 self._bridge_ref = self._dead_reckoned()
             self.pts = np.zeros((0, 2), np.float32)
@@ -362,22 +380,13 @@ class MonoSlam:
         p0, p1 = self.uv0.astype(np.float64), self.pts.astype(np.float64)
         E, emask = cv2.findEssentialMat(p0, p1, self.K, cv2.RANSAC, 0.999, 1.0)
         H, hmask = cv2.findHomography(p0, p1, cv2.RANSAC, 2.0)
-        if E is None or E.shape != (3, 3):
-            return self._empty(stamp_ns, 'initialising: no essential matrix')
         s_e = int(emask.sum()) if emask is not None else 0
         s_h = int(hmask.sum()) if hmask is not None else 0
-        if s_h / max(1, s_e + s_h) > cfg.homography_ratio and s_h > 0.9 * s_e:
-            # planar or rotation-dominated: wait for more translation rather than guess
-            return self._empty(stamp_ns, 'initialising: homography explains the motion '
-                                         '(rotation or plane), waiting for parallax')
-        n_good, R, t, pmask = cv2.recoverPose(E, p0, p1, self.K, mask=emask.copy())
-        T1 = np.eye(4)
-        rel = np.eye(4)
-        rel[:3, :3], rel[:3, 3] = R, t.reshape(3)
+        baseline_m = math.dist(self.ref_odom, self.last_odom) \
+            if self.ref_odom is not None and self.last_odom is not None else 0.0
         bridged = self._bridging
+        T1 = np.eye(4)
         if bridged:  # the reference frame where odometry puts it, the baseline as odometry says
-            baseline_m = math.dist(self.ref_odom, self.last_odom) \
-                if self.ref_odom is not None and self.last_odom is not None else 0.0
             if self._bridge_ref is None or not self.metric_scale:
                 return self._empty(stamp_ns, 'initialising (bridged): no dead-reckoned pose '
                                              'of the reference frame')
@@ -385,9 +394,29 @@ class MonoSlam:
                 return self._empty(stamp_ns, f'initialising (bridged): odometry baseline '
                                              f'{baseline_m:.2f} m')
             T1 = self._bridge_ref.copy()
-            rel[:3, 3] *= baseline_m / self.metric_scale
+        why = ''
+        if E is None or E.shape != (3, 3):
+            why = 'no essential matrix'
+        elif s_h / max(1, s_e + s_h) > cfg.homography_ratio and s_h > 0.9 * s_e:
+            why = 'homography explains the motion (rotation or plane)'
+        units_per_m = 1.0 / self.metric_scale if bridged and self.metric_scale else 1.0
+        source = 'E'
+        if why:  # the relative pose from wheel odometry instead, once the camera moved enough
+            if self.ref_base_odom is None or self.last_base_odom is None or \
+                    baseline_m < cfg.odometry_min_baseline_m:
+                return self._empty(stamp_ns, f'initialising: {why}, waiting for parallax')
+            rel = _moved(np.eye(4), self.ref_base_odom, self.last_base_odom, 1.0 / units_per_m,
+                         self.T_map_c0, cfg.camera_forward_m)
+            inl = np.ones(len(p0), bool)
+            source = 'odometry'
+        else:
+            n_good, R, t, pmask = cv2.recoverPose(E, p0, p1, self.K, mask=emask.copy())
+            rel = np.eye(4)
+            rel[:3, :3], rel[:3, 3] = R, t.reshape(3)
+            if bridged:
+                rel[:3, 3] *= baseline_m * units_per_m
+            inl = pmask.reshape(-1) > 0
         T2 = rel @ T1
-        inl = pmask.reshape(-1) > 0
         X, good = self._triangulate(T1, T2, p0, p1)
         good &= inl
         if good.sum() < cfg.init_min_points:
@@ -396,6 +425,11 @@ class MonoSlam:
             med = float(np.median(X[good, 2]))
             X /= med
             T2[:3, 3] /= med
+            if baseline_m >= cfg.odometry_min_baseline_m:
+                # a first metric scale from the pair's odometry baseline, until keyframe pairs
+                # give one (the search needs it at once to tell how far the walls are)
+                self.metric_scale = baseline_m / max(float(np.linalg.norm(
+                    _inv(T2)[:3, 3])), 1e-12)
         # the two keyframes (a new map, or a new segment of this one), the points, the tracks
         n = len(self.keyframes)
         self._segment_start = n
@@ -424,7 +458,8 @@ class MonoSlam:
             self.bridges += 1
         return self._output(stamp_ns, int(good.sum()), True,
                             f'{"bridged on odometry, " if bridged else ""}initialised: '
-                            f'{int(good.sum())} points, E inliers {s_e}, H inliers {s_h}')
+                            f'{int(good.sum())} points, E inliers {s_e}, H inliers {s_h}, '
+                            f'relative pose from {source}')
 
     # ------------------------------------------------------------------ tracking
     def _pnp(self, uv: NDArray[np.float64], X: NDArray[np.float64], guess: NDArray[np.float64]
@@ -718,28 +753,13 @@ class MonoSlam:
 
     # ------------------------------------------------------------------ odometry bridge
     def _dead_reckoned(self) -> NDArray[np.float64] | None:
-        """``T_cw`` now: the last tracked pose moved by the wheel odometry since (the camera
-        turns about the map's vertical with the base), or None without a metric scale, an
-        odometry heading or a tracked pose in this map."""
+        """``T_cw`` now: the last tracked pose moved by the wheel odometry since, or None
+        without a metric scale, an odometry heading or a tracked pose in this map."""
         if self._anchor is None or not self.metric_scale or self.last_base_odom is None:
             return None
         T_a, odom_a = self._anchor
-        fwd = self.cfg.camera_forward_m
-        pa = np.array(camera_position_from_base(odom_a, fwd))
-        pb = np.array(camera_position_from_base(self.last_base_odom, fwd))
-        c, s = math.cos(odom_a[2]), math.sin(odom_a[2])
-        d = np.array([c * (pb[0] - pa[0]) + s * (pb[1] - pa[1]),  # forward, left at a [m]
-                      -s * (pb[0] - pa[0]) + c * (pb[1] - pa[1])])
-        turn = float(wrap_angle(self.last_base_odom[2] - odom_a[2]))
-        M = self.T_map_c0 @ _inv(T_a)  # camera a in slam_map (z up)
-        heading = math.atan2(M[1, 2], M[0, 2])  # its optical axis on the floor
-        ch, sh = math.cos(heading), math.sin(heading)
-        ct, st = math.cos(turn), math.sin(turn)
-        M_b = np.eye(4)
-        M_b[:3, :3] = np.array([[ct, -st, 0.0], [st, ct, 0.0], [0.0, 0.0, 1.0]]) @ M[:3, :3]
-        M_b[:3, 3] = M[:3, 3]
-        M_b[:2, 3] += np.array([[ch, -sh], [sh, ch]]) @ d / self.metric_scale
-        return _inv(M_b) @ self.T_map_c0
+        return _moved(T_a, odom_a, self.last_base_odom, self.metric_scale, self.T_map_c0,
+                      self.cfg.camera_forward_m)
 
     def _start_bridge(self) -> None:
         """Initialise anew from the dead-reckoned pose, keeping the map, its keyframes and
