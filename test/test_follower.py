@@ -197,7 +197,8 @@ def test_initial_motion_leaves_toward_the_deepest_view():
 def test_search_turns_in_place_before_a_near_wall():
     """Something 0.3 m ahead (a wall north of the start): the arc does not drive on toward
     it, it turns in place until the view is free again."""
-    cfg = FollowerConfig(initial_motion_max_s=40.0, search_clearance_m=0.5)
+    cfg = FollowerConfig(initial_motion_max_s=40.0, search_clearance_m=0.5,
+                         initial_leave_after_rad=0.0)
     north = math.pi / 2
 
     def wall_north(yaw):
@@ -209,9 +210,10 @@ def test_search_turns_in_place_before_a_near_wall():
     assert facing and all(c.linear_mps < 0.01 for c in facing)
     assert all(c.angular_rps > 0 for c in facing)  # still turning
     assert any('an obstacle 0.30 m ahead' in c.reason for c in facing)
-    free = [c for c, y in zip(cmds, yaws) if abs(math.remainder(y + north, 2 * math.pi)) <
-            math.radians(15)]
-    assert free and all(c.linear_mps > 0.1 for c in free)  # facing away it drives
+    # facing away it drives, once a turn has shown the room ahead and to both sides of its path
+    free = [c for k, (c, y) in enumerate(zip(cmds, yaws)) if k * 0.1 > 2 * math.pi / 0.3 and
+            abs(math.remainder(y + north, 2 * math.pi)) < math.radians(15)]
+    assert free and all(c.linear_mps > 0.1 for c in free)
 
 
 def test_bad_paths_and_config():

@@ -80,10 +80,12 @@ class FollowerConfig:
     # The search moves blind but for the camera: the arcs and the drive out turn in place
     # while SLAM's points (not the floor) are nearer than search_clearance_m ahead (the last
     # view at this heading, within 3 s), and they drive on only where a view showed free room
-    # (search_lookahead_m ahead of the base lies on a seen free ray), or for search_blind_m
+    # (search_lookahead_m ahead of the base and search_half_width_m to each side of that lie on
+    # rays seen free), or for search_blind_m
     # in all before SLAM has seen anything (it needs to move to initialise)
     search_clearance_m: float = 0.5
     search_lookahead_m: float = 0.35
+    search_half_width_m: float = 0.2  # the points beside it too: the Kobuki's radius is 0.175 m
     search_blind_m: float = 0.6
     initial_motion_max_s: float = 80.0
     initial_motion_max_rad: float = 4.5 * math.pi
@@ -291,14 +293,18 @@ class GoalFollower:
                 if free < cfg.search_clearance_m:
                     return f'an obstacle {free:.2f} m ahead'
                 break
-        if self._views:  # is the point ahead on a ray a view saw free?
+        if self._views:  # are the points ahead (centre, left, right) on rays seen free?
             r = np.array(self._views)
             u = np.stack([np.cos(r[:, 2]), np.sin(r[:, 2])], axis=1)
-            d = self._search_xy + cfg.search_lookahead_m * np.array(
-                [math.cos(self._search_yaw), math.sin(self._search_yaw)]) - r[:, :2]
-            along = (d * u).sum(axis=1)
-            lateral = np.abs(d[:, 0] * u[:, 1] - d[:, 1] * u[:, 0])
-            if np.any((along >= 0.0) & (along <= r[:, 3]) & (lateral < 0.15)):
+            fwd = np.array([math.cos(self._search_yaw), math.sin(self._search_yaw)])
+            left = np.array([-fwd[1], fwd[0]])
+            covered = True
+            for side in (0.0, cfg.search_half_width_m, -cfg.search_half_width_m):
+                d = self._search_xy + cfg.search_lookahead_m * fwd + side * left - r[:, :2]
+                along = (d * u).sum(axis=1)
+                lateral = np.abs(d[:, 0] * u[:, 1] - d[:, 1] * u[:, 0])
+                covered &= bool(np.any((along >= 0.0) & (along <= r[:, 3]) & (lateral < 0.15)))
+            if covered:
                 return ''
         if self._blind_m < cfg.search_blind_m:
             self._blind_m += step_m
