@@ -162,7 +162,7 @@ def _search(cfg, depth_at, seconds=60.0, dt=0.1, yaws=None):
     return np.array(xy), cmds
 
 
-def test_initial_motion_leaves_toward_the_deepest_view():
+def test_initial_motion_leaves_toward_the_most_free_room():
     """In a corner the search leaves, after its first turn, toward where the view was deepest
     (the room), for half that depth at most initial_leave_max_m; it does not with no deep
     view, and without depth it is the spiral of before."""

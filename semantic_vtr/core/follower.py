@@ -69,10 +69,9 @@ class FollowerConfig:
     initial_radius_growth_m: float = 0.3
     initial_flip_after_s: float = 3.0  # SLAM not tracking this long: turn the other way (once)
     # after this much turning without a fix the robot leaves its place (a corner, a wall):
-    # where the first turn saw the most free room ahead (SLAM's points that are not the floor,
-    # the median per 30 deg sector),
-    # the arc is straightened for half that depth, at most initial_leave_max_m, then the tight
-    # arc starts again there (0: never leave)
+    # toward the 30 deg sector where the views showed the most free room ahead (their median),
+    # the arc is straightened for half of it, at most initial_leave_max_m, then the tight arc
+    # starts again there (0: never leave)
     initial_leave_after_rad: float = 2.0 * math.pi
     initial_leave_max_m: float = 1.2
     initial_leave_min_depth_m: float = 1.5  # no direction this deep: stay
@@ -81,8 +80,8 @@ class FollowerConfig:
     # while SLAM's points (not the floor) are nearer than search_clearance_m ahead (the last
     # view at this heading, within 3 s), and they drive on only where a view showed free room
     # (search_lookahead_m ahead of the base and search_half_width_m to each side of that lie on
-    # rays seen free), or for search_blind_m
-    # in all before SLAM has seen anything (it needs to move to initialise)
+    # rays seen free), or for search_blind_m in all before SLAM has seen anything (it needs to
+    # move to initialise)
     search_clearance_m: float = 0.5
     search_lookahead_m: float = 0.35
     search_half_width_m: float = 0.2  # the points beside it too: the Kobuki's radius is 0.175 m
@@ -253,7 +252,8 @@ class GoalFollower:
         if self._initial_t0 is None:
             self._initial_t0 = now_s
         self.state = FollowerState.INITIAL_MOTION
-        self._initial_turned += abs(self.w) * dt
+        if self.v > 0.01:  # turning in place (held) is no progress: only arcs use up turns
+            self._initial_turned += abs(self.w) * dt
         if now_s - self._initial_t0 > cfg.initial_motion_max_s or \
                 self._initial_turned > cfg.initial_motion_max_rad:
             self.state = FollowerState.GAVE_UP
@@ -311,32 +311,32 @@ class GoalFollower:
             return ''
         return 'no view has shown free room ahead'
 
-    def _leave(self, dt: float, blocked: str) -> Command | None:
-        """The drive out of the first place (a corner, a wall) toward the deepest view, or
-        None while arcing."""
+    def _leave(self, dt: float, hold: str) -> Command | None:
+        """The drive out of the first place (a corner, a wall) toward the most free room seen,
+        or None while arcing."""
         cfg = self.config
         if self._leave_left_m is not None:
             self._leave_left_m -= abs(self.v) * dt
-            if self._leave_left_m > 0 and not blocked:
+            if self._leave_left_m > 0 and not hold:
                 return self._out(cfg.initial_leave_mps, 0.0, 'initial motion: leaving toward '
-                                 'the deepest view', dt)
+                                 'the most free room seen', dt)
             self._leave_left_m, self._left = None, True
             self._initial_turned = 0.0  # a tight arc again, with the whole turn budget
             return None
-        if self._left or blocked or cfg.initial_leave_after_rad <= 0 or \
+        if self._left or hold or cfg.initial_leave_after_rad <= 0 or \
                 self._initial_turned < cfg.initial_leave_after_rad:
             return None
-        target = self._deepest_view()
+        target = self._most_free_sector()
         if target is None:  # nowhere deep enough seen yet: go on arcing (and looking)
             return None
         yaw, depth = target
         if abs(float(wrap_angle(self._search_yaw - yaw))) < math.radians(8.0):
             self._leave_left_m = min(cfg.initial_leave_max_m, 0.5 * depth)
             return self._out(cfg.initial_leave_mps, 0.0, 'initial motion: leaving toward the '
-                             'deepest view', dt)
+                             'most free room seen', dt)
         return None
 
-    def _deepest_view(self) -> tuple[float, float] | None:
+    def _most_free_sector(self) -> tuple[float, float] | None:
         """(search yaw, free room [m]) of the 30-degree sector with the most free room ahead
         (the median of its views); None below ``initial_leave_min_depth_m``."""
         if len(self._views) < 10:

@@ -67,7 +67,8 @@ class PathFollowerNode(Node):
                                          float_range=(0.0, 600.0)),
             initial_motion_max_rad=2.0 * math.pi * declare(
                 self, 'initial_motion_max_turns', 2.25,
-                'Initial search motion: at most this many turns.', float_range=(0.0, 10.0)),
+                'Initial search motion: at most this many turns of arc (not in place).',
+                float_range=(0.0, 10.0)),
             initial_radius_growth_m=declare(
                 self, 'initial_radius_growth_m', 0.3,
                 'The search arc widens by this much per turn after the first [m].',

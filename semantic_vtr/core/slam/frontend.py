@@ -2,7 +2,9 @@
 triangulation, windowed bundle adjustment, culling, relocalisation after tracking loss, and
 with wheel odometry a bridge over a longer loss: the pose is dead-reckoned from the last
 tracked one and a new two-view initialisation is placed there, in the same map and scale (a
-new segment of keyframes), so that what was built before (the objects) stays valid.
+new segment of keyframes), so that what was built before (the objects) stays valid; and an
+initialisation from the odometry's relative pose when the homography explains the image motion
+(the slow turning arc of a repeat's search).
 
 Internally poses are world->camera transforms ``T_cw`` in the first camera's optical frame
 (``c0``). Outputs are expressed in ``slam_map``: gravity aligned (z up, x along the first
