@@ -163,9 +163,9 @@ def _search(cfg, depth_at, seconds=60.0, dt=0.1, yaws=None):
 
 
 def test_initial_motion_leaves_toward_the_most_free_room():
-    """In a corner the search leaves, after its first turn, toward where the view was deepest
-    (the room), for half that depth at most initial_leave_max_m; it does not with no deep
-    view, and without depth it is the spiral of before."""
+    """In a corner the search leaves, after its first turn, toward where the views showed the
+    most free room (the room), for half of it at most initial_leave_max_m; it does not with
+    no deep view or no free-room views at all."""
     cfg = FollowerConfig(initial_motion_max_s=60.0)
     deep = math.radians(200.0)
 

@@ -2,7 +2,8 @@
 
 Subscribes ``vtr/pose`` (the camera pose in ``teach_map``), ``vtr/relocalization`` (JSON),
 ``vtr/teach_path`` (nav_msgs/Path of the teach keyframes, transient-local), ``slam/status``
-(DiagnosticArray: LOST stops the robot; its view depth steers the search out of corners),
+(DiagnosticArray: LOST stops the robot; its ``free_ahead_m`` keeps the search off walls and
+steers it out of corners),
 ``vtr/teach_scale`` (metres per teach-map unit,
 transient-local, from the relocalizer) and ``vtr/stop``
 (std_msgs/Bool, an operator's stop). A ``control_hz`` timer on the node clock (sim time with
@@ -79,12 +80,12 @@ class PathFollowerNode(Node):
                 '(0: never).', float_range=(0.0, 60.0)),
             initial_leave_after_rad=2.0 * math.pi * declare(
                 self, 'initial_leave_after_turns', 1.0,
-                'Search turns without a fix before the robot leaves toward the deepest view '
+                'Search turns without a fix before the robot leaves toward the most free room '
                 '(0: never).', float_range=(0.0, 10.0)),
             initial_leave_max_m=declare(
                 self, 'initial_leave_max_m', 1.2,
-                'The drive out toward the deepest view: at most this far (and half its '
-                'depth) [m].', float_range=(0.0, 5.0)),
+                'The drive out toward the most free room seen: at most this far (and half '
+                'of it) [m].', float_range=(0.0, 5.0)),
             search_clearance_m=declare(
                 self, 'search_clearance_m', 0.5,
                 'The search turns in place while SLAM sees something nearer than this ahead '

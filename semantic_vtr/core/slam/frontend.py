@@ -401,13 +401,14 @@ class MonoSlam:
             why = 'no essential matrix'
         elif s_h / max(1, s_e + s_h) > cfg.homography_ratio and s_h > 0.9 * s_e:
             why = 'homography explains the motion (rotation or plane)'
-        units_per_m = 1.0 / self.metric_scale if bridged and self.metric_scale else 1.0
+        # the relative pose in map units: the map's when bridged, metres for a new map
+        metres_per_unit = self.metric_scale if bridged and self.metric_scale else 1.0
         source = 'E'
         if why:  # the relative pose from wheel odometry instead, once the camera moved enough
             if self.ref_base_odom is None or self.last_base_odom is None or \
                     baseline_m < cfg.odometry_min_baseline_m:
                 return self._empty(stamp_ns, f'initialising: {why}, waiting for parallax')
-            rel = _moved(np.eye(4), self.ref_base_odom, self.last_base_odom, 1.0 / units_per_m,
+            rel = _moved(np.eye(4), self.ref_base_odom, self.last_base_odom, metres_per_unit,
                          self.T_map_c0, cfg.camera_forward_m)
             inl = np.ones(len(p0), bool)
             source = 'odometry'
@@ -416,7 +417,7 @@ class MonoSlam:
             rel = np.eye(4)
             rel[:3, :3], rel[:3, 3] = R, t.reshape(3)
             if bridged:
-                rel[:3, 3] *= baseline_m * units_per_m
+                rel[:3, 3] *= baseline_m / metres_per_unit
             inl = pmask.reshape(-1) > 0
         T2 = rel @ T1
         X, good = self._triangulate(T1, T2, p0, p1)
