@@ -19,12 +19,12 @@ import time
 from typing import Any
 
 from rclpy.context import Context
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 import yaml
 
 from semantic_vtr.errors import ConfigError, MapFormatError
+from semantic_vtr.nodes.common import NodeThreads
 from semantic_vtr.share import config_path
 
 __all__ = ['GraphSpec', 'node_parameters', 'build_graph', 'run_graph']
@@ -112,9 +112,7 @@ def run_graph(spec: GraphSpec, timeout_s: float | None = None, context: Context 
     """Run the graph until it is done (teach: the simulated route driven; repeat: ARRIVED or
     GAVE_UP), ``timeout_s`` of wall time passes, or Ctrl-C; return a summary."""
     nodes = build_graph(spec, context)
-    executor = MultiThreadedExecutor(num_threads=6, context=context)
-    for n in nodes.values():
-        executor.add_node(n)
+    threads = NodeThreads(nodes.values(), context).start()  # each node spins in its own thread
     sim = nodes.get('turtlebot_sim')
     follower = nodes.get('path_follower')
     t0 = time.monotonic()
@@ -123,7 +121,11 @@ def run_graph(spec: GraphSpec, timeout_s: float | None = None, context: Context 
     last_state = ''
     try:
         while timeout_s is None or time.monotonic() - t0 < timeout_s:
-            executor.spin_once(timeout_sec=0.1)
+            time.sleep(0.1)
+            if not threads.alive():
+                name, err = threads.errors[0] if threads.errors else ('?', 'shut down')
+                reason = f'node {name} stopped: {err}'
+                break
             if follower is not None and follower.core is not None:  # type: ignore[attr-defined]
                 state = follower.core.state.value  # type: ignore[attr-defined]
                 if state != last_state:
@@ -169,7 +171,7 @@ def run_graph(spec: GraphSpec, timeout_s: float | None = None, context: Context 
                 summary['distance_to_route_end_m'] = round(math.hypot(s.x - end[0],
                                                                       s.y - end[1]), 3)
     finally:
-        executor.shutdown(timeout_sec=1.0)
+        threads.shutdown(timeout_s=2.0)
         for n in nodes.values():
             n.destroy_node()
     return summary

@@ -21,7 +21,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def test_sim_node_drives_and_publishes(ros_context):
-    with GraphRunner(ros_context, multi_threaded=True) as runner:
+    with GraphRunner(ros_context, threaded=True) as runner:
         sim = runner.add(TurtlebotSim(context=ros_context, parameter_overrides=[
             Parameter('scenario', value='short'), Parameter('start', value='0.0,0.0,90.0'),
             Parameter('real_time_factor', value=0.0)]))

@@ -1,17 +1,22 @@
-"""Shared node plumbing: parameter declaration with descriptors, QoS profiles, ``main()``."""
+"""Shared node plumbing: parameter declaration with descriptors, QoS profiles, an executor
+thread per node, ``main()``."""
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
+import threading
+import time
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException, ShutdownException, \
+    SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
 
-__all__ = ['declare', 'sensor_qos', 'reliable_qos', 'latched_qos', 'run_node']
+__all__ = ['declare', 'sensor_qos', 'reliable_qos', 'latched_qos', 'NodeThreads', 'run_node']
 
 
 def declare(node: Node, name: str, default: Any, description: str, *,
@@ -53,12 +58,82 @@ def latched_qos() -> QoSProfile:
                       history=HistoryPolicy.KEEP_LAST)
 
 
-def run_node(factory: Callable[[], Node | Sequence[Node]], args: list[str] | None = None,
-             num_threads: int = 1) -> None:
+class NodeThreads:
+    """Several nodes in one process: each on a :class:`SingleThreadedExecutor` of its own,
+    spinning in a thread of its own (as rclcpp's isolated component container does), so a slow
+    callback in one node never holds back another's.
+
+    rclpy's ``MultiThreadedExecutor`` (Jazzy, rclpy 7.1) at times delivered nothing for 1-2 s:
+    replaying a bag into the SLAM node through it lost 17-55 % of the camera frames out of the
+    sensor-QoS queue in some runs, never through per-node executors.
+
+    >>> # threads = NodeThreads([a, b], context); threads.start(); ...; threads.shutdown()
+    """
+
+    def __init__(self, nodes: Iterable[Node], context: Context | None = None) -> None:
+        self.nodes = list(nodes)
+        self._context = context
+        self._executors: list[SingleThreadedExecutor] = []
+        self._threads: list[threading.Thread] = []
+        self.errors: list[tuple[str, BaseException]] = []  # (node, what ended its thread)
+        self._started = False
+        for n in self.nodes:
+            self._add(n)
+
+    def _add(self, node: Node) -> None:
+        executor = SingleThreadedExecutor(context=self._context)
+        executor.add_node(node)
+        self._executors.append(executor)
+        self._threads.append(threading.Thread(target=self._spin, args=(executor, node),
+                                              name=f'spin_{node.get_name()}', daemon=True))
+
+    def add(self, node: Node) -> None:
+        """Add a node (before or after :meth:`start`)."""
+        self.nodes.append(node)
+        self._add(node)
+        if self._started:
+            self._threads[-1].start()
+
+    def _spin(self, executor: SingleThreadedExecutor, node: Node) -> None:
+        try:
+            executor.spin()
+        except (ExternalShutdownException, ShutdownException):
+            pass
+        except BaseException as err:  # a callback raised: the node is dead, say which
+            self.errors.append((node.get_name(), err))
+            node.get_logger().fatal(f'callback failed, node stopped: {type(err).__name__}: {err}')
+
+    def start(self) -> NodeThreads:
+        if not self._started:
+            self._started = True
+            for t in self._threads:
+                t.start()
+        return self
+
+    def alive(self) -> bool:
+        """True while every node's thread spins."""
+        return all(t.is_alive() for t in self._threads)
+
+    def wait(self, period_s: float = 0.1) -> None:
+        """Block until a thread ends (shutdown or a failed callback); Ctrl-C interrupts."""
+        while self.alive():
+            time.sleep(period_s)
+
+    def shutdown(self, timeout_s: float = 5.0) -> None:
+        """Stop spinning (callbacks running now finish first); the nodes are left to destroy."""
+        for ex in self._executors:
+            ex.shutdown(timeout_sec=timeout_s)
+        for t in self._threads:
+            if t.ident is not None:
+                t.join(timeout=timeout_s)
+
+
+def run_node(factory: Callable[[], Node | Sequence[Node]], args: list[str] | None = None) -> None:
     """The Jazzy ``main()`` body: init, spin until Ctrl-C or shutdown, clean up."""
     from semantic_vtr.errors import SemanticVtrError
     rclpy.init(args=args)
     nodes: list[Node] = []
+    threads: NodeThreads | None = None
     try:
         try:
             made = factory()
@@ -66,16 +141,16 @@ def run_node(factory: Callable[[], Node | Sequence[Node]], args: list[str] | Non
             rclpy.logging.get_logger('semantic_vtr').fatal(str(err))
             raise SystemExit(1) from err
         nodes = list(made) if isinstance(made, Sequence) else [made]
-        if num_threads > 1 or len(nodes) > 1:
-            executor = MultiThreadedExecutor(num_threads=max(num_threads, 2))
-            for n in nodes:
-                executor.add_node(n)
-            executor.spin()
+        if len(nodes) > 1:
+            threads = NodeThreads(nodes).start()
+            threads.wait()
         else:
             rclpy.spin(nodes[0])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if threads is not None:
+            threads.shutdown(timeout_s=2.0)
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()

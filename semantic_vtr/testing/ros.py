@@ -13,12 +13,13 @@ from typing import Any
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 
 from semantic_vtr.io.bag import msg_class
+from semantic_vtr.nodes.common import NodeThreads
 
 __all__ = ['unique_domain_id', 'isolated_context', 'GraphRunner', 'TopicCollector',
            'CollectedMessage', 'replay_bag']
@@ -78,20 +79,27 @@ class TopicCollector(Node):
 
 
 class GraphRunner:
-    """Runs nodes in-process on one executor of a private context.
+    """Runs nodes in-process in a private context: on one executor that :meth:`spin_until`
+    spins in the caller's thread, or (``threaded``) each node on an executor of its own in a
+    thread of its own (:class:`~semantic_vtr.nodes.common.NodeThreads`, as the bringup runs
+    them), while :meth:`spin_until` only watches the condition.
 
     >>> # with isolated_context() as ctx:
     >>> #     runner = GraphRunner(ctx); runner.add(node); runner.spin_until(lambda: ..., 5.0)
     """
 
-    def __init__(self, context: Context, multi_threaded: bool = False) -> None:
+    def __init__(self, context: Context, threaded: bool = False) -> None:
         self.context = context
-        self.executor = (MultiThreadedExecutor(num_threads=4, context=context) if multi_threaded
-                         else SingleThreadedExecutor(context=context))
+        self.threads = NodeThreads([], context).start() if threaded else None
+        self.executor = None if threaded else SingleThreadedExecutor(context=context)
         self.nodes: list[Node] = []
 
     def add(self, node: Node) -> Node:
-        self.executor.add_node(node)
+        if self.threads is not None:
+            self.threads.add(node)
+        else:
+            assert self.executor is not None
+            self.executor.add_node(node)
         self.nodes.append(node)
         return node
 
@@ -102,7 +110,14 @@ class GraphRunner:
         while time.monotonic() < deadline:
             if condition():
                 return True
-            self.executor.spin_once(timeout_sec=period_s)
+            if self.threads is not None:
+                if self.threads.errors:
+                    name, err = self.threads.errors[0]
+                    raise RuntimeError(f'node {name} stopped: {err!r}') from err
+                time.sleep(period_s)
+            else:
+                assert self.executor is not None
+                self.executor.spin_once(timeout_sec=period_s)
         return bool(condition())
 
     def spin_for(self, duration_s: float) -> None:
@@ -110,7 +125,11 @@ class GraphRunner:
 
     def close(self) -> None:
         # let running callbacks finish before their nodes go away
-        self.executor.shutdown(timeout_sec=10.0)
+        if self.threads is not None:
+            self.threads.shutdown(timeout_s=10.0)
+        else:
+            assert self.executor is not None
+            self.executor.shutdown(timeout_sec=10.0)
         for node in reversed(self.nodes):
             node.destroy_node()
         self.nodes.clear()
@@ -140,7 +159,7 @@ def replay_bag(bag: str | os.PathLike[str], collect: dict[str, str],
         settle_s: keep spinning this long after playback ends (late outputs).
     """
     from semantic_vtr.nodes.bag_player import BagPlayer
-    with isolated_context() as ctx, GraphRunner(ctx, multi_threaded=True) as runner:
+    with isolated_context() as ctx, GraphRunner(ctx, threaded=True) as runner:
         collector = TopicCollector(collect, raw=raw, qos=collector_qos, context=ctx)
         runner.add(collector)
         for make in nodes:

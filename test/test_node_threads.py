@@ -1,0 +1,53 @@
+"""Several nodes in one process, each on its own executor thread (the bringup's way of running
+the graph): a slow node never holds back another, and a failing callback is reported."""
+from __future__ import annotations
+
+import time
+
+import pytest
+from rclpy.node import Node
+from std_msgs.msg import Int32
+
+from semantic_vtr.nodes.common import NodeThreads, reliable_qos
+from semantic_vtr.testing import GraphRunner, TopicCollector
+
+
+def test_a_slow_node_does_not_hold_back_the_others(ros_context):
+    slow_calls = []
+    with GraphRunner(ros_context, threaded=True) as runner:
+        talker = runner.add(Node('talker', context=ros_context))
+        pub = talker.create_publisher(Int32, 'numbers', reliable_qos(100))
+        slow = runner.add(Node('slow_listener', context=ros_context))
+        slow.create_subscription(Int32, 'numbers',
+                                 lambda m: (slow_calls.append(m.data), time.sleep(1.0)),
+                                 reliable_qos(100))
+        fast = runner.add(TopicCollector({'numbers': 'std_msgs/msg/Int32'}, context=ros_context))
+        assert runner.spin_until(lambda: pub.get_subscription_count() == 2, 10.0)
+        for i in range(40):
+            pub.publish(Int32(data=i))
+            time.sleep(0.01)
+        # every message reaches the fast listener while the slow one is still on its first
+        assert runner.spin_until(lambda: fast.count() == 40, 5.0)
+        assert len(slow_calls) <= 2
+
+
+def test_a_failing_callback_is_reported_with_its_node(ros_context):
+    with GraphRunner(ros_context, threaded=True) as runner:
+        bad = runner.add(Node('bad_node', context=ros_context))
+
+        def fail() -> None:
+            raise ValueError('broken on purpose')
+        bad.create_timer(0.05, fail)
+        with pytest.raises(RuntimeError, match='bad_node.*broken on purpose'):
+            runner.spin_until(lambda: False, 5.0)
+
+
+def test_shutdown_ends_every_thread(ros_context):
+    nodes = [Node(f'idle_{i}', context=ros_context) for i in range(3)]
+    threads = NodeThreads(nodes, ros_context).start()
+    time.sleep(0.2)
+    assert threads.alive()
+    threads.shutdown(timeout_s=5.0)
+    assert not threads.alive() and not threads.errors
+    for n in nodes:
+        n.destroy_node()
