@@ -118,6 +118,35 @@ def test_yolox_finds_the_chairs_in_real_photos(yolox, shared_dir):
     assert ok >= 0.8 * len(frames), f'all clear chairs found in only {ok}/{len(frames)} frames'
 
 
+def test_tiles_find_the_far_objects_too(shared_dir):
+    """Square crops across a wide image: the whole image's objects are found again, and small
+    ones are found that the whole image misses."""
+    assert Detector.tile_spans(360, 640, 3) == [(0, 360), (140, 500), (280, 640)]
+    assert Detector.tile_spans(480, 520, 3) == []  # about square: nothing to gain
+    assert [a for a, _ in Detector.tile_spans(640, 360, 2)] == [0, 280]  # along the long side
+    path = shared_dir / 'models' / 'yolox_nano' / 'yolox_nano.onnx'
+    whole = Detector(DetectorConfig(str(path), class_names=NAMES))
+    tiled = Detector(DetectorConfig(str(path), class_names=NAMES, tiles=3))
+    tum = shared_dir / 'data' / 'tum_fr3_long_office_household'
+    more = 0
+    for f in sorted((tum / 'rgb').glob('*.png'))[:6]:
+        img = cv2.imread(str(f))
+        small = cv2.resize(img, (960, 360))  # wide: objects small at the model's input
+        a, b = whole.detect(small).detections, tiled.detect(small).detections
+        pa = np.array([d.bbox.corners for d in a]).reshape(-1, 4)
+        pb = np.array([d.bbox.corners for d in b]).reshape(-1, 4)
+        m = match_boxes(pb, np.array([d.class_id for d in b]), np.array([d.score for d in b]),
+                        pa, np.array([d.class_id for d in a]), iou_threshold=0.5)
+        assert len(m) >= 0.8 * len(a)
+        more += len(b) > len(a)
+        for d in b:
+            x1, _, x2, _ = d.bbox.corners
+            assert 0 <= x1 < x2 <= 960
+    assert more >= 3
+    with pytest.raises(ModelError, match='tiles'):
+        DetectorConfig(str(path), tiles=9)
+
+
 def test_grey_odd_sized_and_bad_images(yolox, shared_dir):
     img = cv2.imread(str(sorted((shared_dir / 'data' / 'tum_fr3_long_office_household' /
                                  'rgb').glob('*.png'))[0]))

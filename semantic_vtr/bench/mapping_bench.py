@@ -22,6 +22,7 @@ from semantic_vtr.sim.world import camera_model, default_cache_dir
 
 __all__ = ['ground_truth_objects', 'evaluate_map', 'run']
 
+TEACH_TILES = 3  # the detector's crops in the tiled teach run
 DETECTABLE = {'chair', 'potted plant', 'tv', 'couch', 'teddy bear', 'bottle', 'laptop'}
 
 
@@ -56,13 +57,13 @@ def seen_objects(sc: Scenario, bag: Path, gt: list[tuple[str, str, np.ndarray]],
 
 
 def detector_hits(sc: Scenario, bag: Path, gt: list[tuple[str, str, np.ndarray]],
-                  max_range_m: float = 8.0) -> dict[str, int]:
+                  max_range_m: float = 8.0, tiles: int = 0) -> dict[str, int]:
     """Per object: the frames in which the real detector fires on it, i.e. a box of its
     label holds the projection of its centre (at any range in the room). Tells the mapper's
     misses from the detector's."""
     from semantic_vtr.core.detector import default_model_path
     from semantic_vtr.io.offline_teach import make_detector
-    det = make_detector(default_model_path())
+    det = make_detector(default_model_path(), tiles=tiles)
     cam = camera_model(sc)
     fwd_m, height_m = 0.10, sc.camera.height_m  # the optical centre on base_link
     hits = {n: 0 for n, _, _ in gt}
@@ -144,13 +145,15 @@ def run(scenario: str = 'lab', bag: Path | None = None) -> dict[str, Any]:
     bag = bag or share_dir() / 'bags' / f'{sc.name}_teach.mcap'
     gt = ground_truth_objects(sc)
     seen = seen_objects(sc, bag, gt)
-    hits = detector_hits(sc, bag, gt)
+    hits = {t: detector_hits(sc, bag, gt, tiles=t) for t in (0, TEACH_TILES)}
     out: dict[str, Any] = {'bag': bag.name, 'scenario': sc.name, 'methods': {}}
-    for name, cfg, dets in (('robust', MapperConfig(), 'detector'),
-                            ('paper', MapperConfig(lifting='paper', fusion='paper'), 'detector'),
-                            ('robust_ground_truth_boxes', MapperConfig(), 'ground_truth')):
-        r = teach_from_bag(bag, mapper_config=cfg, detections=dets)
-        row = evaluate_map(r, gt, seen, hits=hits if dets == 'detector' else None)
+    for name, cfg, dets, tiles in (
+            ('robust', MapperConfig(), 'detector', 0),
+            (f'robust_{TEACH_TILES}_tiles', MapperConfig(), 'detector', TEACH_TILES),
+            ('paper', MapperConfig(lifting='paper', fusion='paper'), 'detector', 0),
+            ('robust_ground_truth_boxes', MapperConfig(), 'ground_truth', 0)):
+        r = teach_from_bag(bag, mapper_config=cfg, detections=dets, detector_tiles=tiles)
+        row = evaluate_map(r, gt, seen, hits=hits[tiles] if dets == 'detector' else None)
         with tempfile.TemporaryDirectory() as tmp:
             row['map_file_bytes'] = r.teach_map.save(Path(tmp) / 'm.json').stat().st_size
         out['methods'][name] = row

@@ -18,6 +18,12 @@ fastestdet ``[1, 5 + C, H, W]`` obj, tanh  plain resize, BGR / 255
 
 The class-aware NMS, score threshold and class filter are common to all layouts. Each detection
 is flagged ``truncated`` when its box touches the image border.
+
+With ``tiles`` > 1 the detector also runs on that many square crops across the image's long
+side (each as high as the image, overlapping), where small and far objects are 1.5-1.8x larger
+at the model's input than in the whole image; a crop's boxes that touch a crop edge inside the
+image are dropped (the neighbouring crop or the whole image holds that object entire), and all
+boxes go through one class-aware NMS. Costs ``tiles + 1`` inferences.
 """
 from __future__ import annotations
 
@@ -80,6 +86,7 @@ class DetectorConfig:
     class_filter: tuple[str, ...] = ()  # labels to keep; empty keeps all
     border_margin_px: float = 2.0  # a box within this of the border is 'truncated'
     max_detections: int = 100
+    tiles: int = 0  # > 1: also detect in this many overlapping square crops (small objects)
 
     def __post_init__(self) -> None:
         if self.layout not in LAYOUTS:
@@ -88,6 +95,8 @@ class DetectorConfig:
             raise ModelError('score_threshold must be in [0, 1] and nms_iou in (0, 1]')
         if self.num_threads < 1:
             raise ModelError('num_threads must be >= 1')
+        if not 0 <= self.tiles <= 8:
+            raise ModelError('tiles must be 0 (the whole image only) to 8')
 
 
 def letterbox(image: NDArray[np.uint8], size: tuple[int, int], centre: bool,
@@ -371,25 +380,58 @@ class Detector:
         """Run the session on a prepared tensor."""
         return self.session.run([self.output_name], {self.input_name: tensor})[0]
 
-    def detect(self, image_bgr: NDArray[np.uint8], stamp_ns: int = 0,
-               frame_id: str = 'camera_optical_frame') -> DetectionArray:
-        """Detect objects in a BGR (or gray / BGRA) uint8 image of any size."""
+    def _boxes(self, img: NDArray[np.uint8]) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                                       NDArray[np.int64], list[float]]:
+        """Boxes in ``img``'s pixels (before NMS), scores, class ids; stage times [s]."""
         t0 = time.perf_counter()
-        prep = self.preprocess(image_bgr)
+        prep = self.preprocess(img)
         t1 = time.perf_counter()
         out = self.infer(prep.tensor)
         t2 = time.perf_counter()
         boxes, scores, cids = self.decode(out)
-        h, w = np.shape(image_bgr)[:2]
+        boxes = np.array(boxes, dtype=np.float64).reshape(-1, 4)
+        boxes[:, [0, 2]] = (boxes[:, [0, 2]] - prep.pad[0]) / prep.scale_x
+        boxes[:, [1, 3]] = (boxes[:, [1, 3]] - prep.pad[1]) / prep.scale_y
+        return boxes, scores, cids, [t1 - t0, t2 - t1, time.perf_counter() - t2]
+
+    @staticmethod
+    def tile_spans(h: int, w: int, tiles: int) -> list[tuple[int, int]]:
+        """``tiles`` square crops' ``(start, end)`` along the image's long side, evenly spaced
+        from one end to the other (none when the image is about square)."""
+        side, long = min(h, w), max(h, w)
+        if tiles < 2 or long < side * 1.2:
+            return []
+        starts = np.linspace(0, long - side, tiles).round().astype(int)
+        return [(int(a), int(a) + side) for a in starts]
+
+    def detect(self, image_bgr: NDArray[np.uint8], stamp_ns: int = 0,
+               frame_id: str = 'camera_optical_frame') -> DetectionArray:
+        """Detect objects in a BGR (or gray / BGRA) uint8 image of any size."""
+        img = np.asarray(image_bgr)
+        h, w = np.shape(img)[:2]
+        boxes, scores, cids, t = self._boxes(img)
+        parts, stages = [(boxes, scores, cids)], np.array(t)
+        m = self.config.border_margin_px
+        along_x = w >= h
+        for a, b in self.tile_spans(h, w, self.config.tiles):
+            crop = img[:, a:b] if along_x else img[a:b]
+            tb, ts, tc, t = self._boxes(np.ascontiguousarray(crop))
+            stages += t
+            lo, hi = (0, 2) if along_x else (1, 3)
+            tb[:, [lo, hi]] += a
+            inner = ((tb[:, lo] <= a + m) & (a > 0)) | \
+                ((tb[:, hi] >= b - m) & (b < (w if along_x else h)))
+            parts.append((tb[~inner], ts[~inner], tc[~inner]))
+        t2 = time.perf_counter()
+        boxes = np.concatenate([p[0] for p in parts])
+        scores = np.concatenate([p[1] for p in parts])
+        cids = np.concatenate([p[2] for p in parts])
         dets: list[Detection] = []
         if len(boxes):
             keep = nms(boxes, scores, self.config.nms_iou, cids)[: self.config.max_detections]
             b = boxes[keep]
-            b[:, [0, 2]] = (b[:, [0, 2]] - prep.pad[0]) / prep.scale_x
-            b[:, [1, 3]] = (b[:, [1, 3]] - prep.pad[1]) / prep.scale_y
             b[:, [0, 2]] = b[:, [0, 2]].clip(0, w)
             b[:, [1, 3]] = b[:, [1, 3]].clip(0, h)
-            m = self.config.border_margin_px
             for (x1, y1, x2, y2), s, c in zip(b, scores[keep], cids[keep]):
                 if x2 - x1 < 1.0 or y2 - y1 < 1.0:
                     continue
@@ -397,10 +439,9 @@ class Detector:
                 dets.append(Detection(int(c), self.class_names[int(c)], float(s),
                                       BoundingBox.from_corners(float(x1), float(y1), float(x2),
                                                                float(y2)), truncated))
-        t3 = time.perf_counter()
-        self.timing.preprocess_ms = (t1 - t0) * 1e3
-        self.timing.inference_ms = (t2 - t1) * 1e3
-        self.timing.postprocess_ms = (t3 - t2) * 1e3
+        self.timing.preprocess_ms = stages[0] * 1e3
+        self.timing.inference_ms = stages[1] * 1e3
+        self.timing.postprocess_ms = (stages[2] + time.perf_counter() - t2) * 1e3
         return DetectionArray(stamp_ns, frame_id, int(w), int(h), tuple(dets), self.model_name)
 
 

@@ -24,14 +24,15 @@ __all__ = ['TeachRun', 'teach_from_bag', 'make_detector']
 LOG = logging.getLogger(__name__)
 
 
-def make_detector(model_path: str | Path, class_filter: tuple[str, ...] | None = None
-                  ) -> Detector:
+def make_detector(model_path: str | Path, class_filter: tuple[str, ...] | None = None,
+                  tiles: int = 0) -> Detector:
     from semantic_vtr.nodes.detector import load_class_filter
     from semantic_vtr.share import config_path
     names = load_class_names(config_path('coco80.txt'))
     filt = load_class_filter(config_path('indoor_classes.yaml')) if class_filter is None \
         else class_filter
-    return Detector(DetectorConfig(str(model_path), class_names=names, class_filter=filt))
+    return Detector(DetectorConfig(str(model_path), class_names=names, class_filter=filt,
+                                   tiles=tiles))
 
 
 @dataclass
@@ -51,7 +52,7 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
                    mapper_config: MapperConfig | None = None,
                    slam_config: SlamConfig | None = None, detections: str = 'detector',
                    camera_forward_m: float = 0.10, max_frames: int | None = None,
-                   image_features_every: int = 0) -> TeachRun:
+                   image_features_every: int = 0, detector_tiles: int = 0) -> TeachRun:
     """Build the teach map of a bag.
 
     Args:
@@ -59,6 +60,8 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
             ``/ground_truth/detections``, for ablations in the simulator).
         image_features_every: > 0: keep ORB features of every n-th tracked frame's map points
             (``run.image_keyframes``, for the image-relocalisation baseline).
+        detector_tiles: > 1: the detector also looks at that many crops of each image (small
+            and far objects; ``DetectorConfig.tiles``).
     """
     from semantic_vtr import conversions as cv
     from semantic_vtr.core.detector import default_model_path
@@ -74,7 +77,7 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
             d = cv.msg_to_detections(deserialize(m))
             gt_dets[d.stamp_ns] = d
     else:
-        det = make_detector(model_path or default_model_path())
+        det = make_detector(model_path or default_model_path(), tiles=detector_tiles)
     run = TeachRun(TeachMap((), ()), mapper, slam)
     orb = cv2.ORB_create() if image_features_every > 0 else None
     map_id = 0

@@ -52,6 +52,9 @@ class DetectorNode(LifecycleNode):
         declare(self, 'nms_iou', 0.45, 'IoU threshold of the class-aware NMS [-].',
                 float_range=(0.01, 1.0))
         declare(self, 'num_threads', 1, 'onnxruntime intra-op threads.', int_range=(1, 64))
+        declare(self, 'tiles', 0, 'Also detect in this many overlapping square crops (small, far '
+                'objects; tiles + 1 inferences per image; 0: the whole image only).',
+                int_range=(0, 8))
         declare(self, 'class_names_file', '', 'Class names, one per line (empty: COCO-80).')
         declare(self, 'class_filter_file', '',
                 'YAML with the classes to keep (empty: config/indoor_classes.yaml; '
@@ -74,7 +77,7 @@ class DetectorNode(LifecycleNode):
     # ------------------------------------------------------------------ lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         p = {n: self.get_parameter(n).value for n in (
-            'model_path', 'layout', 'score_threshold', 'nms_iou', 'num_threads',
+            'model_path', 'layout', 'score_threshold', 'nms_iou', 'num_threads', 'tiles',
             'class_names_file', 'class_filter_file')}
         try:
             names = load_class_names(p['class_names_file'] or config_path('coco80.txt'))
@@ -83,7 +86,8 @@ class DetectorNode(LifecycleNode):
             self.detector = Detector(DetectorConfig(
                 model_path=p['model_path'] or str(default_model_path()), layout=p['layout'],
                 score_threshold=p['score_threshold'], nms_iou=p['nms_iou'],
-                num_threads=p['num_threads'], class_names=names, class_filter=class_filter))
+                num_threads=p['num_threads'], class_names=names, class_filter=class_filter,
+                tiles=p['tiles']))
         except ModelError as err:
             self.get_logger().error(f'cannot configure the detector: {err}')
             return TransitionCallbackReturn.FAILURE
