@@ -22,6 +22,7 @@ from semantic_vtr.sim.world import camera_model, default_cache_dir
 
 __all__ = ['ground_truth_objects', 'evaluate_map', 'run']
 
+MIN_CLEAN_VIEWS = 4  # of every third frame: about 1.2 s of the teach run in clean view
 TEACH_TILES = 3  # the detector's crops in the tiled teach run
 DETECTABLE = {'chair', 'potted plant', 'tv', 'couch', 'teddy bear', 'bottle', 'laptop'}
 
@@ -56,6 +57,33 @@ def seen_objects(sc: Scenario, bag: Path, gt: list[tuple[str, str, np.ndarray]],
     return {n for n, k in counts.items() if k >= min_frames}
 
 
+def clean_view_counts(sc: Scenario, bag: Path, every: int = 3, min_area_fraction: float = 0.02
+                      ) -> tuple[dict[str, int], dict[str, int]]:
+    """Per object: in how many of every ``every``-th frame of the run (its true pose rendered
+    again) it is in clean view -- not truncated, >= ``min_area_fraction`` of the image, at most
+    20 % occluded (:func:`~semantic_vtr.bench.sim_bench.clean_views`, the detector recall's
+    definition) -- and in how many it is so at any size (>= 0.05 % of the image, the
+    ground-truth boxes' floor)."""
+    from semantic_vtr.bench.sim_bench import clean_views
+    from semantic_vtr.sim.world import SimWorld
+    world = SimWorld(sc, segmentation=True)
+    area = float(world.camera.width * world.camera.height)
+    clean = {o.name: 0 for o in sc.objects}
+    any_size = dict(clean)
+    try:
+        for k, fr in enumerate(BagStreams(bag).frames()):
+            if k % every or fr.true_pose is None:
+                continue
+            world.set_robot_pose(*fr.true_pose)
+            for b in clean_views(world, world.ground_truth_boxes(), min_area_fraction=0.0005):
+                any_size[b.name] += 1
+                clean[b.name] += (b.x_max - b.x_min) * (b.y_max - b.y_min) >= \
+                    min_area_fraction * area
+    finally:
+        world.close()
+    return clean, any_size
+
+
 def detector_hits(sc: Scenario, bag: Path, gt: list[tuple[str, str, np.ndarray]],
                   max_range_m: float = 8.0, tiles: int = 0) -> dict[str, int]:
     """Per object: the frames in which the real detector fires on it, i.e. a box of its
@@ -88,7 +116,12 @@ def detector_hits(sc: Scenario, bag: Path, gt: list[tuple[str, str, np.ndarray]]
 
 def evaluate_map(run: Any, gt: list[tuple[str, str, np.ndarray]], seen: set[str],
                  max_match_m: float = 0.6, hits: dict[str, int] | None = None,
-                 min_hits: int = 5) -> dict[str, Any]:
+                 min_hits: int = 5, clean: set[str] | None = None,
+                 unoccluded: set[str] | None = None) -> dict[str, Any]:
+    """The map against the ground truth. ``seen``: objects in view and in range in enough
+    frames; ``clean``: objects in clean view (unoccluded, not truncated, large enough) in
+    enough frames -- with it, *detectable* (the issue's "classes the detector recognises, seen
+    unoccluded") means in both, and the in-view-only figure is kept as ``in_view_*``."""
     est = np.array(run.camera_positions)
     truth = np.array([[x, y, 0.45] for x, y in run.true_camera_xy])
     s, R, t = umeyama_alignment(est, truth)
@@ -103,7 +136,8 @@ def evaluate_map(run: Any, gt: list[tuple[str, str, np.ndarray]], seen: set[str]
                     cost[i, j] = d
     rows, cols = linear_sum_assignment(cost) if len(objs) else ([], [])
     matches = [(i, j, cost[i, j]) for i, j in zip(rows, cols) if cost[i, j] < 1e6]
-    detectable = {n for n, lbl, _ in gt if lbl in DETECTABLE and n in seen}
+    in_view = {n for n, lbl, _ in gt if lbl in DETECTABLE and n in seen}
+    detectable = in_view if clean is None else in_view & clean
     mapped = {gt[j][0] for _, j, _ in matches}
     errors = [e for _, _, e in matches]
     chairs = [gt[j][0] for i, j, _ in matches if objs[i].label == 'chair']
@@ -130,6 +164,12 @@ def evaluate_map(run: Any, gt: list[tuple[str, str, np.ndarray]], seen: set[str]
         'detectable_objects': sorted(detectable),
         'detectable_mapped_fraction': round(len(detectable & mapped) / max(1, len(detectable)),
                                             3),
+        'in_view_objects': sorted(in_view),
+        'in_view_mapped_fraction': round(len(in_view & mapped) / max(1, len(in_view)), 3),
+        **({} if unoccluded is None else {
+            'unoccluded_any_size_objects': sorted(in_view & unoccluded),
+            'unoccluded_any_size_mapped_fraction': round(
+                len(in_view & unoccluded & mapped) / max(1, len(in_view & unoccluded)), 3)}),
         'spurious_landmarks': len(objs) - len(matches),
         'spurious': spurious,
         'distinct_chairs_mapped': len(set(chairs)),
@@ -145,15 +185,21 @@ def run(scenario: str = 'lab', bag: Path | None = None) -> dict[str, Any]:
     bag = bag or share_dir() / 'bags' / f'{sc.name}_teach.mcap'
     gt = ground_truth_objects(sc)
     seen = seen_objects(sc, bag, gt)
+    views, any_size = clean_view_counts(sc, bag)
+    clean = {n for n, k in views.items() if k >= MIN_CLEAN_VIEWS}
+    unoccluded = {n for n, k in any_size.items() if k >= MIN_CLEAN_VIEWS}
     hits = {t: detector_hits(sc, bag, gt, tiles=t) for t in (0, TEACH_TILES)}
-    out: dict[str, Any] = {'bag': bag.name, 'scenario': sc.name, 'methods': {}}
+    out: dict[str, Any] = {'bag': bag.name, 'scenario': sc.name,
+                           'clean_views_per_object': views,
+                           'unoccluded_views_per_object': any_size, 'methods': {}}
     for name, cfg, dets, tiles in (
             ('robust', MapperConfig(), 'detector', 0),
             (f'robust_{TEACH_TILES}_tiles', MapperConfig(), 'detector', TEACH_TILES),
             ('paper', MapperConfig(lifting='paper', fusion='paper'), 'detector', 0),
             ('robust_ground_truth_boxes', MapperConfig(), 'ground_truth', 0)):
         r = teach_from_bag(bag, mapper_config=cfg, detections=dets, detector_tiles=tiles)
-        row = evaluate_map(r, gt, seen, hits=hits[tiles] if dets == 'detector' else None)
+        row = evaluate_map(r, gt, seen, hits=hits[tiles] if dets == 'detector' else None,
+                           clean=clean, unoccluded=unoccluded)
         with tempfile.TemporaryDirectory() as tmp:
             row['map_file_bytes'] = r.teach_map.save(Path(tmp) / 'm.json').stat().st_size
         out['methods'][name] = row

@@ -12,9 +12,9 @@ import numpy as np
 from semantic_vtr.bench.matching import match_boxes
 from semantic_vtr.core.detector import Detector
 from semantic_vtr.sim.scenario import Scenario
-from semantic_vtr.sim.world import SimWorld
+from semantic_vtr.sim.world import GroundTruthBox, SimWorld
 
-__all__ = ['sample_free_poses', 'render_rates', 'detector_recall']
+__all__ = ['sample_free_poses', 'render_rates', 'clean_views', 'detector_recall']
 
 
 def sample_free_poses(scenario: Scenario, n: int, seed: int = 0, clearance_m: float = 0.6
@@ -51,6 +51,18 @@ def render_rates(world: SimWorld, poses: list[tuple[float, float, float]]) -> di
             'rgb_plus_segmentation_fps': round(1e3 / (m_rgb + m_seg), 1)}
 
 
+def clean_views(world: SimWorld, boxes: list[GroundTruthBox], min_area_fraction: float = 0.02,
+                min_visible: float = 0.8) -> list[GroundTruthBox]:
+    """The boxes a detector can be asked to find in this render: not truncated, at least
+    ``min_area_fraction`` of the image, at most ``1 - min_visible`` occluded (visible pixels /
+    pixels of the object rendered alone)."""
+    w, h = world.camera.width, world.camera.height
+    candidates = [b for b in boxes if not b.truncated and
+                  (b.x_max - b.x_min) * (b.y_max - b.y_min) / (w * h) >= min_area_fraction]
+    alone = world.silhouette_pixels([b.object_index for b in candidates])
+    return [b for b in candidates if b.pixels >= min_visible * max(1, alone[b.object_index])]
+
+
 def detector_recall(world: SimWorld, detector: Detector, poses: list[tuple[float, float, float]],
                     min_area_fraction: float = 0.02, min_visible: float = 0.8
                     ) -> dict[str, Any]:
@@ -59,7 +71,6 @@ def detector_recall(world: SimWorld, detector: Detector, poses: list[tuple[float
     detections, per class and pooled (IoU >= 0.5, same class)."""
     per_class: dict[str, dict[str, int]] = defaultdict(lambda: {'clean': 0, 'hit': 0})
     tp = fp = 0
-    w, h = world.camera.width, world.camera.height
     for x, y, yaw in poses:
         world.set_robot_pose(x, y, yaw)
         img = world.render_rgb()
@@ -74,13 +85,8 @@ def detector_recall(world: SimWorld, detector: Detector, poses: list[tuple[float
         matched_truth = {j for _, j, _ in matches}
         tp += len(matches)
         fp += len(dets) - len(matches)
-        candidates = [j for j, b in enumerate(boxes) if not b.truncated and
-                      (b.x_max - b.x_min) * (b.y_max - b.y_min) / (w * h) >= min_area_fraction]
-        alone = world.silhouette_pixels([boxes[j].object_index for j in candidates])
-        for j in candidates:
-            b = boxes[j]
-            if b.pixels < min_visible * max(1, alone[b.object_index]):
-                continue
+        for b in clean_views(world, boxes, min_area_fraction, min_visible):
+            j = next(k for k, o in enumerate(boxes) if o.object_index == b.object_index)
             per_class[b.label]['clean'] += 1
             per_class[b.label]['hit'] += int(j in matched_truth)
     clean = sum(c['clean'] for c in per_class.values())
