@@ -98,12 +98,18 @@ def repeat_systems(sc: Scenario, teach_run: TeachRun, teach_bag: Path,
     assert camera is not None
     image_reloc = ImageRelocalizer(camera, teach_run.image_keyframes)
     detector = make_detector(default_model_path())
-    for spec in specs:
-        for system in systems:
-            yield spec, system, run_repeat(
-                sc.with_moved_objects() if spec.moved else sc, teach_run.teach_map, detector,
-                spec.start, goal[spec.kind], spec.kind, max_time_s=max_time_s, system=system,
-                image_reloc=image_reloc)
+    # one rendered world for every run (the objects moved into each run's places): a world
+    # per run left ~80 MB more resident after each of the first runs
+    world = SimWorld(sc, segmentation=False)
+    try:
+        for spec in specs:
+            for system in systems:
+                yield spec, system, run_repeat(
+                    sc.with_moved_objects() if spec.moved else sc, teach_run.teach_map,
+                    detector, spec.start, goal[spec.kind], spec.kind, max_time_s=max_time_s,
+                    system=system, image_reloc=image_reloc, world=world)
+    finally:
+        world.close()
 
 
 def run(sc: Scenario, full: bool = False, max_time_s: float = 120.0,

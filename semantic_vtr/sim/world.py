@@ -93,6 +93,9 @@ class SimWorld:
                  segmentation: bool = True, models_yaml: Path | None = None) -> None:
         import mujoco
         self._mj = mujoco
+        # MuJoCo keeps decoded meshes and textures in a process-wide cache (500 MB capacity) to
+        # load them faster the next time: ~85 MB resident for this room, for 0.3 s per world
+        mujoco.mj_setCacheCapacity(mujoco.mj_getCache(), 0)
         self.scenario = scenario
         self.cache_dir = cache_dir or default_cache_dir()
         cfg = models_yaml or Path(__file__).resolve().parents[2] / 'config' / 'sim_models.yaml'
