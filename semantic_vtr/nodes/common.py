@@ -64,8 +64,9 @@ class NodeThreads:
     callback in one node never holds back another's.
 
     rclpy's ``MultiThreadedExecutor`` (Jazzy, rclpy 7.1) at times delivered nothing for 1-2 s:
-    replaying a bag into the SLAM node through it lost 17-55 % of the camera frames out of the
-    sensor-QoS queue in some runs, never through per-node executors.
+    replaying a bag into the SLAM node through it lost 28-56 % of the camera frames out of the
+    sensor-QoS queue in 5 of 6 runs spun with ``spin_once`` (8-16 % in 2 of 5 with ``spin()``
+    in a thread), none through per-node executors.
 
     >>> # threads = NodeThreads([a, b], context); threads.start(); ...; threads.shutdown()
     """
