@@ -67,7 +67,7 @@ def clean_view_counts(sc: Scenario, bag: Path, every: int = 3, min_area_fraction
     from semantic_vtr.bench.sim_bench import clean_views
     from semantic_vtr.sim.world import SimWorld
     world = SimWorld(sc, segmentation=True)
-    area = float(world.camera.width * world.camera.height)
+    image_px = world.camera.width * world.camera.height
     clean = {o.name: 0 for o in sc.objects}
     any_size = dict(clean)
     try:
@@ -77,8 +77,7 @@ def clean_view_counts(sc: Scenario, bag: Path, every: int = 3, min_area_fraction
             world.set_robot_pose(*fr.true_pose)
             for b in clean_views(world, world.ground_truth_boxes(), min_area_fraction=0.0005):
                 any_size[b.name] += 1
-                clean[b.name] += (b.x_max - b.x_min) * (b.y_max - b.y_min) >= \
-                    min_area_fraction * area
+                clean[b.name] += b.area_px >= min_area_fraction * image_px
     finally:
         world.close()
     return clean, any_size

@@ -56,9 +56,9 @@ def clean_views(world: SimWorld, boxes: list[GroundTruthBox], min_area_fraction:
     """The boxes a detector can be asked to find in this render: not truncated, at least
     ``min_area_fraction`` of the image, at most ``1 - min_visible`` occluded (visible pixels /
     pixels of the object rendered alone)."""
-    w, h = world.camera.width, world.camera.height
+    image_px = world.camera.width * world.camera.height
     candidates = [b for b in boxes if not b.truncated and
-                  (b.x_max - b.x_min) * (b.y_max - b.y_min) / (w * h) >= min_area_fraction]
+                  b.area_px >= min_area_fraction * image_px]
     alone = world.silhouette_pixels([b.object_index for b in candidates])
     return [b for b in candidates if b.pixels >= min_visible * max(1, alone[b.object_index])]
 
@@ -82,13 +82,12 @@ def detector_recall(world: SimWorld, detector: Detector, poses: list[tuple[float
         pred_cls = np.array([d.class_id for d in dets], dtype=np.int64)
         pred_score = np.array([d.score for d in dets])
         matches = match_boxes(pred, pred_cls, pred_score, truth, truth_cls)
-        matched_truth = {j for _, j, _ in matches}
+        matched = {boxes[j].object_index for _, j, _ in matches}
         tp += len(matches)
         fp += len(dets) - len(matches)
         for b in clean_views(world, boxes, min_area_fraction, min_visible):
-            j = next(k for k, o in enumerate(boxes) if o.object_index == b.object_index)
             per_class[b.label]['clean'] += 1
-            per_class[b.label]['hit'] += int(j in matched_truth)
+            per_class[b.label]['hit'] += int(b.object_index in matched)
     clean = sum(c['clean'] for c in per_class.values())
     hits = sum(c['hit'] for c in per_class.values())
     return {

@@ -72,13 +72,12 @@ class NodeThreads:
     """
 
     def __init__(self, nodes: Iterable[Node], context: Context | None = None) -> None:
-        self.nodes = list(nodes)
         self._context = context
         self._executors: list[SingleThreadedExecutor] = []
         self._threads: list[threading.Thread] = []
         self.errors: list[tuple[str, BaseException]] = []  # (node, what ended its thread)
         self._started = False
-        for n in self.nodes:
+        for n in nodes:
             self._add(n)
 
     def _add(self, node: Node) -> None:
@@ -90,7 +89,6 @@ class NodeThreads:
 
     def add(self, node: Node) -> None:
         """Add a node (before or after :meth:`start`)."""
-        self.nodes.append(node)
         self._add(node)
         if self._started:
             self._threads[-1].start()

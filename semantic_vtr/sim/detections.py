@@ -33,7 +33,7 @@ def ground_truth_detections(boxes: list[GroundTruthBox], stamp_ns: int, width: i
     r = rng or np.random.default_rng(0)
     dets = []
     for b in boxes:
-        if (b.x_max - b.x_min) * (b.y_max - b.y_min) < min_area_fraction * width * height:
+        if b.area_px < min_area_fraction * width * height:
             continue
         if e.miss_rate and r.random() < e.miss_rate:
             continue

@@ -54,6 +54,11 @@ class GroundTruthBox:
     truncated: bool  # touches the image border
     distance_m: float
 
+    @property
+    def area_px(self) -> float:
+        """The box's area [pixels^2]."""
+        return (self.x_max - self.x_min) * (self.y_max - self.y_min)
+
 
 def camera_model(scenario: Scenario) -> PinholeCamera:
     """The pinhole model matching the rendered images (principal point at the image centre)."""
