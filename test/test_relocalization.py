@@ -108,6 +108,25 @@ def test_objects_of_one_label_alone_do_not_relocalise():
     assert abs(wrap_angle(both.transform.yaw_rad - 0.7)) < 1e-6
 
 
+def test_one_thing_under_two_labels_is_one_place():
+    # a potted plant also detected as a vase, in both runs: the pair is one piece of evidence
+    pos = [[0, 0, 0.4], [3, 0.5, 0.8], [1, 3, 0.3], [1.2, 3.1, 0.3], [4, 3.5, 0.4]]
+    labels = ['chair', 'tv', 'potted plant', 'vase', 'couch']
+    teach = objects(labels, pos)
+    truth = Similarity4(1.0, 0.7, (1.0, -2.0, 0.0))
+    rep = truth.inverse().apply(np.array(pos, dtype=float))
+    cfg = RobustConfig(min_inliers=4)
+    four = relocalize_robust(teach, objects(labels[:4], rep[:4], id0=10), cfg)
+    assert four.state == RelocState.NOT_RELOCALISED and '3 distinct places' in four.reason
+    assert four.inliers == 4
+    counted = relocalize_robust(teach, objects(labels[:4], rep[:4], id0=10),
+                                RobustConfig(min_inliers=4, same_place_rel=0.0))
+    assert counted.state == RelocState.RELOCALISED
+    five = relocalize_robust(teach, objects(labels, rep, id0=10), cfg)
+    assert five.state == RelocState.RELOCALISED
+    assert abs(wrap_angle(five.transform.yaw_rad - 0.7)) < 1e-6
+
+
 def test_empty_and_non_finite_maps():
     teach = objects(['chair', 'tv', 'plant', 'cup'], [[0, 0, 0], [2, 0, 0], [0, 2, 0], [3, 3, 0]])
     empty = objects([], np.zeros((0, 3)))

@@ -304,6 +304,11 @@ class RobustConfig:
     # chairs) can be permuted among themselves, so a fit of chairs alone is weak evidence
     # (moved_fwd01 and moved_fwd07 once arrived 3.7 m off on four chairs)
     min_labels: int = 2
+    # matched teach objects nearer each other than this many inlier thresholds count as one
+    # place toward min_inliers: one thing seen under two labels (a potted plant also taken for
+    # a vase, in the teach and in the repeat run) is one piece of evidence, not two (fwd01 once
+    # took a fix 2 m off on two chairs and such a plant/vase pair). 0: every object counts
+    same_place_rel: float = 1.5
     min_margin: int = 1  # best must explain this many more inliers than any distinct rival
     # ... and this many for a first fix (no prior yet): a wrong first fix sends the robot off,
     # a later one only delays it (the search motion keeps adding objects)
@@ -422,6 +427,24 @@ def _assign(q: NDArray[np.float64], T: NDArray[np.float64], same: NDArray[np.boo
     cost = np.where(same & (d < tau), d, big)
     rows, cols = linear_sum_assignment(cost)
     return [(int(r), int(c), float(d[r, c])) for r, c in zip(rows, cols) if cost[r, c] < big]
+
+
+def _places(points: NDArray[np.float64], radius: float) -> int:
+    """How many groups the points ``(N, 2)`` form when those within ``radius`` of each other
+    (transitively) are one group."""
+    n = len(points)
+    group = list(range(n))
+
+    def root(i: int) -> int:
+        while group[i] != i:
+            group[i] = group[group[i]]
+            i = group[i]
+        return i
+    if n > 1 and radius > 0:
+        d = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
+        for i, j in zip(*np.nonzero(np.triu(d < radius, 1))):
+            group[root(int(i))] = root(int(j))
+    return len({root(i) for i in range(n)})
 
 
 def _consistent_heights(assignment: list[tuple[int, int, float]], Rz: NDArray[np.float64],
@@ -572,6 +595,12 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
         return RelocalizationResult(RelocState.NOT_RELOCALISED,
                                     f'only {n_in} consistent objects (need {cfg.min_inliers})'
                                     f'{note}', confidence=0.0, **common_kwargs)  # type: ignore
+    places = _places(T[[a[1] for a in assignment]], cfg.same_place_rel * tau)
+    if places < cfg.min_inliers:
+        return RelocalizationResult(RelocState.NOT_RELOCALISED,
+                                    f'{n_in} objects agree but at only {places} distinct places '
+                                    f'(need {cfg.min_inliers}){note}', confidence=0.0,
+                                    **common_kwargs)  # type: ignore[arg-type]
     labels = sorted({teach.labels[a[1]] for a in assignment})
     if len(labels) < cfg.min_labels:
         return RelocalizationResult(RelocState.NOT_RELOCALISED,
