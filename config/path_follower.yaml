@@ -15,6 +15,7 @@ path_follower:
     initial_motion_max_s: 80.0  # the search motion before the first fix: a slow arc (radius 0.4 m),
     initial_motion_max_turns: 2.25  # turns of arc (in place: not counted), widening by initial_radius_growth_m per turn after the first
     initial_radius_growth_m: 0.3   # (within about 1.6 m of where it began: the start, or where it left to)
+    initial_turn_feature_balance: 0.2  # the first turn toward where SLAM tracks more features (feature_balance on slam/status) beyond this, else left
     initial_flip_after_s: 3.0   # SLAM not tracking this long: turn the other way (once; 0: never)
     initial_leave_after_turns: 1.0  # then leave toward the most free room seen (free_ahead_m on slam/status; 0: never)
     initial_leave_max_m: 1.2    # ... for half that depth, at most this far; then the tight arc again

@@ -130,6 +130,24 @@ def test_initial_arc_turns_away_when_slam_cannot_track():
     assert all(c.angular_rps < 0 for c in cmds[40:250])  # (it gives up at 26 s)
 
 
+def test_initial_turn_goes_toward_the_features_once():
+    """The first turn goes toward the side of the image where SLAM tracks more features (a
+    blank wall on the other side), chosen with the first balance known; a small imbalance or
+    none keeps the default (left)."""
+    def first_turns(balances, slam_ok=True):
+        f = GoalFollower(l_path(), FollowerConfig())
+        return [f.step(0.1 * k, None, None, relocalised=False, slam_ok=slam_ok,
+                       feature_balance=b).angular_rps for k, b in enumerate(balances)]
+    assert all(w < 0 for w in first_turns([-0.6] * 20))  # features on the right: turn right
+    assert all(w > 0 for w in first_turns([0.6] * 20))
+    assert all(w > 0 for w in first_turns([-0.1] * 20))  # too even to choose: left
+    assert all(w > 0 for w in first_turns([None] * 20))
+    assert all(w < 0 for w in first_turns([None, -0.6] + [0.9] * 20)[1:])  # chosen once
+    # it still turns the other way once when SLAM does not track: here from right to left
+    w = first_turns([-0.6] * 100, slam_ok=False)
+    assert all(v < 0 for v in w[:30]) and all(v > 0 for v in w[40:])
+
+
 def test_initial_spiral_widens_after_the_first_turn():
     cfg = FollowerConfig(initial_radius_growth_m=0.3, initial_motion_max_s=100.0,
                          initial_motion_max_rad=4.0 * math.pi, initial_leave_after_rad=0.0)

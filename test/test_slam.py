@@ -168,6 +168,22 @@ def test_free_ahead_is_the_near_obstacle_in_the_corridor_not_the_floor():
                                   np.arange(110)), 2.0) is None
 
 
+def test_feature_balance_says_where_the_texture_is():
+    """A blank wall on one side of the image, texture on the other: the frame says which side
+    the features are on (the search turns toward them)."""
+    cam = BagStreams(BAGS / 'lab_teach.mcap').camera
+    rng = np.random.default_rng(1)
+    texture = cv2.GaussianBlur(rng.integers(0, 255, (cam.height, cam.width), dtype=np.uint8),
+                               (5, 5), 1.5)
+    blank = np.full_like(texture, 128)
+    half = cam.width // 2
+    left = np.hstack([texture[:, :half], blank[:, half:]])
+    right = np.hstack([blank[:, :half], texture[:, half:]])
+    assert MonoSlam(cam).process(left, 0).feature_balance > 0.8
+    assert MonoSlam(cam).process(right, 0).feature_balance < -0.8
+    assert MonoSlam(cam).process(blank, 0).feature_balance == 0.0  # no features at all
+
+
 def test_implausible_pnp_poses_are_rejected(teach_run):
     slam = teach_run.slam
     T = slam.T_cw.copy()

@@ -68,6 +68,11 @@ class FollowerConfig:
     # longer baselines), within about 1.6 m of where it began (the start, or where it left to)
     initial_radius_growth_m: float = 0.3
     initial_flip_after_s: float = 3.0  # SLAM not tracking this long: turn the other way (once)
+    # the first turn goes toward the side of the image where SLAM tracks more features (their
+    # balance, left - right over all, beyond this), else left: toward the room, away from a
+    # blank wall beside the start (fwd02 turned left into a corner's walls and never got
+    # out); > 1: always left
+    initial_turn_feature_balance: float = 0.2
     # after this much turning without a fix the robot leaves its place (a corner, a wall):
     # toward the 30 deg sector where the views showed the most free room ahead (their median),
     # the arc is straightened for half of it, at most initial_leave_max_m, then the tight arc
@@ -176,6 +181,8 @@ class GoalFollower:
         self._initial_t0: float | None = None
         self._initial_turned = 0.0
         self._turn_sign = 1.0  # +1: the search arc turns left
+        self._turn_chosen = False  # the first turn's side, from the features, is chosen
+        self._flipped = False  # the search has turned the other way (it does so once)
         self._untracked_since: float | None = None
         # the base's pose since the follower began, dead-reckoned from its own commands
         self._search_xy = np.zeros(2)
@@ -202,7 +209,8 @@ class GoalFollower:
     # ------------------------------------------------------------------ main
     def step(self, now_s: float, pose: tuple[float, float, float] | None,
              pose_stamp_s: float | None, relocalised: bool, slam_ok: bool = True,
-             external_stop: bool = False, free_ahead_m: float | None = None) -> Command:
+             external_stop: bool = False, free_ahead_m: float | None = None,
+             feature_balance: float | None = None) -> Command:
         """One control step.
 
         Args:
@@ -215,6 +223,8 @@ class GoalFollower:
             free_ahead_m: how far the robot could drive straight on before SLAM's points
                 that are not the floor [m], if known: the search arcs keep off walls and
                 leave them with it.
+            feature_balance: (left - right) / all of the image features SLAM tracks, if
+                known: the search's first turn goes toward the side with more of them.
         """
         dt = 0.05 if self._last_t is None else max(1e-3, min(0.5, now_s - self._last_t))
         self._last_t = now_s
@@ -232,7 +242,7 @@ class GoalFollower:
         if self.state == FollowerState.GAVE_UP:
             return self._out(0.0, 0.0, 'gave up: not relocalised', dt, smooth=False)
         if not self.ever_relocalised and not relocalised:
-            return self._initial_motion(now_s, dt, slam_ok)
+            return self._initial_motion(now_s, dt, slam_ok, feature_balance)
         if not relocalised:
             return self._recover(now_s, dt, slam_ok)
         self._lost_since = None
@@ -247,10 +257,16 @@ class GoalFollower:
         self.ever_relocalised = True
         return self._drive(np.array(pose[:2]), float(pose[2]), dt)
 
-    def _initial_motion(self, now_s: float, dt: float, slam_ok: bool) -> Command:
+    def _initial_motion(self, now_s: float, dt: float, slam_ok: bool,
+                        feature_balance: float | None = None) -> Command:
         cfg = self.config
         if self._initial_t0 is None:
             self._initial_t0 = now_s
+        if not self._turn_chosen and feature_balance is not None and \
+                math.isfinite(feature_balance):
+            self._turn_chosen = True  # once, with the first image's features
+            if abs(feature_balance) > cfg.initial_turn_feature_balance:
+                self._turn_sign = 1.0 if feature_balance > 0 else -1.0
         self.state = FollowerState.INITIAL_MOTION
         if self.v > 0.01:  # turning in place (held) is no progress: only arcs use up turns
             self._initial_turned += abs(self.w) * dt
@@ -265,9 +281,10 @@ class GoalFollower:
             self._untracked_since = None
         elif self._untracked_since is None:
             self._untracked_since = now_s
-        elif cfg.initial_flip_after_s > 0 and self._turn_sign > 0 and \
+        elif cfg.initial_flip_after_s > 0 and not self._flipped and \
                 now_s - self._untracked_since > cfg.initial_flip_after_s:
-            self._turn_sign = -1.0  # once only: flipping back and forth drives straight on
+            self._turn_sign = -self._turn_sign  # once only: back and forth drives straight on
+            self._flipped = True
             self._untracked_since = now_s
         # after the first turn the arc may widen (a spiral), to see the room from new places
         turns = max(0.0, self._initial_turned / (2.0 * math.pi) - 1.0)

@@ -3,7 +3,7 @@
 Subscribes ``vtr/pose`` (the camera pose in ``teach_map``), ``vtr/relocalization`` (JSON),
 ``vtr/teach_path`` (nav_msgs/Path of the teach keyframes, transient-local), ``slam/status``
 (DiagnosticArray: LOST stops the robot; its ``free_ahead_m`` keeps the search off walls and
-steers it out of corners),
+steers it out of corners, its ``feature_balance`` picks the side of the search's first turn),
 ``vtr/teach_scale`` (metres per teach-map unit,
 transient-local, from the relocalizer) and ``vtr/stop``
 (std_msgs/Bool, an operator's stop). A ``control_hz`` timer on the node clock (sim time with
@@ -74,6 +74,11 @@ class PathFollowerNode(Node):
                 self, 'initial_radius_growth_m', 0.3,
                 'The search arc widens by this much per turn after the first [m].',
                 float_range=(0.0, 2.0)),
+            initial_turn_feature_balance=declare(
+                self, 'initial_turn_feature_balance', 0.2,
+                'The search first turns toward the side of the image where SLAM tracks more '
+                'features, when their balance (left - right over all, on slam/status) is beyond '
+                'this, else left (> 1: always left).', float_range=(0.0, 2.0)),
             initial_flip_after_s=declare(
                 self, 'initial_flip_after_s', 3.0,
                 'SLAM not tracking this long in the search: turn the other way, once [s] '
@@ -101,6 +106,7 @@ class PathFollowerNode(Node):
         self.relocalised = False
         self.slam_ok = True
         self.free_ahead_m: float | None = None
+        self.feature_balance: float | None = None
         self.stop = False
         self.metric_scale: float | None = None  # metres per teach-map unit
         self._path_msg: Path | None = None
@@ -165,6 +171,11 @@ class PathFollowerNode(Node):
             except ValueError:
                 depth = math.nan
             self.free_ahead_m = depth if math.isfinite(depth) and depth > 0 else None
+            try:
+                balance = float(values.get('feature_balance', 'nan'))
+            except ValueError:
+                balance = math.nan
+            self.feature_balance = balance if -1.0 <= balance <= 1.0 else None
 
     def _on_scale(self, msg: Float64) -> None:
         if math.isfinite(msg.data) and msg.data > 0:
@@ -185,7 +196,7 @@ class PathFollowerNode(Node):
             state, reason = FollowerState.WAITING.value, 'no taught path yet'
         else:
             c = self.core.step(now, self.pose, self.pose_stamp_s, self.relocalised, self.slam_ok,
-                               self.stop, self.free_ahead_m)
+                               self.stop, self.free_ahead_m, self.feature_balance)
             twist.linear.x, twist.angular.z = c.linear_mps, c.angular_rps
             state, reason = c.state.value, c.reason
             if c.goal_xy is not None:

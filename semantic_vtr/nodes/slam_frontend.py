@@ -183,6 +183,7 @@ class SlamFrontendNode(Node):
                                                                value=str(self.dropped))]
         if out is not None:
             values += [KeyValue(key='inliers', value=str(out.inliers)),
+                       KeyValue(key='feature_balance', value=f'{out.feature_balance:.3f}'),
                        KeyValue(key='latency_ms', value=f'{out.latency_ms:.2f}'),
                        KeyValue(key='keyframe', value=str(out.keyframe).lower())]
         if self.slam is not None:

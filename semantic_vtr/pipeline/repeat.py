@@ -127,6 +127,7 @@ class SemanticLocaliser:
         self.k = 0
         self.map_id = 0
         self.free_ahead_m: float | None = None  # how far it could drive on (the search)
+        self.feature_balance: float | None = None  # where SLAM's image features are (left +)
 
     @property
     def status(self) -> str:
@@ -144,6 +145,7 @@ class SemanticLocaliser:
         out = self.slam.process(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY), stamp_ns, odom)
         self.k += 1
         self.free_ahead_m = free_ahead_m(out, self.slam.metric_scale)
+        self.feature_balance = out.feature_balance
         pose = None
         if out.map_id != self.map_id:  # SLAM started a new map: the repeat map starts again
             self.map_id = out.map_id
@@ -186,7 +188,7 @@ class OdometryLocaliser:
         self.track = _OdometryDelta((float(path.xy[i, 0]), float(path.xy[i, 1]),
                                      float(path.heading[i])), (0.0, 0.0, 0.0), upm)
         self.status, self.objects = 'assumed at the start of the route', 0
-        self.free_ahead_m = None
+        self.free_ahead_m = self.feature_balance = None
 
     def step(self, image_bgr: NDArray[np.uint8], stamp_ns: int,
              odom: tuple[float, float, float]) -> tuple[tuple[float, float, float] | None,
@@ -208,7 +210,7 @@ class ImageLocaliser:
         self.k = 0
         self.fixes = 0
         self.status, self.objects = 'no image fix yet', 0
-        self.free_ahead_m = None
+        self.free_ahead_m = self.feature_balance = None
 
     def step(self, image_bgr: NDArray[np.uint8], stamp_ns: int,
              odom: tuple[float, float, float]) -> tuple[tuple[float, float, float] | None,
@@ -281,7 +283,8 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
             reloc_t = sim.time_s - t0
         cmd = follower.step(sim.time_s, pose, sim.time_s if pose else None,
                             relocalised and pose is not None, slam_ok,
-                            free_ahead_m=loc.free_ahead_m)
+                            free_ahead_m=loc.free_ahead_m,
+                            feature_balance=loc.feature_balance)
         sim.command(cmd.linear_mps, cmd.angular_rps)
         frame_ms.append((time.perf_counter() - a) * 1e3)
         s = sim.state

@@ -105,6 +105,9 @@ class SlamFrame:
     message: str = ''
     latency_ms: float = 0.0
     map_id: int = 0  # which map the pose is in: +1 each time the front-end starts a new one
+    # (left - right) / all of the image features it tracks in this image, in [-1, 1]: where
+    # the texture is (a search that turns toward it keeps SLAM tracking); 0 without features
+    feature_balance: float = 0.0
 
 
 def free_ahead_m(frame: SlamFrame, metric_scale: float | None, floor_below_m: float = 0.15,
@@ -345,6 +348,9 @@ class MonoSlam:
         else:
             out = self._track_frame(gray, stamp_ns)
         self.prev_gray = gray
+        if len(self.pts):
+            left = int(np.count_nonzero(self.pts[:, 0] < self.camera.cx))
+            out.feature_balance = (2 * left - len(self.pts)) / len(self.pts)
         out.latency_ms = (time.perf_counter() - t0) * 1e3
         return out
 
