@@ -7,6 +7,7 @@ slam_frontend:
     map_frame_id: slam_map
     max_features: 500
     camera_forward_m: 0.10     # optical centre ahead of base_link: odometry gives the camera's path
+    camera_height_m: 0.45      # optical centre above the floor: free_ahead_m (slam/status) counts what stands 0.15 m above it (0: unknown)
     odometry_bridge_after_frames: 20  # lost this long with odometry: go on dead-reckoned, same map (0: never)
     # intrinsics when no camera_info is published (all zero: wait for camera_info)
     fx: 0.0

@@ -166,6 +166,14 @@ def test_free_ahead_is_the_near_obstacle_in_the_corridor_not_the_floor():
     assert free_ahead_m(near, 2.0) < 0.8
     assert free_ahead_m(SlamFrame(0, SlamState.LOST, None, xyz, np.zeros((110, 2)),
                                   np.arange(110)), 2.0) is None
+    # a laptop on the floor, 0.25 m high, 1 m ahead: below the camera's 0.15 m it is not seen,
+    # above the floor's 0.15 m, with the camera's height known, it is
+    laptop = np.c_[rng.uniform(1.0, 1.1, 10), rng.uniform(-0.15, 0.15, 10), np.full(10, -0.2)]
+    low = SlamFrame(0, SlamState.TRACKING, T, np.vstack([xyz, laptop / 2.0]),
+                    np.zeros((120, 2)), np.arange(120))
+    assert free_ahead_m(low, 2.0) == pytest.approx(3.0)
+    assert free_ahead_m(low, 2.0, camera_height_m=0.45) < 1.2
+    assert free_ahead_m(frame, 2.0, camera_height_m=0.45) == pytest.approx(3.0)  # not the floor
 
 
 def test_feature_balance_says_where_the_texture_is():

@@ -71,6 +71,10 @@ class SlamFrontendNode(Node):
         forward = declare(self, 'camera_forward_m', 0.10,
                           'Optical centre ahead of the odometry frame (base_link) [m].',
                           float_range=(-5.0, 5.0))
+        self.camera_height_m = declare(
+            self, 'camera_height_m', 0.0, 'Optical centre above the floor [m]; > 0: what stands '
+            '0.15 m above the floor limits free_ahead_m on slam/status (0: what is within 0.15 m '
+            'below the camera).', float_range=(0.0, 5.0))
         bridge = declare(self, 'odometry_bridge_after_frames', 20,
                          'Lost this many frames with odometry: continue the map from the '
                          'dead-reckoned pose instead of starting a new one (0: never).',
@@ -191,7 +195,8 @@ class SlamFrontendNode(Node):
         if self.slam is not None and self.slam.metric_scale:
             values.append(KeyValue(key='metric_scale_m_per_unit',
                                    value=f'{self.slam.metric_scale:.6f}'))
-            depth = None if out is None else free_ahead_m(out, self.slam.metric_scale)
+            depth = None if out is None else free_ahead_m(out, self.slam.metric_scale,
+                                                          self.camera_height_m)
             if depth is not None:  # the follower's search stays off walls and leaves them
                 values.append(KeyValue(key='free_ahead_m', value=f'{depth:.3f}'))
         status = DiagnosticStatus(level=bytes([level]) if isinstance(level, int) else level,

@@ -144,7 +144,7 @@ class SemanticLocaliser:
         """(pose in the teach map, relocalised, SLAM tracking)."""
         out = self.slam.process(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY), stamp_ns, odom)
         self.k += 1
-        self.free_ahead_m = free_ahead_m(out, self.slam.metric_scale)
+        self.free_ahead_m = free_ahead_m(out, self.slam.metric_scale, self.camera_height_m)
         self.feature_balance = out.feature_balance
         pose = None
         if out.map_id != self.map_id:  # SLAM started a new map: the repeat map starts again

@@ -110,13 +110,19 @@ class SlamFrame:
     feature_balance: float = 0.0
 
 
-def free_ahead_m(frame: SlamFrame, metric_scale: float | None, floor_below_m: float = 0.15,
+def free_ahead_m(frame: SlamFrame, metric_scale: float | None,
+                 camera_height_m: float | None = None, obstacle_min_height_m: float = 0.15,
                  half_width_m: float = 0.3, half_angle_rad: float = math.radians(15.0),
                  percentile: float = 20.0) -> float | None:
     """How far the robot could drive straight on [m]: a low percentile of the depths of the
-    tracked points ahead that are not the floor (higher than ``floor_below_m`` below the
-    camera), within a corridor ``half_width_m`` wide near the camera and ``half_angle_rad``
-    wide far from it. None without a pose, a metric scale or 5 such points (a blank wall)."""
+    tracked points ahead that are not the floor, within a corridor ``half_width_m`` wide near
+    the camera and ``half_angle_rad`` wide far from it. Not the floor: with the camera's height
+    above the floor known, higher than ``obstacle_min_height_m`` above it (a laptop or a bottle
+    on the floor counts); else within ``obstacle_min_height_m`` below the camera. None without
+    a pose, a metric scale or 5 such points (a blank wall)."""
+    floor_below_m = camera_height_m - obstacle_min_height_m \
+        if camera_height_m and camera_height_m > 2.0 * obstacle_min_height_m \
+        else obstacle_min_height_m
     if not metric_scale or frame.T_map_cam is None or len(frame.points_xyz) < 5:
         return None
     rel = (frame.points_xyz - frame.T_map_cam[:3, 3]) * metric_scale
