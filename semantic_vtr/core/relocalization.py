@@ -432,19 +432,12 @@ def _assign(q: NDArray[np.float64], T: NDArray[np.float64], same: NDArray[np.boo
 def _places(points: NDArray[np.float64], radius: float) -> int:
     """How many groups the points ``(N, 2)`` form when those within ``radius`` of each other
     (transitively) are one group."""
-    n = len(points)
-    group = list(range(n))
-
-    def root(i: int) -> int:
-        while group[i] != i:
-            group[i] = group[group[i]]
-            i = group[i]
-        return i
-    if n > 1 and radius > 0:
-        d = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
-        for i, j in zip(*np.nonzero(np.triu(d < radius, 1))):
-            group[root(int(i))] = root(int(j))
-    return len({root(i) for i in range(n)})
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+    if len(points) < 2 or radius <= 0:
+        return len(points)
+    near = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2) < radius
+    return int(connected_components(csr_matrix(near), directed=False)[0])
 
 
 def _consistent_heights(assignment: list[tuple[int, int, float]], Rz: NDArray[np.float64],
@@ -564,6 +557,7 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
     assignment = best[4]
     n_in = best[1]
     matches = tuple((int(repeat.ids[a[0]]), int(teach.ids[a[1]])) for a in assignment)
+    matched_t = T[[a[1] for a in assignment]].reshape(-1, 2)  # the matched teach objects (xy)
     if assignment:
         rz = repeat.positions[[a[0] for a in assignment], 2]
         tz_all = teach.positions[[a[1] for a in assignment], 2] - s_b * rz
@@ -578,8 +572,7 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
     # predicted accuracy of the least-squares fit: sigma^2 / sum |p_i - centroid|^2 for the yaw
     yaw_std = pos_std = float('nan')
     if n_in >= 2:
-        pts = T[[a[1] for a in assignment]]
-        spread2 = float(((pts - pts.mean(axis=0)) ** 2).sum())
+        spread2 = float(((matched_t - matched_t.mean(axis=0)) ** 2).sum())
         dof = max(1, 2 * n_in - 4)
         sigma = max(math.sqrt(best[2] / dof) if n_in > 2 else 0.0, cfg.noise_floor_rel * tau)
         yaw_std = sigma / math.sqrt(max(spread2, 1e-18))
@@ -595,7 +588,7 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
         return RelocalizationResult(RelocState.NOT_RELOCALISED,
                                     f'only {n_in} consistent objects (need {cfg.min_inliers})'
                                     f'{note}', confidence=0.0, **common_kwargs)  # type: ignore
-    places = _places(T[[a[1] for a in assignment]], cfg.same_place_rel * tau)
+    places = _places(matched_t, cfg.same_place_rel * tau)
     if places < cfg.min_inliers:
         return RelocalizationResult(RelocState.NOT_RELOCALISED,
                                     f'{n_in} objects agree but at only {places} distinct places '
@@ -607,7 +600,7 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
                                     f'{n_in} objects agree but of {len(labels)} label(s) '
                                     f'({", ".join(labels)}; need {cfg.min_labels}){note}',
                                     confidence=0.0, **common_kwargs)  # type: ignore[arg-type]
-    spread = float(np.ptp(T[[a[1] for a in assignment]], axis=0).max())
+    spread = float(np.ptp(matched_t, axis=0).max())
     if spread < cfg.min_spread_rel * tau:
         return RelocalizationResult(RelocState.NOT_RELOCALISED,
                                     f'matched objects too close together (span {spread:.3g}, '

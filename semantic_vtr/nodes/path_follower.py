@@ -34,6 +34,14 @@ from semantic_vtr.nodes.common import declare, latched_qos, reliable_qos, run_no
 __all__ = ['PathFollowerNode', 'main']
 
 
+def _number(values: dict[str, str], key: str) -> float:
+    """A diagnostic value as a float, NaN when it is missing or not a number."""
+    try:
+        return float(values.get(key, 'nan'))
+    except ValueError:
+        return math.nan
+
+
 class PathFollowerNode(Node):
     """Thin wrapper around :class:`~semantic_vtr.core.follower.GoalFollower`."""
 
@@ -166,15 +174,8 @@ class PathFollowerNode(Node):
         if msg.status:
             values = {kv.key: kv.value for kv in msg.status[0].values}
             self.slam_ok = values.get('state', '') in ('TRACKING', 'RELOCALISED')
-            try:
-                depth = float(values.get('free_ahead_m', 'nan'))
-            except ValueError:
-                depth = math.nan
+            depth, balance = _number(values, 'free_ahead_m'), _number(values, 'feature_balance')
             self.free_ahead_m = depth if math.isfinite(depth) and depth > 0 else None
-            try:
-                balance = float(values.get('feature_balance', 'nan'))
-            except ValueError:
-                balance = math.nan
             self.feature_balance = balance if -1.0 <= balance <= 1.0 else None
 
     def _on_scale(self, msg: Float64) -> None:
