@@ -182,3 +182,59 @@ def test_detector_recall_on_rendered_views(short, world, shared_dir):
     # the benchmark (150 views of the lab) measures >= 70 %; 40 views: allow sampling noise
     assert res['recall_clean'] >= 0.6, res
     assert res['precision'] >= 0.6, res
+
+
+def test_the_base_cannot_drive_through_a_wall_and_its_bumper_says_where():
+    """The short room's east wall (x = 4 m, here at y = 1.2 m): driving at it the base stops
+    a radius short, odometry stops with it (the wheels stall), the centre bumper is pressed
+    and one contact is counted; turning in place there is allowed, and backing away is free."""
+    from semantic_vtr.sim.contacts import BUMPER_CENTRE, BUMPER_LEFT, BUMPER_RIGHT, Footprints
+    from semantic_vtr.sim.simulator import Simulator
+    sc = load_scenario(REPO / 'config' / 'scenario_short.yaml')
+    hx = sc.room_size[0] / 2.0
+    sim = Simulator(sc, start=(hx - 0.6, 1.2, 0.0), ground_truth=False)
+    try:
+        pressed = 0
+        for _ in range(30):  # 3 s at 0.3 m/s would take it 0.9 m: 0.3 m past the wall
+            sim.command(0.3, 0.0)
+            pressed |= sim.advance_to_next_frame().bumper
+        x_stop = sim.state.x
+        assert hx - 0.175 - 0.01 < x_stop < hx - 0.175 and pressed == BUMPER_CENTRE
+        assert sim.contact_events == 1 and sim.min_clearance_m > 0.17
+        assert sim.odom.x < hx - 0.6 + 0.45 * 1.05  # it measured the 0.42 m it drove, no more
+        for _ in range(3):
+            sim.command(0.0, 1.0)
+            sim.advance_to_next_frame()
+        assert sim.state.yaw > 0.1 and sim.state.x == pytest.approx(x_stop)
+        for _ in range(10):
+            sim.command(-0.2, 0.0)
+            sim.advance_to_next_frame()
+        assert sim.state.x < x_stop - 0.1
+    finally:
+        sim.close()
+    fp = Footprints.of_room(sc.room_size)
+    assert fp.bumper(hx - 0.1, 0.0, math.pi / 2, 0.175) == BUMPER_RIGHT
+    assert fp.bumper(hx - 0.1, 0.0, -math.pi / 2, 0.175) == BUMPER_LEFT
+    assert fp.bumper(hx - 0.1, 0.0, math.pi, 0.175) == 0  # behind: no rear bumper
+
+
+def test_objects_touch_by_their_low_footprint_and_no_protocol_start_is_inside_one():
+    """A plant is touched by its pot and lowest leaves, not by its crown's bounding box; every
+    start of the lab's protocol leaves the base clear of every wall, prop and object."""
+    from semantic_vtr.io.sim_recorder import plan_runs
+    from semantic_vtr.sim.contacts import Footprints
+    from semantic_vtr.sim.world import SimWorld
+    lab = load_scenario(REPO / 'config' / 'scenario_lab.yaml')
+    w = SimWorld(lab, segmentation=False)
+    try:
+        low = w.model_footprints(lab.robot.height_m)
+        box = {o.model: w.models[o.model].size_m for o in lab.objects}
+    finally:
+        w.close()
+    x0, x1, y0, y1 = low['plant']
+    assert (x1 - x0) * (y1 - y0) < 0.5 * box['plant'][0] * box['plant'][1]
+    assert 'wall_flat_tv' not in low  # the TVs hang on the walls above the robot
+    for run in plan_runs(lab):
+        fp = Footprints.of_scenario(lab.with_moved_objects() if run.moved else lab, low)
+        name, d = fp.nearest(run.start[0], run.start[1])
+        assert d > lab.robot.radius_m + 0.04, (run.name, name, d)  # 4 cm clear at least

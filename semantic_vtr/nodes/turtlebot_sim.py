@@ -2,10 +2,12 @@
 
 Subscribes ``cmd_vel`` (geometry_msgs/Twist). Publishes ``camera/image_raw`` (bgr8 Image) or
 ``camera/image_raw/compressed`` (JPEG), ``camera/camera_info``, ``odom`` (nav_msgs/Odometry),
-``ground_truth/pose`` (PoseStamped of base_link in ``world``), ``ground_truth/detections``
-(detection JSON from the segmentation pass) and ``/clock`` (sim time: run the graph with
-``use_sim_time:=true``). ``real_time_factor`` paces the simulation; a machine that renders
-slower than that runs slower than real time instead of dropping frames.
+``bumper`` (std_msgs/UInt8 at each frame: the bits pressed since the last one, 1 right, 2
+centre, 4 left, as a Kobuki's ``sensors/core``; the base cannot drive into walls, props or
+objects), ``ground_truth/pose`` (PoseStamped of base_link in ``world``),
+``ground_truth/detections`` (detection JSON from the segmentation pass) and ``/clock`` (sim
+time: run the graph with ``use_sim_time:=true``). ``real_time_factor`` paces the simulation; a
+machine that renders slower than that runs slower than real time instead of dropping frames.
 """
 from __future__ import annotations
 
@@ -20,7 +22,7 @@ import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
-from std_msgs.msg import String
+from std_msgs.msg import String, UInt8
 
 from semantic_vtr import conversions as cv
 from semantic_vtr.errors import ConfigError, SemanticVtrError
@@ -82,6 +84,7 @@ class TurtlebotSim(Node):
         self.pub_odom = self.create_publisher(Odometry, 'odom', reliable_qos(50))
         self.pub_gt = self.create_publisher(PoseStamped, 'ground_truth/pose', reliable_qos(10))
         self.pub_dets = self.create_publisher(String, 'ground_truth/detections', reliable_qos(10))
+        self.pub_bumper = self.create_publisher(UInt8, 'bumper', reliable_qos(10))
         self.pub_clock = self.create_publisher(Clock, '/clock', 10)
         self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, reliable_qos(10))
         self.frames = 0
@@ -158,6 +161,7 @@ class TurtlebotSim(Node):
                 self.pub_info.publish(cv.camera_to_camera_info(sim.camera, t,
                                                                self.camera_frame))
                 self.pub_gt.publish(true_pose_msg(t, *frame.true_pose))
+                self.pub_bumper.publish(UInt8(data=frame.bumper))
                 if self.publish_gt:
                     dets = ground_truth_detections(frame.boxes, t, sim.camera.width,
                                                    sim.camera.height, self.camera_frame)

@@ -76,6 +76,9 @@ class RobotConfig:
     odom_angular_noise: float = 0.03  # relative std of measured turn rate
     odom_linear_scale: float = 1.01  # systematic wheel-radius error
     odom_angular_bias_rps: float = 0.004  # gyro-like yaw drift
+    radius_m: float = 0.175  # the round base (what the bumper and the walls touch)
+    height_m: float = 0.45  # the top of the robot (its camera): what stands lower is touched
+    contacts: bool = True  # False: the robot passes through walls and objects (no bumper)
 
 
 @dataclass(frozen=True)

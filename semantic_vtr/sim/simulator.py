@@ -2,7 +2,10 @@
 
 :class:`Simulator` advances physics at ``robot.physics_hz`` and produces a :class:`SensorFrame`
 whenever a camera frame is due (``camera.rate_hz``), and odometry samples at
-``robot.odom_rate_hz``. The ``turtlebot_sim`` node, the bag recorder and the closed-loop repeat
+``robot.odom_rate_hz``. The base cannot drive into the walls, the props or the objects'
+footprints (:mod:`semantic_vtr.sim.contacts`): a step that would take it deeper into one keeps
+its place (it may still turn), its wheels stall (odometry sees no motion) and the bumper on
+that side is pressed. The ``turtlebot_sim`` node, the bag recorder and the closed-loop repeat
 benchmark all drive this same class.
 """
 from __future__ import annotations
@@ -15,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from semantic_vtr.core.camera import PinholeCamera
+from semantic_vtr.sim.contacts import Footprints
 from semantic_vtr.sim.robot import BaseState, KobukiBase, WheelOdometry
 from semantic_vtr.sim.scenario import Scenario
 from semantic_vtr.sim.world import GroundTruthBox, SimWorld
@@ -41,6 +45,7 @@ class SensorFrame:
     true_pose: tuple[float, float, float]  # base_link in world: x, y, yaw
     odometry: OdometrySample
     boxes: list[GroundTruthBox] = field(default_factory=list)
+    bumper: int = 0  # bits pressed since the last frame (contacts.BUMPER_*)
 
 
 class Simulator:
@@ -71,6 +76,20 @@ class Simulator:
         self._next_odom_ns = start_time_ns
         self.odom_samples: list[OdometrySample] = []
         self.distance_m = 0.0
+        r = scenario.robot
+        self.footprints = Footprints.of_scenario(
+            scenario, self.world.model_footprints(r.height_m), r.height_m) if r.contacts \
+            else None
+        self._reset_contacts()
+
+    def _reset_contacts(self) -> None:
+        s = self.base.state
+        self.clearance_m = math.inf if self.footprints is None else \
+            self.footprints.clearance(s.x, s.y)
+        self.contact_events = 0  # times the base came into contact with something
+        self.min_clearance_m = self.clearance_m
+        self._touching = False
+        self._bumper = 0
 
     @property
     def camera(self) -> PinholeCamera:
@@ -97,9 +116,28 @@ class Simulator:
         dt = self.dt_ns / 1e9
         x0, y0 = self.base.state.x, self.base.state.y
         s = self.base.step(dt, self.time_s)
+        if self.footprints is not None:
+            self._contact(x0, y0, s)
         self.odom.update(s.v, s.w, dt)
         self.distance_m += math.hypot(s.x - x0, s.y - y0)
         self.time_ns += self.dt_ns
+
+    def _contact(self, x0: float, y0: float, s: BaseState) -> None:
+        """Keep the base out of what it touches and press the bumper."""
+        assert self.footprints is not None
+        radius = self.scenario.robot.radius_m
+        d = self.footprints.clearance(s.x, s.y)
+        touching = d < radius
+        if touching:  # the bumper on that side (none behind) is pressed
+            self._bumper |= self.footprints.bumper(s.x, s.y, s.yaw, radius)
+            self.contact_events += not self._touching
+            if d < self.clearance_m:  # deeper into it: the obstacle holds the base
+                s.x, s.y, s.v = x0, y0, 0.0
+                d = self.clearance_m
+        # one contact lasts until the base is 5 mm clear (it creeps on while pushing)
+        self._touching = touching or (self._touching and d < radius + 0.005)
+        self.clearance_m = d
+        self.min_clearance_m = min(self.min_clearance_m, d)
 
     def advance_to_next_frame(self) -> SensorFrame:
         """Step until the next camera instant, collecting odometry on the way, and render."""
@@ -116,8 +154,9 @@ class Simulator:
         self.world.set_robot_pose(s.x, s.y, s.yaw)
         image = self.world.render_rgb(self.rng)
         boxes = self.world.ground_truth_boxes() if self.ground_truth else []
+        bumper, self._bumper = self._bumper, 0
         return SensorFrame(self.time_ns, image, (s.x, s.y, s.yaw), self._odometry_sample(),
-                           boxes)
+                           boxes, bumper)
 
     def pop_odometry(self) -> list[OdometrySample]:
         out, self.odom_samples = self.odom_samples, []
@@ -130,6 +169,7 @@ class Simulator:
                                   seed=self.odom.rng.integers(1 << 31) if seed is None else seed)
         self.odom_samples = []
         self.distance_m = 0.0
+        self._reset_contacts()
 
     def close(self) -> None:
         self.world.close()

@@ -174,6 +174,27 @@ class SimWorld:
             out.append(local @ d.geom_xmat[g].reshape(3, 3).T + d.geom_xpos[g])
         return np.concatenate(out) if out else np.zeros((0, 3))
 
+    def model_footprints(self, max_z_m: float) -> dict[str, tuple[float, float, float, float]]:
+        """Per model in the room: the extent ``(x0, x1, y0, y1)`` [m], in the object's own
+        frame, of its mesh vertices below ``max_z_m`` above the floor -- what a ground robot's
+        base can touch (a plant's pot and lowest leaves, not its crown); models with no part
+        that low are left out."""
+        out: dict[str, tuple[float, float, float, float]] = {}
+        for i, o in enumerate(self.objects):
+            if o.model in out:
+                continue
+            v = self.object_vertices(i)
+            q = self.data.mocap_quat[self._object_mocap[i]]
+            yaw = 2.0 * math.atan2(q[3], q[0])
+            pos = self.data.mocap_pos[self._object_mocap[i]]
+            low = v[v[:, 2] < max_z_m, :2] - pos[:2]
+            if not len(low):
+                continue
+            c, s = math.cos(yaw), math.sin(yaw)
+            lx, ly = c * low[:, 0] + s * low[:, 1], -s * low[:, 0] + c * low[:, 1]
+            out[o.model] = (float(lx.min()), float(lx.max()), float(ly.min()), float(ly.max()))
+        return out
+
     def move_object(self, index: int, x: float, y: float, yaw_rad: float) -> None:
         mid = self._object_mocap[index]
         self.data.mocap_pos[mid][:2] = (x, y)
