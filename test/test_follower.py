@@ -307,3 +307,48 @@ def test_relocalisation_lost_stops_then_searches_then_gives_up():
         never.step(0.05 * k, (0.0, 0.0, 0.0), 0.05 * k, relocalised=True)
     assert all(never.step(1.0 + k, None, None, relocalised=False).state ==
                FollowerState.STOPPED for k in range(50))
+
+
+def test_a_bumper_press_backs_off_and_turns_away_from_the_side_hit():
+    """Pressed on the left while searching, the robot backs off 0.15 m (immediately, no
+    smoothing), turns right about 45 deg in place, then searches on; pressed on the right it
+    turns left; the centre alone keeps the search's turn; while driving it goes back to the
+    path after the back-off."""
+    cfg = FollowerConfig()
+
+    def after_press(bits, relocalised=False, steps=80):
+        f = GoalFollower(l_path(), cfg)
+        for k in range(20):  # searching (or driving) for 1 s
+            f.step(0.05 * k, (0.0, -0.3, 0.0), 0.05 * k, relocalised=relocalised)
+        return f, [f.step(0.05 * k, (0.0, -0.3, 0.0), 0.05 * k, relocalised=relocalised,
+                          bumper=bits if k == 20 else 0) for k in range(20, 20 + steps)]
+
+    f, cmds = after_press(4)
+    assert cmds[0].state == FollowerState.BUMPED and cmds[0].linear_mps == -0.1
+    back = [c for c in cmds if 'backing off' in c.reason]
+    turn = [c for c in cmds if 'turning away' in c.reason]
+    assert math.isclose(sum(-c.linear_mps for c in back) * 0.05, 0.15, abs_tol=0.011)
+    assert all(c.angular_rps == 0.0 for c in back) and all(c.linear_mps == 0.0 for c in turn)
+    assert all(c.angular_rps < 0 for c in turn)  # hit on the left: turn right
+    assert math.isclose(sum(-c.angular_rps for c in turn) * 0.05, math.radians(45), abs_tol=0.04)
+    assert cmds[-1].state == FollowerState.INITIAL_MOTION and f.bumps == 1
+    _, cmds = after_press(1)
+    assert all(c.angular_rps > 0 for c in cmds if 'turning away' in c.reason)  # right: left
+    _, cmds = after_press(2)
+    assert all(c.angular_rps > 0 for c in cmds if 'turning away' in c.reason)  # the search's
+    _, cmds = after_press(4, relocalised=True)
+    assert cmds[0].linear_mps < 0 and cmds[-1].state == FollowerState.DRIVING
+
+
+def test_the_bumper_is_held_while_backing_off_and_ends_the_repeat_when_blocked():
+    cfg = FollowerConfig(bump_max=3)
+    f = GoalFollower(l_path(), cfg)
+    # pressed on every step: one press per back-off (it backs off, then is pressed again)
+    cmds = [f.step(0.05 * k, None, None, relocalised=False, bumper=2) for k in range(400)]
+    assert f.bumps == 3 and cmds[-1].state == FollowerState.GAVE_UP
+    assert 'blocked' in cmds[-1].reason and (cmds[-1].linear_mps, cmds[-1].angular_rps) == \
+        (0.0, 0.0)
+    # an operator's stop wins over the back-off
+    f = GoalFollower(l_path(), cfg)
+    c = f.step(0.0, None, None, relocalised=False, external_stop=True, bumper=4)
+    assert (c.linear_mps, c.angular_rps) == (0.0, 0.0) and c.state == FollowerState.STOPPED

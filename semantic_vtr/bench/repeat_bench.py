@@ -25,7 +25,7 @@ from semantic_vtr.pipeline.repeat import RepeatResult, route_goals, run_repeat, 
 from semantic_vtr.sim.scenario import Scenario
 from semantic_vtr.sim.world import SimWorld
 
-__all__ = ['PAPER_TABLE_I', 'clearances', 'repeat_systems', 'run']
+__all__ = ['PAPER_TABLE_I', 'repeat_systems', 'run']
 
 PAPER_TABLE_I = {'forward': {'end_error_m': (0.41, 0.26), 'heading_error_deg': (10.5, 9.4)},
                  'backward': {'end_error_m': (0.60, 0.20), 'heading_error_deg': (63.1, 19.2)}}
@@ -37,28 +37,6 @@ def _stats(values: list[float]) -> dict[str, float] | None:
     return {'mean': round(statistics.fmean(values), 3),
             'std': round(statistics.pstdev(values), 3), 'median': round(statistics.median(values),
                                                                         3)}
-
-
-def clearances(sc: Scenario, trajectory: list[tuple[float, float, float]]) -> dict[str, float]:
-    """How close the robot's centre came to the walls, the props (boxes) and the objects'
-    centres [m] along its true path. The simulator has no contacts (the robot would pass
-    through): a Kobuki (radius 0.175 m) below 0.175 m of a wall or a prop would have hit it."""
-    xy = np.array([(x, y) for x, y, _ in trajectory]).reshape(-1, 2)
-    if not len(xy):
-        return {}
-    hx, hy = sc.room_size[0] / 2.0, sc.room_size[1] / 2.0
-    wall = float(np.minimum(hx - np.abs(xy[:, 0]), hy - np.abs(xy[:, 1])).min())
-    prop = math.inf
-    for p in sc.props:  # distance to each box footprint, in the box's frame
-        c, s = math.cos(p.yaw_rad), math.sin(p.yaw_rad)
-        d = xy - (p.x, p.y)
-        local = np.abs(np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], 1))
-        prop = min(prop, float(np.linalg.norm(np.maximum(
-            local - np.array(p.size[:2]) / 2.0, 0.0), axis=1).min()))
-    obj = min((float(np.hypot(xy[:, 0] - o.x, xy[:, 1] - o.y).min()) for o in sc.objects),
-              default=math.inf)
-    return {'closest_wall_m': round(wall, 3), 'closest_prop_m': round(prop, 3),
-            'closest_object_centre_m': round(obj, 3)}
 
 
 SYSTEM_NOTES = {
@@ -81,6 +59,9 @@ def _group_summary(g: list[dict[str, Any]]) -> dict[str, Any]:
                                   default=None),
             'closest_prop_m': min((r['closest_prop_m'] for r in g if 'closest_prop_m' in r),
                                   default=None),
+            'closest_object_m': min((r['closest_object_m'] for r in g
+                                     if 'closest_object_m' in r), default=None),
+            'runs_with_contacts': sum(1 for r in g if r.get('contacts')),
             'frame_ms_median': round(float(np.median(ms)), 1) if ms else None,
             'frame_ms_p90': round(float(np.percentile(
                 [r['p90_frame_ms'] for r in g if r['p90_frame_ms']], 90)), 1) if ms else None}
@@ -141,9 +122,7 @@ def run(sc: Scenario, full: bool = False, max_time_s: float = 120.0,
                        spec.start[0] - res.goal_pose[0], spec.start[1] - res.goal_pose[1]),
                        3), **res.to_dict(),
                    'p90_frame_ms': round(float(np.percentile(res.frame_ms, 90)), 1)
-                   if res.frame_ms else None,
-                   **clearances(sc.with_moved_objects() if spec.moved else sc,
-                                res.trajectory)}
+                   if res.frame_ms else None}
             rows.append(row)
             if log is not None:
                 log(f"{system:13s} {spec.name:12s} {row['final_state']:9s} end "

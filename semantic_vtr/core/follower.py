@@ -39,7 +39,9 @@ class FollowerState(str, enum.Enum):
     ARRIVED = 'ARRIVED'
     STOPPED = 'STOPPED'  # a safety stop (reason given)
     RECOVERING = 'RECOVERING'  # relocalisation lost while driving: the slow search arc again
-    GAVE_UP = 'GAVE_UP'  # the initial motion (or a recovery) did not relocalise in time
+    GAVE_UP = 'GAVE_UP'  # the initial motion (or a recovery) did not relocalise in time, or
+    # the bumper was pressed bump_max times
+    BUMPED = 'BUMPED'  # the bumper was pressed: backing off and turning away
 
 
 @dataclass(frozen=True)
@@ -98,12 +100,23 @@ class FollowerConfig:
     # give up). A standing robot sees nothing new, so waiting alone would never resolve it.
     recovery_after_s: float = 2.0  # < 0: never search, stay stopped
     recovery_max_s: float = 30.0
+    # The Kobuki's bumper (bits 1 right, 2 centre, 4 left, as kobuki_ros's SensorState):
+    # pressed, the robot backs off bump_back_off_m, turns bump_turn_rad away from the side
+    # that was hit (the centre alone: the way the search turns) and goes on; the heading it hit
+    # counts as blocked for the search. The bump_max-th press ends the repeat (blocked).
+    bump_back_off_m: float = 0.15
+    bump_back_off_mps: float = 0.1
+    bump_turn_rad: float = math.radians(45.0)
+    bump_turn_rps: float = 0.6
+    bump_max: int = 8
 
     def __post_init__(self) -> None:
         if self.direction not in ('forward', 'backward'):
             raise ValueError(f"direction must be 'forward' or 'backward', got {self.direction!r}")
         if self.controller not in ('pursuit', 'paper'):
             raise ValueError(f"controller must be 'pursuit' or 'paper', got {self.controller!r}")
+        if self.bump_back_off_mps <= 0 or self.bump_turn_rps <= 0 or self.bump_max < 1:
+            raise ValueError('bump_back_off_mps and bump_turn_rps must be > 0, bump_max >= 1')
 
 
 @dataclass(frozen=True)
@@ -195,6 +208,8 @@ class GoalFollower:
         self._left = False  # the search has left its first place
         self.ever_relocalised = False
         self._lost_since: float | None = None
+        self.bumps = 0  # bumper presses so far
+        self._bump: tuple[float, float] | None = None  # (time of the press, turn sign)
 
     # ------------------------------------------------------------------ units
     def _to_m(self, d_units: float) -> float:
@@ -210,7 +225,7 @@ class GoalFollower:
     def step(self, now_s: float, pose: tuple[float, float, float] | None,
              pose_stamp_s: float | None, relocalised: bool, slam_ok: bool = True,
              external_stop: bool = False, free_ahead_m: float | None = None,
-             feature_balance: float | None = None) -> Command:
+             feature_balance: float | None = None, bumper: int = 0) -> Command:
         """One control step.
 
         Args:
@@ -225,6 +240,7 @@ class GoalFollower:
                 leave them with it.
             feature_balance: (left - right) / all of the image features SLAM tracks, if
                 known: the search's first turn goes toward the side with more of them.
+            bumper: the bumper bits pressed since the last step (0: none, or no bumper).
         """
         dt = 0.05 if self._last_t is None else max(1e-3, min(0.5, now_s - self._last_t))
         self._last_t = now_s
@@ -240,7 +256,12 @@ class GoalFollower:
         if self.state == FollowerState.ARRIVED:
             return self._out(0.0, 0.0, 'arrived', dt, smooth=False)
         if self.state == FollowerState.GAVE_UP:
-            return self._out(0.0, 0.0, 'gave up: not relocalised', dt, smooth=False)
+            return self._out(0.0, 0.0, 'gave up: ' + (
+                'blocked' if self.bumps >= self.config.bump_max else 'not relocalised'), dt,
+                smooth=False)
+        bumped = self._bumped(now_s, dt, bumper)
+        if bumped is not None:
+            return bumped
         if not self.ever_relocalised and not relocalised:
             return self._initial_motion(now_s, dt, slam_ok, feature_balance)
         if not relocalised:
@@ -256,6 +277,36 @@ class GoalFollower:
             return self._stop(f'pose is stale ({now_s - pose_stamp_s:.2f} s old)')
         self.ever_relocalised = True
         return self._drive(np.array(pose[:2]), float(pose[2]), dt)
+
+    def _bumped(self, now_s: float, dt: float, bumper: int) -> Command | None:
+        """The back-off after a bumper press, or None when there is none to do."""
+        cfg = self.config
+        if bumper and self._bump is None:
+            self.bumps += 1
+            if self.bumps >= cfg.bump_max:
+                self.state = FollowerState.GAVE_UP
+                return self._out(0.0, 0.0, f'gave up: blocked (bumper pressed {self.bumps} '
+                                 'times)', dt, smooth=False)
+            left, right = bool(bumper & 4), bool(bumper & 1)
+            sign = -1.0 if left and not right else 1.0 if right and not left else \
+                self._turn_sign
+            self._bump = (now_s, sign)
+            # what it hit is ahead at this heading: the search holds there (for 3 s)
+            self._views.append((float(self._search_xy[0]), float(self._search_xy[1]),
+                                self._search_yaw, 0.0, now_s))
+        if self._bump is None:
+            return None
+        t0, sign = self._bump
+        back_s = cfg.bump_back_off_m / cfg.bump_back_off_mps
+        self.state = FollowerState.BUMPED
+        if now_s - t0 < back_s:
+            return self._out(-cfg.bump_back_off_mps, 0.0, 'bumper pressed: backing off', dt,
+                             smooth=False)
+        if now_s - t0 < back_s + cfg.bump_turn_rad / cfg.bump_turn_rps:
+            return self._out(0.0, sign * cfg.bump_turn_rps, 'bumper pressed: turning away',
+                             dt, smooth=False)
+        self._bump = None
+        return None
 
     def _initial_motion(self, now_s: float, dt: float, slam_ok: bool,
                         feature_balance: float | None = None) -> Command:

@@ -4,13 +4,14 @@ Subscribes ``vtr/pose`` (the camera pose in ``teach_map``), ``vtr/relocalization
 ``vtr/teach_path`` (nav_msgs/Path of the teach keyframes, transient-local), ``slam/status``
 (DiagnosticArray: LOST stops the robot; its ``free_ahead_m`` keeps the search off walls and
 steers it out of corners, its ``feature_balance`` picks the side of the search's first turn),
-``vtr/teach_scale`` (metres per teach-map unit,
-transient-local, from the relocalizer) and ``vtr/stop``
-(std_msgs/Bool, an operator's stop). A ``control_hz`` timer on the node clock (sim time with
-``use_sim_time``) publishes ``cmd_vel`` (geometry_msgs/Twist; remap to ``commands/velocity``
-for kobuki_ros), ``vtr/goal`` (PoseStamped) and ``vtr/status`` (DiagnosticArray with the state
-and the reason). Zero velocity whenever the pose is stale, SLAM is lost, the relocalisation is
-not RELOCALISED, an input is NaN, or the stop is set.
+``vtr/teach_scale`` (metres per teach-map unit, transient-local, from the relocalizer),
+``bumper`` (std_msgs/UInt8, the Kobuki's bumper bits as kobuki_ros's ``sensors/core`` has
+them: 1 right, 2 centre, 4 left; a press makes the robot back off and turn away) and
+``vtr/stop`` (std_msgs/Bool, an operator's stop). A ``control_hz`` timer on the node clock (sim
+time with ``use_sim_time``) publishes ``cmd_vel`` (geometry_msgs/Twist; remap to
+``commands/velocity`` for kobuki_ros), ``vtr/goal`` (PoseStamped) and ``vtr/status``
+(DiagnosticArray with the state and the reason). Zero velocity whenever the pose is stale,
+SLAM is lost, the relocalisation is not RELOCALISED, an input is NaN, or the stop is set.
 """
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Path
 import numpy as np
 from rclpy.node import Node
-from std_msgs.msg import Bool, Float64, String
+from std_msgs.msg import Bool, Float64, String, UInt8
 
 from semantic_vtr import conversions as cv
 from semantic_vtr.core.follower import (base_pose_from_camera, FollowerConfig, FollowerState,
@@ -102,7 +103,14 @@ class PathFollowerNode(Node):
             search_clearance_m=declare(
                 self, 'search_clearance_m', 0.5,
                 'The search turns in place while SLAM sees something nearer than this ahead '
-                '(not the floor) [m].', float_range=(0.0, 5.0)))
+                '(not the floor) [m].', float_range=(0.0, 5.0)),
+            bump_back_off_m=declare(
+                self, 'bump_back_off_m', 0.15,
+                'A bumper press: back off this far, then turn away from the side hit [m].',
+                float_range=(0.0, 1.0)),
+            bump_max=declare(self, 'bump_max', 8,
+                             'The repeat ends (GAVE_UP, blocked) at this many bumper presses.',
+                             int_range=(1, 1000)))
         self.camera_forward_m = declare(self, 'camera_forward_m', 0.10,
                                         'Optical centre ahead of base_link [m].',
                                         float_range=(-1.0, 1.0))
@@ -116,6 +124,7 @@ class PathFollowerNode(Node):
         self.free_ahead_m: float | None = None
         self.feature_balance: float | None = None
         self.stop = False
+        self.bumper = 0  # bits pressed since the last control step
         self.metric_scale: float | None = None  # metres per teach-map unit
         self._path_msg: Path | None = None
         self.pub_cmd = self.create_publisher(Twist, 'cmd_vel', reliable_qos())
@@ -127,6 +136,7 @@ class PathFollowerNode(Node):
         self.create_subscription(DiagnosticArray, 'slam/status', self._on_slam, reliable_qos())
         self.create_subscription(Float64, 'vtr/teach_scale', self._on_scale, latched_qos())
         self.create_subscription(Bool, 'vtr/stop', self._on_stop, reliable_qos())
+        self.create_subscription(UInt8, 'bumper', self._on_bumper, reliable_qos())
         self.timer = self.create_timer(period, self.tick)
 
     def _on_path(self, msg: Path) -> None:
@@ -190,6 +200,9 @@ class PathFollowerNode(Node):
     def _on_stop(self, msg: Bool) -> None:
         self.stop = bool(msg.data)
 
+    def _on_bumper(self, msg: UInt8) -> None:
+        self.bumper |= int(msg.data) & 7  # held until the next control step
+
     def tick(self) -> None:
         now = self.get_clock().now().nanoseconds / 1e9
         twist = Twist()
@@ -197,7 +210,9 @@ class PathFollowerNode(Node):
             state, reason = FollowerState.WAITING.value, 'no taught path yet'
         else:
             c = self.core.step(now, self.pose, self.pose_stamp_s, self.relocalised, self.slam_ok,
-                               self.stop, self.free_ahead_m, self.feature_balance)
+                               self.stop, self.free_ahead_m, self.feature_balance,
+                               self.bumper)
+            self.bumper = 0
             twist.linear.x, twist.angular.z = c.linear_mps, c.angular_rps
             state, reason = c.state.value, c.reason
             if c.goal_xy is not None:

@@ -47,6 +47,8 @@ class RepeatResult:
     # the base pose the follower was given at each step (teach_map frame), None when it had none
     estimates: list[tuple[float, float, float] | None] = field(default_factory=list)
     frame_ms: list[float] = field(default_factory=list)
+    contacts: int = 0  # times the base touched a wall, a prop or an object (the simulator's)
+    closest_m: dict[str, float] = field(default_factory=dict)  # wall, prop, object [m]
 
     def to_dict(self) -> dict[str, Any]:
         return {'start': [round(v, 3) for v in self.start], 'direction': self.direction,
@@ -58,7 +60,8 @@ class RepeatResult:
                 round(self.relocalised_after_s, 1),
                 'median_frame_ms': round(float(np.median(self.frame_ms)), 1) if self.frame_ms
                 else None, 'repeat_objects': self.repeat_objects,
-                'relocalisation': self.relocalisation}
+                'relocalisation': self.relocalisation, 'contacts': self.contacts,
+                **{f'closest_{k}_m': round(v, 3) for k, v in self.closest_m.items()}}
 
 
 CAMERA_FORWARD_M = 0.10  # the optical centre ahead of base_link (path_follower's default)
@@ -284,7 +287,7 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
         cmd = follower.step(sim.time_s, pose, sim.time_s if pose else None,
                             relocalised and pose is not None, slam_ok,
                             free_ahead_m=loc.free_ahead_m,
-                            feature_balance=loc.feature_balance)
+                            feature_balance=loc.feature_balance, bumper=frame.bumper)
         sim.command(cmd.linear_mps, cmd.angular_rps)
         frame_ms.append((time.perf_counter() - a) * 1e3)
         s = sim.state
@@ -294,10 +297,12 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
         if state in (FollowerState.ARRIVED, FollowerState.GAVE_UP):
             break
     s = sim.state
+    closest = {} if sim.footprints is None else \
+        sim.footprints.closest(np.array([p[:2] for p in traj]))
     if world is None:
         sim.close()
     return RepeatResult(start, direction, state.value, reason, (s.x, s.y, s.yaw), goal_pose,
                         math.hypot(s.x - goal_pose[0], s.y - goal_pose[1]),
                         abs(math.degrees(float(wrap_angle(s.yaw - goal_pose[2])))),
                         sim.time_s - t0, reloc_t, loc.objects, loc.status, traj, estimates,
-                        frame_ms)
+                        frame_ms, sim.contact_events, closest)
