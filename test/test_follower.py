@@ -336,6 +336,12 @@ def test_a_bumper_press_backs_off_and_turns_away_from_the_side_hit():
     assert all(c.angular_rps > 0 for c in cmds if 'turning away' in c.reason)  # right: left
     _, cmds = after_press(2)
     assert all(c.angular_rps > 0 for c in cmds if 'turning away' in c.reason)  # the search's
+    # hit head on, 45 deg is not enough: it turns in place on until the point it would drive
+    # to (0.35 m ahead) is 0.3 m clear of where it touched
+    held = [c for c in cmds if 'bumper touched' in c.reason]
+    assert held and all(c.linear_mps == 0.0 for c in held)
+    first_on = next(i for i, c in enumerate(cmds) if c.linear_mps > 0)
+    assert sum(abs(c.angular_rps) for c in cmds[:first_on]) * 0.05 > math.radians(50)
     _, cmds = after_press(4, relocalised=True)
     assert cmds[0].linear_mps < 0 and cmds[-1].state == FollowerState.DRIVING
 

@@ -102,13 +102,16 @@ class FollowerConfig:
     recovery_max_s: float = 30.0
     # The Kobuki's bumper (bits 1 right, 2 centre, 4 left, as kobuki_ros's SensorState):
     # pressed, the robot backs off bump_back_off_m, turns bump_turn_rad away from the side
-    # that was hit (the centre alone: the way the search turns) and goes on; the heading it hit
-    # counts as blocked for the search. The bump_max-th press ends the repeat (blocked).
+    # that was hit (the centre alone: the way the search turns) and goes on; the search then
+    # turns in place while the point it would drive to (search_lookahead_m ahead) is within
+    # search_half_width_m + 0.1 m of a place the bumper touched. The bump_max-th press ends
+    # the repeat (blocked).
     bump_back_off_m: float = 0.15
     bump_back_off_mps: float = 0.1
     bump_turn_rad: float = math.radians(45.0)
     bump_turn_rps: float = 0.6
     bump_max: int = 8
+    bump_rim_m: float = 0.2  # where a press touched: this far from the base's centre
 
     def __post_init__(self) -> None:
         if self.direction not in ('forward', 'backward'):
@@ -209,6 +212,7 @@ class GoalFollower:
         self.ever_relocalised = False
         self._lost_since: float | None = None
         self.bumps = 0  # bumper presses so far
+        self._touched: list[NDArray[np.float64]] = []  # where, in the search's frame
         self._bump: tuple[float, float] | None = None  # (time of the press, turn sign)
 
     # ------------------------------------------------------------------ units
@@ -291,9 +295,11 @@ class GoalFollower:
             sign = -1.0 if left and not right else 1.0 if right and not left else \
                 self._turn_sign
             self._bump = (now_s, sign)
-            # what it hit is ahead at this heading: the search holds there (for 3 s)
-            self._views.append((float(self._search_xy[0]), float(self._search_xy[1]),
-                                self._search_yaw, 0.0, now_s))
+            # where it touched (on the side pressed, at the base's rim): the search keeps off
+            side = math.radians(60.0) * ((1.0 if left else 0.0) - (1.0 if right else 0.0))
+            a = self._search_yaw + side
+            self._touched.append(self._search_xy + cfg.bump_rim_m * np.array(
+                [math.cos(a), math.sin(a)]))
         if self._bump is None:
             return None
         t0, sign = self._bump
@@ -350,10 +356,16 @@ class GoalFollower:
                          ('' if slam_ok else ' (SLAM initialising)'), dt)
 
     def _hold(self, now_s: float, step_m: float) -> str:
-        """Why the search must not drive on now ('' if it may): an obstacle in SLAM's last
-        view at this heading (within 3 s), or no view has shown free room ahead and the
-        blind allowance is spent (then ``step_m`` is taken from it)."""
+        """Why the search must not drive on now ('' if it may): the point ahead is where the
+        bumper touched something, an obstacle is in SLAM's last view at this heading (within
+        3 s), or no view has shown free room ahead and the blind allowance is spent (then
+        ``step_m`` is taken from it)."""
         cfg = self.config
+        fwd = np.array([math.cos(self._search_yaw), math.sin(self._search_yaw)])
+        ahead = self._search_xy + cfg.search_lookahead_m * fwd
+        if any(np.linalg.norm(ahead - p) < cfg.search_half_width_m + 0.1
+               for p in self._touched):
+            return 'the bumper touched something there'
         for _, _, yaw, free, t in reversed(self._views):
             if now_s - t > 3.0:
                 break
@@ -364,7 +376,6 @@ class GoalFollower:
         if self._views:  # are the points ahead (centre, left, right) on rays seen free?
             r = np.array(self._views)
             u = np.stack([np.cos(r[:, 2]), np.sin(r[:, 2])], axis=1)
-            fwd = np.array([math.cos(self._search_yaw), math.sin(self._search_yaw)])
             left = np.array([-fwd[1], fwd[0]])
             covered = True
             for side in (0.0, cfg.search_half_width_m, -cfg.search_half_width_m):
