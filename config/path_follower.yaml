@@ -22,5 +22,6 @@ path_follower:
     search_clearance_m: 0.5     # the search turns in place while SLAM sees something this near ahead (free_ahead_m)
     bump_back_off_m: 0.15       # a bumper press (bumper: std_msgs/UInt8, 1 right 2 centre 4 left): back off this far, turn away 45 deg
     bump_max: 8                 # at this many presses the repeat ends (GAVE_UP: blocked)
+    object_clearance_m: 0.6     # the pursuit passes the teach map's objects (vtr/teach_objects) this far from their centres (0: off)
     camera_forward_m: 0.10
     control_hz: 20.0

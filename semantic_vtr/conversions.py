@@ -11,7 +11,7 @@ from typing import Any
 
 from builtin_interfaces.msg import Time
 import cv2
-from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
+from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
 import numpy as np
 from nav_msgs.msg import Path
 from numpy.typing import NDArray
@@ -31,6 +31,7 @@ __all__ = [
     'tracked_points_to_cloud', 'cloud_to_tracked_points',
     'detections_to_msg', 'msg_to_detections', 'semantic_map_to_msg', 'msg_to_semantic_map',
     'pose_to_matrix', 'matrix_to_pose', 'pose_stamped', 'keyframes_to_path',
+    'points_to_pose_array', 'pose_array_to_points',
 ]
 
 # encoding -> (numpy dtype, channels)
@@ -349,6 +350,23 @@ def matrix_to_pose(T: NDArray[np.floating]) -> Pose:
 
 def pose_stamped(T: NDArray[np.floating], stamp_ns: int, frame_id: str) -> PoseStamped:
     return PoseStamped(header=make_header(stamp_ns, frame_id), pose=matrix_to_pose(T))
+
+
+def points_to_pose_array(points: NDArray[np.floating], frame_id: str, stamp_ns: int = 0
+                         ) -> PoseArray:
+    """Positions ``(N, 3)`` -> ``geometry_msgs/PoseArray`` (identity orientations)."""
+    msg = PoseArray(header=make_header(stamp_ns, frame_id))
+    for p in np.asarray(points, dtype=np.float64).reshape(-1, 3):
+        msg.poses.append(Pose(position=Point(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+                              orientation=Quaternion(w=1.0)))
+    return msg
+
+
+def pose_array_to_points(msg: PoseArray) -> NDArray[np.float64]:
+    """``geometry_msgs/PoseArray`` -> the finite positions ``(N, 3)`` (others dropped)."""
+    pts = np.array([[p.position.x, p.position.y, p.position.z] for p in msg.poses],
+                   dtype=np.float64).reshape(-1, 3)
+    return pts[np.isfinite(pts).all(axis=1)]
 
 
 def keyframes_to_path(positions: NDArray[np.floating], orientations_xyzw: NDArray[np.floating],

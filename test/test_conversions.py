@@ -209,3 +209,12 @@ def test_semantic_map_json():
     doc['objects'][0]['position'] = [1.0, float('nan'), 0.0]
     with pytest.raises(SchemaError, match=r'objects\[0\]\.position\[1\]'):
         SemanticMapMessage.from_dict(json.loads(json.dumps(doc)))
+
+
+def test_object_positions_round_trip_through_a_pose_array():
+    pts = np.array([[1.0, 2.0, 0.3], [-0.5, 0.0, 1.2], [np.nan, 0.0, 0.0]])
+    msg = cv.points_to_pose_array(pts[:2], 'teach_map', 5)
+    assert msg.header.frame_id == 'teach_map' and len(msg.poses) == 2
+    np.testing.assert_allclose(cv.pose_array_to_points(msg), pts[:2])
+    msg.poses[1].position.x = float('nan')  # a bad entry is dropped, not passed on
+    np.testing.assert_allclose(cv.pose_array_to_points(msg), pts[:1])

@@ -112,6 +112,11 @@ class FollowerConfig:
     bump_turn_rps: float = 0.6
     bump_max: int = 8
     bump_rim_m: float = 0.2  # where a press touched: this far from the base's centre
+    # the pursuit passes the teach map's objects (GoalFollower.objects_xy) with the base's
+    # centre at least this far from theirs (a Kobuki's 0.175 m radius, half a chair's
+    # diagonal, 0.35 m, a margin for map error; 0: off). The taught route keeps 1 m from every
+    # object, so this shapes only the drive to the route from the start and back to it.
+    object_clearance_m: float = 0.6
 
     def __post_init__(self) -> None:
         if self.direction not in ('forward', 'backward'):
@@ -184,8 +189,11 @@ class GoalFollower:
 
     path: TaughtPath
     config: FollowerConfig = field(default_factory=FollowerConfig)
+    objects_xy: NDArray[np.float64] | None = None  # (M, 2) teach-map objects [map units]
 
     def __post_init__(self) -> None:
+        self.objects_xy = None if self.objects_xy is None else \
+            np.asarray(self.objects_xy, dtype=np.float64).reshape(-1, 2)
         self.route = self.path if self.config.direction == 'forward' else self.path.reversed()
         self.final_heading = float(self.route.heading[-1])
         self.state = FollowerState.WAITING
@@ -219,6 +227,9 @@ class GoalFollower:
     def _to_m(self, d_units: float) -> float:
         s = self.route.metric_scale
         return d_units * s if s else d_units / self.route.spacing * 0.25
+
+    def _to_units(self, metres: float) -> float:
+        return metres / self._to_m(1.0)
 
     def _spacing_units(self) -> float:
         upm = self.route.units_per_m
@@ -488,6 +499,11 @@ class GoalFollower:
         goal = route.point_at(self.goal_s)
         if self.goal_s >= route.along[-1] - 1e-9:
             goal = end
+        reason = 'following the taught path'
+        if cfg.controller == 'pursuit':
+            aside = self._around_objects(xy, goal)
+            if aside is not None:
+                goal, reason = aside, 'following the taught path (passing a mapped object)'
         to_goal = goal - xy
         heading_err = float(wrap_angle(math.atan2(to_goal[1], to_goal[0]) - yaw))
         dist_goal_m = self._to_m(float(np.linalg.norm(to_goal)))
@@ -506,8 +522,38 @@ class GoalFollower:
                 v = cfg.max_linear_mps / (1.0 + 0.5 * abs(curvature))
                 v = min(v, max(0.03, 0.8 * dist_end_m))  # slow down toward the end
                 w = v * curvature
-        return self._out(v, w, 'following the taught path', dt,
-                         goal=(float(goal[0]), float(goal[1])), dist_end=dist_end_m)
+        return self._out(v, w, reason, dt, goal=(float(goal[0]), float(goal[1])),
+                         dist_end=dist_end_m)
+
+    def _around_objects(self, xy: NDArray[np.float64], goal: NDArray[np.float64]
+                        ) -> NDArray[np.float64] | None:
+        """When the straight way to ``goal`` passes within ``object_clearance_m`` of a mapped
+        object (the nearest such along it), the point where the way from ``xy`` touches the
+        circle of that radius around it, on the side the way already passes it (out of the
+        circle, straight away from the object, when inside it); else None."""
+        c = self._to_units(self.config.object_clearance_m)
+        obj = self.objects_xy
+        d = goal - xy
+        length = float(np.linalg.norm(d))
+        if obj is None or not len(obj) or c <= 0 or length < 1e-9:
+            return None
+        u = d / length
+        rel = obj - xy
+        along = rel @ u
+        left = u[0] * rel[:, 1] - u[1] * rel[:, 0]  # > 0: the object is left of the way
+        near = np.flatnonzero((along > 0.0) & (along < length + c) & (np.abs(left) < c))
+        if not len(near):
+            return None
+        i = near[np.argmin(along[near])]
+        dist = float(np.linalg.norm(rel[i]))
+        if dist <= c * 1.05:  # inside the circle: out of it, straight away from the object
+            away = -rel[i] / max(dist, 1e-9)
+            return obj[i] + 1.2 * c * away
+        a = math.asin(c / dist) * (-1.0 if left[i] > 0 else 1.0)  # the object's other side
+        ca, sa = math.cos(a), math.sin(a)
+        to_obj = rel[i] / dist
+        tangent = np.array([ca * to_obj[0] - sa * to_obj[1], sa * to_obj[0] + ca * to_obj[1]])
+        return xy + math.sqrt(dist * dist - c * c) * tangent
 
     # ------------------------------------------------------------------ outputs
     def _stop(self, reason: str) -> Command:

@@ -5,6 +5,7 @@ Subscribes ``vtr/pose`` (the camera pose in ``teach_map``), ``vtr/relocalization
 (DiagnosticArray: LOST stops the robot; its ``free_ahead_m`` keeps the search off walls and
 steers it out of corners, its ``feature_balance`` picks the side of the search's first turn),
 ``vtr/teach_scale`` (metres per teach-map unit, transient-local, from the relocalizer),
+``vtr/teach_objects`` (PoseArray, transient-local: the pursuit passes these objects),
 ``bumper`` (std_msgs/UInt8, the Kobuki's bumper bits as kobuki_ros's ``sensors/core`` has
 them: 1 right, 2 centre, 4 left; a press makes the robot back off and turn away) and
 ``vtr/stop`` (std_msgs/Bool, an operator's stop). A ``control_hz`` timer on the node clock (sim
@@ -19,7 +20,7 @@ import math
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseArray, PoseStamped, Twist
 from nav_msgs.msg import Path
 import numpy as np
 from rclpy.node import Node
@@ -110,7 +111,11 @@ class PathFollowerNode(Node):
                 float_range=(0.0, 1.0)),
             bump_max=declare(self, 'bump_max', 8,
                              'The repeat ends (GAVE_UP, blocked) at this many bumper presses.',
-                             int_range=(1, 1000)))
+                             int_range=(1, 1000)),
+            object_clearance_m=declare(
+                self, 'object_clearance_m', 0.6,
+                'The pursuit passes the teach map\'s objects (vtr/teach_objects) with the '
+                'base this far from their centres [m] (0: off).', float_range=(0.0, 3.0)))
         self.camera_forward_m = declare(self, 'camera_forward_m', 0.10,
                                         'Optical centre ahead of base_link [m].',
                                         float_range=(-1.0, 1.0))
@@ -125,6 +130,7 @@ class PathFollowerNode(Node):
         self.feature_balance: float | None = None
         self.stop = False
         self.bumper = 0  # bits pressed since the last control step
+        self.objects_xy: np.ndarray | None = None  # the teach map's objects (teach_map)
         self.metric_scale: float | None = None  # metres per teach-map unit
         self._path_msg: Path | None = None
         self.pub_cmd = self.create_publisher(Twist, 'cmd_vel', reliable_qos())
@@ -137,6 +143,8 @@ class PathFollowerNode(Node):
         self.create_subscription(Float64, 'vtr/teach_scale', self._on_scale, latched_qos())
         self.create_subscription(Bool, 'vtr/stop', self._on_stop, reliable_qos())
         self.create_subscription(UInt8, 'bumper', self._on_bumper, reliable_qos())
+        self.create_subscription(PoseArray, 'vtr/teach_objects', self._on_objects,
+                                 latched_qos())
         self.timer = self.create_timer(period, self.tick)
 
     def _on_path(self, msg: Path) -> None:
@@ -160,7 +168,7 @@ class PathFollowerNode(Node):
         except (ConversionError, ValueError) as err:
             self.get_logger().error(f'unusable taught path: {err}')
             return
-        self.core = GoalFollower(path, self.fcfg)
+        self.core = GoalFollower(path, self.fcfg, self.objects_xy)
 
     def _on_pose(self, msg: PoseStamped) -> None:
         try:
@@ -199,6 +207,11 @@ class PathFollowerNode(Node):
 
     def _on_stop(self, msg: Bool) -> None:
         self.stop = bool(msg.data)
+
+    def _on_objects(self, msg: PoseArray) -> None:
+        self.objects_xy = cv.pose_array_to_points(msg)[:, :2]
+        if self.core is not None:
+            self.core.objects_xy = self.objects_xy
 
     def _on_bumper(self, msg: UInt8) -> None:
         self.bumper |= int(msg.data) & 7  # held until the next control step

@@ -4,11 +4,12 @@ Subscribes ``semantic_map`` (the mapper's live repeat map, JSON, transient-local
 ``slam/pose`` (PoseStamped in ``slam_map``) and ``slam/keyframes`` (the repeat keyframes, for the
 view check: a fix is refused when too many teach objects it puts in view were not seen).
 Publishes ``vtr/relocalization`` (JSON: state, reason, transform, matches, inliers, residual,
-confidence; transient-local), ``vtr/pose`` (the
-camera pose in ``teach_map``, stamped with the SLAM pose stamp; only while RELOCALISED) and
-``vtr/teach_path`` (nav_msgs/Path of the teach keyframes, transient-local) and
-``vtr/teach_scale`` (std_msgs/Float64, metres per teach-map unit, transient-local; when the teach
-map has one).
+confidence; transient-local), ``vtr/pose`` (the camera pose in ``teach_map``, stamped with the
+SLAM pose stamp; only while RELOCALISED), ``vtr/teach_path`` (nav_msgs/Path of the teach
+keyframes, transient-local), ``vtr/teach_objects`` (geometry_msgs/PoseArray of the teach map's
+object positions in ``teach_map``, transient-local: the follower passes them) and
+``vtr/teach_scale`` (std_msgs/Float64, metres per teach-map unit, transient-local; when the
+teach map has one).
 
 Re-estimates on every new map (continuous relocalisation, the previous estimate as a prior).
 The repeat -> teach scale is expected from both maps' metres per unit (the live map says
@@ -19,7 +20,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import Path
 import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -74,6 +75,7 @@ class RelocalizerNode(Node):
         self.pub_pose = self.create_publisher(PoseStamped, 'vtr/pose', reliable_qos())
         self.pub_path = self.create_publisher(Path, 'vtr/teach_path', latched_qos())
         self.pub_scale = self.create_publisher(Float64, 'vtr/teach_scale', latched_qos())
+        self.pub_objects = self.create_publisher(PoseArray, 'vtr/teach_objects', latched_qos())
         group = MutuallyExclusiveCallbackGroup()
         self.create_subscription(String, 'semantic_map', self._on_map, latched_qos(),
                                  callback_group=group)
@@ -86,6 +88,8 @@ class RelocalizerNode(Node):
         self.pub_path.publish(cv.keyframes_to_path(
             self.teach_map.keyframe_positions, [k.orientation_xyzw for k in kf],
             [k.stamp_ns for k in kf], self.map_frame))
+        self.pub_objects.publish(cv.points_to_pose_array(
+            np.array([o.position for o in self.teach_map.objects]), self.map_frame))
         self.get_logger().info(f'teach map {path}: {len(self.teach_map.objects)} objects, '
                                f'{len(kf)} keyframes; method {method}')
 

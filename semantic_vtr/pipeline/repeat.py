@@ -268,8 +268,9 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
         loc = ImageLocaliser(teach, image_reloc)
     else:
         loc = SemanticLocaliser(sim, teach, detector, reloc_method, reloc_every)
-    follower = GoalFollower(taught_path_of(teach), FollowerConfig(direction=direction,
-                                                                  controller=controller))
+    follower = GoalFollower(taught_path_of(teach), FollowerConfig(
+        direction=direction, controller=controller),
+        np.array([o.position[:2] for o in teach.objects]).reshape(-1, 2))
     reloc_t = None
     traj, frame_ms = [], []
     estimates: list[tuple[float, float, float] | None] = []
