@@ -388,3 +388,20 @@ def test_the_pursuit_passes_mapped_objects_on_the_way_to_the_route():
     assert math.hypot(end.x - 3.0, end.y - 2.0) < 0.04
     assert closest(None)[0] < 0.175
     assert closest(obj, 'paper')[0] == closest(None, 'paper')[0]
+
+
+def test_a_corrected_fix_while_aligning_sends_it_back_to_the_end_point():
+    """At the end point, turning to the final heading, the pose estimate jumps 0.5 m (the
+    relocaliser corrected its fix): the follower drives to the end point again instead of
+    finishing the turn where it is; a small jitter keeps it aligning."""
+    f = GoalFollower(l_path(), FollowerConfig())
+    end = (3.0, 2.0)
+    c = f.step(0.0, (*end, 0.0), 0.0, relocalised=True)  # there, facing east: turn north
+    assert c.state == FollowerState.ALIGNING and c.linear_mps == 0.0
+    c = f.step(0.05, (end[0] + 0.05, end[1] - 0.05, 0.2), 0.05, relocalised=True)
+    assert c.state == FollowerState.ALIGNING
+    c = f.step(0.1, (end[0], end[1] - 0.5, 0.4), 0.1, relocalised=True)
+    assert c.state == FollowerState.DRIVING and c.goal_xy == pytest.approx(end)
+    state, _ = drive(f, (end[0], end[1] - 0.5, 0.4))
+    assert f.state == FollowerState.ARRIVED
+    assert math.hypot(state.x - end[0], state.y - end[1]) < 0.04

@@ -58,6 +58,9 @@ class FollowerConfig:
     arrival_tolerance_m: float = 0.03
     # or the end point is already behind the robot and this near (it passed beside it)
     arrival_passed_m: float = 0.12
+    # aligning to the final heading, the pose estimate moved this far from the end point (the
+    # relocaliser corrected its fix): drive to the end point again
+    realign_distance_m: float = 0.25
     heading_tolerance_rad: float = math.radians(2.0)
     paper_turn_threshold_rad: float = math.radians(10.0)
     rotate_in_place_rad: float = math.radians(60.0)
@@ -478,7 +481,8 @@ class GoalFollower:
         dist_end_m = self._to_m(float(np.linalg.norm(to_end)))
         passed = dist_end_m < cfg.arrival_passed_m and \
             abs(float(wrap_angle(math.atan2(to_end[1], to_end[0]) - yaw))) > math.pi / 2
-        if self.state in (FollowerState.ALIGNING,) or (
+        # aligning, the estimate may jump (a corrected fix): far from the end, drive there again
+        if (self.state == FollowerState.ALIGNING and dist_end_m < cfg.realign_distance_m) or (
                 (dist_end_m < cfg.arrival_tolerance_m or passed) and
                 self.progress > route.along[-1] - self._spacing_units()):
             err = float(wrap_angle(self.final_heading - yaw))

@@ -3,8 +3,9 @@
 The renderer (MuJoCo, used kinematically) has no physics, so without this the simulated robot
 would pass through whatever it drives into. :class:`Footprints` gives the clearance of the base
 to every obstacle that stands on the floor lower than the robot is tall (a TV on the wall at
-0.65 m is not one), each object as its catalogue model's oriented bounding box, and the
-Kobuki's bumper bits (``kobuki_ros_interfaces/SensorState.bumper``: 1 right, 2 centre, 4 left)
+0.65 m is not one): the walls, the props' boxes and each object as the box, in its own frame,
+of its mesh below the robot's height (:meth:`SimWorld.model_footprints`); and the Kobuki's
+bumper bits (``kobuki_ros_interfaces/SensorState.bumper``: 1 right, 2 centre, 4 left)
 for the contacts in the front half of the base.
 
 >>> fp = Footprints.of_room((4.0, 4.0))
