@@ -245,7 +245,7 @@ def test_bad_paths_and_config():
 
 def test_node_publishes_zero_until_relocalised_and_on_stop(ros_context):
     from geometry_msgs.msg import Twist
-    from std_msgs.msg import Bool, String
+    from std_msgs.msg import Bool, String, UInt8
 
     from semantic_vtr import conversions as cv
     from semantic_vtr.core.schemas import RelocalizationMessage
@@ -265,17 +265,24 @@ def test_node_publishes_zero_until_relocalised_and_on_stop(ros_context):
         node._on_reloc(String(data=RelocalizationMessage(0, 'NOT_RELOCALISED', 'test').to_json()))
         node.tick()  # initial motion: turning slowly in place
         sent.append(node.core.state)
+        node._on_objects(cv.points_to_pose_array(np.array([[1.0, -0.5, 0.3]]), 'teach_map'))
+        assert node.core.objects_xy.tolist() == [[1.0, -0.5]]  # the pursuit will pass it
+        node._on_bumper(UInt8(data=4))  # pressed on the left: the next step backs off
+        node.tick()
+        sent.append(node.core.state)
+        assert node.bumper == 0  # taken by that step
         node._on_reloc(String(data='garbage'))
         assert not node.relocalised
         node._on_stop(Bool(data=True))
         node.tick()
         sent.append(node.core.state)
-        assert runner.spin_until(lambda: out.count('cmd_vel') >= 2, 5.0)
+        assert runner.spin_until(lambda: out.count('cmd_vel') >= 3, 5.0)
     twists = out.on('cmd_vel')
     assert isinstance(twists[0], Twist)
     assert 0.0 <= twists[0].linear.x <= 0.08 and 0 < twists[0].angular.z <= 0.35 + 1e-9
-    assert (twists[1].linear.x, twists[1].angular.z) == (0.0, 0.0)
-    assert sent == [FollowerState.INITIAL_MOTION, FollowerState.STOPPED]
+    assert twists[1].linear.x < 0 and twists[1].angular.z == 0.0
+    assert (twists[2].linear.x, twists[2].angular.z) == (0.0, 0.0)
+    assert sent == [FollowerState.INITIAL_MOTION, FollowerState.BUMPED, FollowerState.STOPPED]
 
 
 def test_relocalisation_lost_stops_then_searches_then_gives_up():

@@ -30,7 +30,8 @@ def test_relocalizer_node(ros_context, tmp_path):
         node = runner.add(RelocalizerNode(context=ros_context, parameter_overrides=[
             Parameter('teach_map', value=str(path))]))
         latched = runner.add(TopicCollector({'vtr/relocalization': 'std_msgs/msg/String',
-                                             'vtr/teach_path': 'nav_msgs/msg/Path'},
+                                             'vtr/teach_path': 'nav_msgs/msg/Path',
+                                             'vtr/teach_objects': 'geometry_msgs/msg/PoseArray'},
                                             context=ros_context, qos=latched_qos()))
         poses = runner.add(TopicCollector({'vtr/pose': 'geometry_msgs/msg/PoseStamped'},
                                           context=ros_context, qos=reliable_qos()))
@@ -39,7 +40,8 @@ def test_relocalizer_node(ros_context, tmp_path):
         pub_pose = src.create_publisher(PoseStamped, 'slam/pose', reliable_qos())
         pub_map.publish(cv.semantic_map_to_msg(live))
         assert runner.spin_until(lambda: latched.count('vtr/relocalization') >= 1 and
-                                 latched.count('vtr/teach_path') >= 1, 10.0)
+                                 latched.count('vtr/teach_path') >= 1 and
+                                 latched.count('vtr/teach_objects') >= 1, 10.0)
         T = np.eye(4)
         T[:3, 3] = case.repeat.positions[0]
         assert runner.spin_until(lambda: pub_pose.get_subscription_count() > 0, 5.0)
@@ -53,6 +55,9 @@ def test_relocalizer_node(ros_context, tmp_path):
     assert msg.state == 'RELOCALISED'
     assert msg.scale == pytest.approx(case.truth.scale, rel=0.05)
     assert len(latched.on('vtr/teach_path')[0].poses) == 5
+    objects = latched.on('vtr/teach_objects')[0]  # the teach map's objects, for the follower
+    assert objects.header.frame_id == 'teach_map'
+    np.testing.assert_allclose(cv.pose_array_to_points(objects), case.teach.positions)
     got = poses.on('vtr/pose')[0]
     assert got.header.frame_id == 'teach_map'
     assert cv.stamp_to_ns(got.header.stamp) == 8_000_000_000

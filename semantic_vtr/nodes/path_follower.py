@@ -222,10 +222,9 @@ class PathFollowerNode(Node):
         if self.core is None:
             state, reason = FollowerState.WAITING.value, 'no taught path yet'
         else:
+            bumper, self.bumper = self.bumper, 0  # the presses since the last step, taken
             c = self.core.step(now, self.pose, self.pose_stamp_s, self.relocalised, self.slam_ok,
-                               self.stop, self.free_ahead_m, self.feature_balance,
-                               self.bumper)
-            self.bumper = 0
+                               self.stop, self.free_ahead_m, self.feature_balance, bumper)
             twist.linear.x, twist.angular.z = c.linear_mps, c.angular_rps
             state, reason = c.state.value, c.reason
             if c.goal_xy is not None:
