@@ -150,13 +150,17 @@ class SimWorld:
         pos = self.data.mocap_pos[self._object_mocap[index]]
         return np.array([pos[0], pos[1], o.z + self.models[o.model].size_m[2] / 2.0])
 
+    def _object_placement(self, index: int) -> tuple[NDArray[np.float64], float]:
+        """Where the object's mocap body is now: its position and its yaw [rad]."""
+        mid = self._object_mocap[index]
+        q = self.data.mocap_quat[mid]
+        return self.data.mocap_pos[mid], 2.0 * math.atan2(q[3], q[0])
+
     def object_corners(self, index: int) -> NDArray[np.float64]:
         """The 8 corners of the object's oriented bounding box in the world, ``(8, 3)``."""
         o = self.objects[index]
         sx, sy, sz = self.models[o.model].size_m
-        q = self.data.mocap_quat[self._object_mocap[index]]
-        yaw = 2.0 * math.atan2(q[3], q[0])
-        pos = self.data.mocap_pos[self._object_mocap[index]]
+        pos, yaw = self._object_placement(index)
         local = np.array([[x, y, z] for x in (-sx / 2, sx / 2) for y in (-sy / 2, sy / 2)
                           for z in (0.0, sz)])
         c, s = math.cos(yaw), math.sin(yaw)
@@ -184,9 +188,7 @@ class SimWorld:
             if o.model in out:
                 continue
             v = self.object_vertices(i)
-            q = self.data.mocap_quat[self._object_mocap[i]]
-            yaw = 2.0 * math.atan2(q[3], q[0])
-            pos = self.data.mocap_pos[self._object_mocap[i]]
+            pos, yaw = self._object_placement(i)
             low = v[v[:, 2] < max_z_m, :2] - pos[:2]
             if not len(low):
                 continue
