@@ -8,7 +8,8 @@ import pytest
 
 from semantic_vtr.bench.mapping_bench import evaluate_map, ground_truth_objects, seen_objects
 from semantic_vtr.io.bag import BagReader
-from semantic_vtr.io.offline_teach import make_detector, teach_from_bag
+from semantic_vtr.core.detector import make_detector
+from semantic_vtr.io.offline_teach import teach_from_bag
 from semantic_vtr.io.sim_recorder import plan_runs
 from semantic_vtr.pipeline.repeat import route_goals, run_repeat
 from semantic_vtr.core.detector import default_model_path

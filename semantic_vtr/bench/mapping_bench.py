@@ -17,7 +17,7 @@ from semantic_vtr.io.bag_sources import BagStreams
 from semantic_vtr.io.offline_teach import teach_from_bag
 from semantic_vtr.share import config_path
 from semantic_vtr.sim.assets import ensure_assets, load_model_specs
-from semantic_vtr.sim.scenario import load_scenario, Scenario
+from semantic_vtr.sim.scenario import load_scenario, resolve_scenario, Scenario
 from semantic_vtr.sim.world import camera_model, default_cache_dir
 
 __all__ = ['ground_truth_objects', 'evaluate_map', 'run']
@@ -89,7 +89,7 @@ def detector_hits(sc: Scenario, bag: Path, gt: list[tuple[str, str, np.ndarray]]
     label holds the projection of its centre (at any range in the room). Tells the mapper's
     misses from the detector's."""
     from semantic_vtr.core.detector import default_model_path
-    from semantic_vtr.io.offline_teach import make_detector
+    from semantic_vtr.core.detector import make_detector
     det = make_detector(default_model_path(), tiles=tiles)
     cam = camera_model(sc)
     fwd_m, height_m = 0.10, sc.camera.height_m  # the optical centre on base_link
@@ -178,7 +178,6 @@ def evaluate_map(run: Any, gt: list[tuple[str, str, np.ndarray]], seen: set[str]
 
 
 def run(scenario: str = 'lab', bag: Path | None = None) -> dict[str, Any]:
-    from semantic_vtr.cli.sim_cmd import resolve_scenario
     from semantic_vtr.share import share_dir
     sc = load_scenario(resolve_scenario(scenario))
     bag = bag or share_dir() / 'bags' / f'{sc.name}_teach.mcap'

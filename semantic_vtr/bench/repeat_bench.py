@@ -19,7 +19,8 @@ from semantic_vtr.core.detector import default_model_path
 from semantic_vtr.core.image_relocalization import ImageRelocalizer
 from semantic_vtr.io.bag_sources import BagStreams
 from semantic_vtr.io.bag import BagReader
-from semantic_vtr.io.offline_teach import make_detector, teach_from_bag, TeachRun
+from semantic_vtr.core.detector import make_detector
+from semantic_vtr.io.offline_teach import teach_from_bag, TeachRun
 from semantic_vtr.io.sim_recorder import plan_runs, record_run, RunSpec
 from semantic_vtr.pipeline.repeat import RepeatResult, route_goals, run_repeat, SYSTEMS
 from semantic_vtr.sim.scenario import Scenario

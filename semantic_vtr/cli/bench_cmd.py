@@ -36,10 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _sim(args: argparse.Namespace) -> dict[str, Any]:
     from semantic_vtr.bench.paths import model_file
     from semantic_vtr.bench.sim_bench import detector_recall, render_rates, sample_free_poses
-    from semantic_vtr.cli.sim_cmd import resolve_scenario
     from semantic_vtr.core.detector import Detector, DetectorConfig, load_class_names
     from semantic_vtr.share import config_path
-    from semantic_vtr.sim.scenario import load_scenario
+    from semantic_vtr.sim.scenario import load_scenario, resolve_scenario
     from semantic_vtr.sim.world import SimWorld
     sc = load_scenario(resolve_scenario(args.scenario))
     world = SimWorld(sc)
@@ -80,8 +79,7 @@ def _mapping(args: argparse.Namespace) -> dict[str, Any]:
 
 def _repeat(args: argparse.Namespace) -> dict[str, Any]:
     from semantic_vtr.bench import repeat_bench
-    from semantic_vtr.cli.sim_cmd import resolve_scenario
-    from semantic_vtr.sim.scenario import load_scenario
+    from semantic_vtr.sim.scenario import load_scenario, resolve_scenario
     from semantic_vtr.pipeline.repeat import SYSTEMS
     systems = tuple(args.systems) if args.systems else SYSTEMS
     unknown = set(systems) - set(SYSTEMS)

@@ -48,7 +48,7 @@ def _dds_replay(bag: Path, rate: float, duration_s: float) -> dict[str, int]:
     from semantic_vtr.core.detector import default_model_path
     from semantic_vtr.nodes.common import reliable_qos
     from semantic_vtr.nodes.detector import DetectorNode
-    from semantic_vtr.testing import replay_bag
+    from semantic_vtr.bringup.replay import replay_bag
 
     def make_detector(ctx: Any) -> DetectorNode:
         return DetectorNode(context=ctx, parameter_overrides=[
@@ -69,13 +69,12 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from semantic_vtr.bench.mapping_bench import evaluate_map, ground_truth_objects, seen_objects
-    from semantic_vtr.cli.sim_cmd import resolve_scenario
     from semantic_vtr.core.relocalization import ObjectSet, relocalize_paper, relocalize_robust
     from semantic_vtr.io.evaluation import relocalisation_errors, slam_to_world
     from semantic_vtr.io.offline_teach import teach_from_bag
     from semantic_vtr.io.sim_recorder import plan_runs, record_run
     from semantic_vtr.plotting import plot_teach_map, plot_top_down
-    from semantic_vtr.sim.scenario import load_scenario
+    from semantic_vtr.sim.scenario import load_scenario, resolve_scenario
     from semantic_vtr.sim.world import SimWorld
 
     out = Path(args.out)

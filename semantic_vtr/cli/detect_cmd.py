@@ -26,7 +26,7 @@ def run(args: argparse.Namespace) -> int:
     from semantic_vtr.core.detector import (default_model_path, Detector, DetectorConfig,
                                             draw_detections, load_class_names)
     from semantic_vtr.errors import ModelError
-    from semantic_vtr.nodes.detector import load_class_filter
+    from semantic_vtr.core.detector import load_class_filter
     from semantic_vtr.share import config_path
     names = load_class_names(config_path('coco80.txt'))
     filt = () if args.all_classes else load_class_filter(config_path('indoor_classes.yaml'))

@@ -35,15 +35,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     render.set_defaults(func=_render)
 
 
-def resolve_scenario(name: str) -> Path:
-    """A scenario path, or a name of ``config/scenario_<name>.yaml``."""
-    p = Path(name)
-    if p.is_file():
-        return p
-    from semantic_vtr.share import config_path
-    return config_path(f'scenario_{name}.yaml' if not name.endswith('.yaml') else name)
-
-
 def _assets(args: argparse.Namespace) -> int:
     from semantic_vtr.share import config_path
     from semantic_vtr.sim.assets import ensure_assets, load_model_specs
@@ -51,7 +42,7 @@ def _assets(args: argparse.Namespace) -> int:
     specs = load_model_specs(config_path('sim_models.yaml'))
     keys = None
     if args.scenario:
-        from semantic_vtr.sim.scenario import load_scenario
+        from semantic_vtr.sim.scenario import load_scenario, resolve_scenario
         keys = sorted({o.model for o in load_scenario(resolve_scenario(args.scenario)).objects})
     models = ensure_assets(specs, default_cache_dir(), keys)
     sys.stdout.write(f'{len(models)} furniture models ready in {default_cache_dir()}/assets\n')
@@ -60,7 +51,7 @@ def _assets(args: argparse.Namespace) -> int:
 
 def _record(args: argparse.Namespace) -> int:
     from semantic_vtr.io.sim_recorder import plan_runs, record_run
-    from semantic_vtr.sim.scenario import load_scenario
+    from semantic_vtr.sim.scenario import load_scenario, resolve_scenario
     from semantic_vtr.sim.world import SimWorld
     scenario = load_scenario(resolve_scenario(args.scenario))
     runs = plan_runs(scenario, args.runs)
@@ -91,7 +82,7 @@ def _plot(args: argparse.Namespace) -> int:
     from semantic_vtr.plotting import plot_top_down
     from semantic_vtr.share import config_path
     from semantic_vtr.sim.assets import load_model_specs
-    from semantic_vtr.sim.scenario import load_scenario
+    from semantic_vtr.sim.scenario import load_scenario, resolve_scenario
     sc = load_scenario(resolve_scenario(args.scenario))
     specs = load_model_specs(config_path('sim_models.yaml'))
     sx, sy = sc.room_size
@@ -112,7 +103,7 @@ def _plot(args: argparse.Namespace) -> int:
 def _render(args: argparse.Namespace) -> int:
     import cv2
 
-    from semantic_vtr.sim.scenario import load_scenario
+    from semantic_vtr.sim.scenario import load_scenario, resolve_scenario
     from semantic_vtr.sim.world import SimWorld
     sc = load_scenario(resolve_scenario(args.scenario))
     world = SimWorld(sc, segmentation=args.boxes)

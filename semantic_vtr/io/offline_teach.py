@@ -10,7 +10,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from semantic_vtr.core.detector import Detector, DetectorConfig, load_class_names
+from semantic_vtr.core.detector import make_detector
 from semantic_vtr.core.geometry import camera_position_from_base, quat_from_matrix
 from semantic_vtr.core.image_relocalization import keyframe_features
 from semantic_vtr.core.mapper import MapperConfig, SemanticMapper
@@ -19,20 +19,9 @@ from semantic_vtr.core.slam import MonoSlam, SlamConfig
 from semantic_vtr.core.teach_map import Keyframe, TeachMap
 from semantic_vtr.io.bag_sources import BagStreams
 
-__all__ = ['TeachRun', 'teach_from_bag', 'make_detector']
+__all__ = ['TeachRun', 'teach_from_bag']
 
 LOG = logging.getLogger(__name__)
-
-
-def make_detector(model_path: str | Path, class_filter: tuple[str, ...] | None = None,
-                  tiles: int = 0) -> Detector:
-    from semantic_vtr.nodes.detector import load_class_filter
-    from semantic_vtr.share import config_path
-    names = load_class_names(config_path('coco80.txt'))
-    filt = load_class_filter(config_path('indoor_classes.yaml')) if class_filter is None \
-        else class_filter
-    return Detector(DetectorConfig(str(model_path), class_names=names, class_filter=filt,
-                                   tiles=tiles))
 
 
 @dataclass

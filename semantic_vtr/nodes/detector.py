@@ -12,32 +12,22 @@ backlog is dropped.
 """
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import String
-import yaml
 
 from semantic_vtr import conversions as cv
 from semantic_vtr.core.detector import (default_model_path, Detector, DetectorConfig,
-                                        draw_detections, LAYOUTS, load_class_names)
+                                        draw_detections, LAYOUTS, load_class_filter,
+                                        load_class_names)
 from semantic_vtr.errors import ConversionError, ModelError, SchemaError
 from semantic_vtr.nodes.common import declare, reliable_qos, run_node, sensor_qos
 from semantic_vtr.share import config_path
 
-__all__ = ['DetectorNode', 'load_class_filter', 'main']
-
-
-def load_class_filter(path: str | Path) -> tuple[str, ...]:
-    """Labels of a class-list YAML (``classes: [...]``)."""
-    try:
-        doc = yaml.safe_load(Path(path).read_text()) or {}
-        return tuple(str(c) for c in doc.get('classes', []) or [])
-    except (OSError, yaml.YAMLError, AttributeError) as err:
-        raise ModelError(f'cannot read class filter {path}: {err}') from err
+__all__ = ['DetectorNode', 'main']
 
 
 class DetectorNode(LifecycleNode):

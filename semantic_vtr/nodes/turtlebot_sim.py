@@ -30,7 +30,7 @@ from semantic_vtr.io.sim_recorder import odometry_msg, plan_runs, true_pose_msg
 from semantic_vtr.nodes.common import declare, reliable_qos, run_node, sensor_qos
 from semantic_vtr.sim.detections import ground_truth_detections
 from semantic_vtr.sim.operator import WaypointOperator
-from semantic_vtr.sim.scenario import load_scenario
+from semantic_vtr.sim.scenario import load_scenario, resolve_scenario
 from semantic_vtr.sim.simulator import Simulator
 
 __all__ = ['TurtlebotSim', 'main']
@@ -59,7 +59,6 @@ class TurtlebotSim(Node):
         self.drive_teach = declare(self, 'drive_teach_route', False,
                                    "A scripted operator drives the scenario's teach route "
                                    '(cmd_vel ignored); route_done is set at its end.')
-        from semantic_vtr.cli.sim_cmd import resolve_scenario
         sc = load_scenario(resolve_scenario(scenario))
         pose, moved = self._start_pose(sc, start)
         if moved:

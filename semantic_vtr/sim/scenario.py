@@ -15,7 +15,7 @@ import yaml
 from semantic_vtr.errors import ConfigError
 
 __all__ = ['ObjectPlacement', 'Prop', 'CameraConfig', 'RobotConfig', 'StartPose', 'Scenario',
-           'load_scenario']
+           'load_scenario', 'resolve_scenario']
 
 
 @dataclass(frozen=True)
@@ -137,6 +137,16 @@ def _f(d: dict[str, Any], key: str, default: Any = None) -> float:
 def _start(name: str, v: Any) -> StartPose:
     x, y, yaw = (float(t) for t in v)
     return StartPose(name, x, y, math.radians(yaw))
+
+
+def resolve_scenario(name: str | Path) -> Path:
+    """A scenario path, or a name of ``config/scenario_<name>.yaml``."""
+    p = Path(name)
+    if p.is_file():
+        return p
+    from semantic_vtr.share import config_path
+    name = str(name)
+    return config_path(f'scenario_{name}.yaml' if not name.endswith('.yaml') else name)
 
 
 def load_scenario(path: str | Path) -> Scenario:
