@@ -9,7 +9,8 @@ path_follower:
     max_angular_rps: 1.2        # the Kobuki allows pi
     arrival_tolerance_m: 0.03   # arrived within this of the end point (or once it is behind, within 0.12 m)
     heading_tolerance_deg: 2.0  # then aligned to the final heading within this
-    stale_timeout_s: 0.5
+    stale_timeout_s: 0.5        # stop when the pose is older than this
+    max_future_s: 0.2           # ... or stamped more than this ahead of the node clock
     recovery_after_s: 2.0       # relocalisation lost this long: search with the slow arc (< 0: stay stopped)
     recovery_max_s: 30.0        # then give up (zero velocity, GAVE_UP on vtr/status)
     initial_motion_max_s: 80.0  # the search motion before the first fix: a slow arc (radius 0.4 m),
@@ -23,5 +24,8 @@ path_follower:
     bump_back_off_m: 0.15       # a bumper press (bumper: std_msgs/UInt8, 1 right 2 centre 4 left): back off this far, turn away 45 deg
     bump_max: 8                 # at this many presses the repeat ends (GAVE_UP: blocked)
     object_clearance_m: 0.6     # the pursuit passes the teach map's objects (vtr/teach_objects) this far from their centres (0: off)
-    camera_forward_m: 0.10
     control_hz: 20.0
+    # the camera on the base (the same in every node's file)
+    camera_forward_m: 0.10
+    camera_height_m: 0.45
+    camera_pitch_deg: 0.0

@@ -5,7 +5,7 @@ relocalizer:
     teach_map: ""               # the teach-map file written by the mapper in teach mode
     method: robust              # robust | paper (the published best-pair baseline)
     inlier_threshold_rel: 0.10  # inlier distance as a fraction of the teach map's size
-    min_inliers: 4              # as the closed loop (pipeline/repeat.py)
+    min_inliers: 4
     min_labels: 2               # the agreeing objects must not all be of one label (chairs permute)
     max_hypotheses: 600
     teach_frame_id: teach_map

@@ -5,8 +5,12 @@ semantic_mapper:
     mode: repeat                # teach: write map_path on ~/save_map and on shutdown
     map_path: teach_map.json
     lifting: robust             # robust | paper (the published upper-middle rule, unique labels)
+    fusion: robust              # robust | paper (association by label and distance only)
     unique_labels_only: false
     promote_after: 3            # sightings before an object enters the map
-    publish_hz: 2.0
+    publish_hz: 2.0             # the live map (and the relocalisation) this often, in camera time
     map_frame_id: slam_map
+    # the camera on the base (the same in every node's file)
+    camera_forward_m: 0.10      # optical centre ahead of base_link
     camera_height_m: 0.45       # > 0: live-map scale from the floor until slam/scale (odometry)
+    camera_pitch_deg: 0.0       # positive: looking down

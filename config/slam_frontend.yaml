@@ -3,12 +3,13 @@
 slam_frontend:
   ros__parameters:
     compressed: false          # subscribe camera/image_raw/compressed instead of camera/image_raw
-    camera_pitch_deg: 0.0      # positive: looking down; 0 for a level camera on a ground robot
     map_frame_id: slam_map
     max_features: 500
-    camera_forward_m: 0.10     # optical centre ahead of base_link: odometry gives the camera's path
-    camera_height_m: 0.45      # optical centre above the floor: free_ahead_m (slam/status) counts what stands 0.15 m above it (0: unknown)
     odometry_bridge_after_frames: 20  # lost this long with odometry: go on dead-reckoned, same map (0: never)
+    # the camera on the base (the same in every node's file)
+    camera_forward_m: 0.10     # optical centre ahead of base_link: odometry gives the camera's path
+    camera_height_m: 0.45      # above the floor: slam/free_ahead counts what stands 0.15 m above it (0: unknown)
+    camera_pitch_deg: 0.0      # positive: looking down; 0 for a level camera on a ground robot
     # intrinsics when no camera_info is published (all zero: wait for camera_info)
     fx: 0.0
     fy: 0.0

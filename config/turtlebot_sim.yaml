@@ -10,3 +10,4 @@ turtlebot_sim:
     seed: 0
     camera_frame_id: camera_optical_frame
     drive_teach_route: false   # true: a scripted operator drives the teach route (cmd_vel ignored)
+    lockstep: false            # true: the bringup's lockstep driver steps it (no timing thread)

@@ -229,9 +229,10 @@ def camera_to_camera_info(camera: PinholeCamera, stamp_ns: int = 0,
 
 
 # ------------------------------------------------------------------------------------ clouds
-_TRACKED_FIELDS = (('x', PointField.FLOAT32), ('y', PointField.FLOAT32),
-                   ('z', PointField.FLOAT32), ('u', PointField.FLOAT32),
-                   ('v', PointField.FLOAT32), ('id', PointField.UINT32))
+# float64: the mapper gets the very values SLAM computed (as in the in-process pipeline)
+_TRACKED_FIELDS = (('x', PointField.FLOAT64), ('y', PointField.FLOAT64),
+                   ('z', PointField.FLOAT64), ('u', PointField.FLOAT64),
+                   ('v', PointField.FLOAT64), ('id', PointField.UINT32))
 _PF_DTYPES = {PointField.INT8: 'i1', PointField.UINT8: 'u1', PointField.INT16: 'i2',
               PointField.UINT16: 'u2', PointField.INT32: 'i4', PointField.UINT32: 'u4',
               PointField.FLOAT32: 'f4', PointField.FLOAT64: 'f8'}
@@ -240,20 +241,21 @@ _PF_DTYPES = {PointField.INT8: 'i1', PointField.UINT8: 'u1', PointField.INT16: '
 def tracked_points_to_cloud(points_xyz: NDArray[np.floating], pixels_uv: NDArray[np.floating],
                             ids: NDArray[np.integer], stamp_ns: int = 0,
                             frame_id: str = 'slam_map') -> PointCloud2:
-    """Tracked map points -> ``PointCloud2`` with fields ``x y z u v id`` (unorganised)."""
-    xyz = np.asarray(points_xyz, dtype=np.float32).reshape(-1, 3)
-    uv = np.asarray(pixels_uv, dtype=np.float32).reshape(-1, 2)
+    """Tracked map points -> ``PointCloud2`` with float64 fields ``x y z u v`` and uint32 ``id``
+    (unorganised)."""
+    xyz = np.asarray(points_xyz, dtype=np.float64).reshape(-1, 3)
+    uv = np.asarray(pixels_uv, dtype=np.float64).reshape(-1, 2)
     pid = np.asarray(ids).reshape(-1)
     if not (len(xyz) == len(uv) == len(pid)):
         raise ConversionError(f'tracked points: {len(xyz)} xyz, {len(uv)} uv, {len(pid)} ids')
     if len(pid) and (pid.min() < 0 or pid.max() > np.iinfo(np.uint32).max):
         raise ConversionError('tracked point ids must fit in uint32')
-    rec = np.empty(len(xyz), dtype=np.dtype([(n, '<f4') for n in 'xyzuv'] + [('id', '<u4')]))
+    rec = np.empty(len(xyz), dtype=np.dtype([(n, '<f8') for n in 'xyzuv'] + [('id', '<u4')]))
     rec['x'], rec['y'], rec['z'] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
     rec['u'], rec['v'], rec['id'] = uv[:, 0], uv[:, 1], pid.astype(np.uint32)
     msg = PointCloud2(header=make_header(stamp_ns, frame_id), height=1, width=len(rec),
-                      is_bigendian=False, point_step=24, row_step=24 * len(rec), is_dense=True)
-    msg.fields = [PointField(name=n, offset=4 * i, datatype=t, count=1)
+                      is_bigendian=False, point_step=44, row_step=44 * len(rec), is_dense=True)
+    msg.fields = [PointField(name=n, offset=8 * i, datatype=t, count=1)
                   for i, (n, t) in enumerate(_TRACKED_FIELDS)]
     msg.data = rec.tobytes()
     return msg

@@ -7,14 +7,13 @@ from pathlib import Path
 import pytest
 
 from semantic_vtr.bench.mapping_bench import evaluate_map, ground_truth_objects, seen_objects
-from semantic_vtr.io.bag import BagReader
-from semantic_vtr.core.detector import make_detector
+from semantic_vtr.core.engine.detection_stage import make_detector
 from semantic_vtr.io.offline_teach import teach_from_bag
 from semantic_vtr.io.sim_recorder import plan_runs
-from semantic_vtr.pipeline.repeat import route_goals, run_repeat
+from semantic_vtr.pipeline.repeat import run_repeat
 from semantic_vtr.core.detector import default_model_path
 from semantic_vtr.share import config_path
-from semantic_vtr.sim.scenario import load_scenario
+from semantic_vtr.sim.scenario import load_scenario, taught_route_goals
 
 TEACH_BAG = Path(__file__).resolve().parents[1] / 'bags' / 'lab_teach.mcap'
 
@@ -42,7 +41,7 @@ def test_teach_bag_regression_map_against_the_scenario_ground_truth(scenario, te
 def test_short_closed_loop_repeat_ends_at_the_goal(scenario, teach):
     """fwd04: 2.1 m from the route's end, facing 160 deg away; camera -> SLAM + YOLOX-Nano ->
     mapper -> relocaliser -> follower -> the simulated Kobuki, bounded to 60 s of sim time."""
-    goal = route_goals([m for _, _, m in BagReader(TEACH_BAG).read_all(['/ground_truth/pose'])])
+    goal = taught_route_goals(teach.teach_map.metadata)
     spec = {r.name: r for r in plan_runs(scenario)}['fwd04']
     res = run_repeat(scenario, teach.teach_map, make_detector(default_model_path()), spec.start,
                      goal['forward'], 'forward', max_time_s=60.0)
@@ -52,10 +51,11 @@ def test_short_closed_loop_repeat_ends_at_the_goal(scenario, teach):
 
 
 def test_live_repeat_graph_over_dds_arrives(teach, tmp_path):
-    """The bringup, as a user runs it (`semantic-vtr repeat --sim`, in a process of its own on a
-    private ROS domain): turtlebot_sim + slam_frontend + detector + semantic_mapper +
-    relocalizer + path_follower over DDS, parameters from config/, sim time. At 0.25 x real time
-    so that a loaded machine keeps up with the 10 Hz camera."""
+    """The bringup, as a user runs it (`semantic-vtr repeat --sim --lockstep`, in a process of
+    its own on a private ROS domain): turtlebot_sim + slam_frontend + detector +
+    semantic_mapper + relocalizer + path_follower over DDS, parameters from config/, sim time,
+    in lockstep: the simulator steps a frame when the graph has answered the last, so the
+    outcome does not depend on the machine's load."""
     import json
     import os
     import subprocess
@@ -66,14 +66,62 @@ def test_live_repeat_graph_over_dds_arrives(teach, tmp_path):
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     proc = subprocess.run([sys.executable, '-m', 'semantic_vtr.cli.main', 'repeat', '--map',
                            str(path), '--direction', 'forward', '--sim', '--start', 'fwd04',
-                           '--rtf', '0.25', '--timeout', '400'],
+                           '--lockstep', '--timeout', '400'],
                           capture_output=True, text=True, timeout=520, env=env)
     out = proc.stdout
     summary = json.loads(out[out.index('\n{') + 1:]) if '\n{' in out else {}
     assert proc.returncode == 0, (summary, proc.stderr[-2000:])
     assert summary['ended'] == 'ARRIVED', summary
-    assert summary['distance_to_route_end_m'] < 0.3, summary
+    assert summary['distance_to_route_end_m'] < 0.15, summary
     assert summary['relocalisation'].startswith('RELOCALISED'), summary
+
+
+def test_the_node_graph_in_lockstep_is_the_in_process_engine(scenario, teach, tmp_path):
+    """One engine: the DDS graph in lockstep and the in-process pipeline (the same stages,
+    the same order) drive the robot identically, bit for bit, from bwd01 through its search,
+    its first fix and the drive toward the route."""
+    import numpy as np
+    from semantic_vtr.bringup.graph import GraphSpec
+    from semantic_vtr.bringup.lockstep import LockstepGraph
+    from semantic_vtr.core.engine import repeat_configs, RepeatEngine
+    from semantic_vtr.pipeline.repeat import node_configs
+    from semantic_vtr.sim.simulator import Simulator
+    from semantic_vtr.testing import isolated_context
+    frames = 110
+    spec = {r.name: r for r in plan_runs(scenario)}['bwd01']
+    path = str(teach.teach_map.save(tmp_path / 'teach.json'))
+    sim = Simulator(scenario, start=spec.start, ground_truth=False)
+    engine = RepeatEngine(teach.teach_map, make_detector(), sim.camera, repeat_configs(
+        node_configs(), 'semantic_vtr', 'backward', scenario.camera.mount))
+    in_process, tick = [], sim.time_ns
+    try:
+        for _ in range(frames):
+            frame = sim.advance_to_next_frame()
+            engine.on_frame(frame.stamp_ns, frame.image_bgr, frame.odometry.pose, frame.bumper)
+            while tick < sim.next_frame_ns:
+                sim.advance_until(tick)
+                cmd = engine.step(tick / 1e9)
+                sim.command(cmd.linear_mps, cmd.angular_rps)
+                tick += 50_000_000
+            in_process.append((sim.state.x, sim.state.y, sim.state.yaw, cmd.state.value))
+    finally:
+        sim.close()
+    assert engine.following.relocalised, 'the run should have relocalised by then'
+    graph_run = []
+    with isolated_context() as ctx:
+        graph = LockstepGraph(GraphSpec('repeat', path, 'backward', sim_start='bwd01',
+                                        lockstep=True), ctx)
+        try:
+            graph.settle()
+            for _ in range(frames):
+                graph.step_frame()
+                s = graph.sim.state
+                graph_run.append((s.x, s.y, s.yaw, graph.observer.seen.follower_state))
+        finally:
+            graph.close()
+    assert [r[3] for r in graph_run] == [r[3] for r in in_process]
+    np.testing.assert_array_equal(np.array([r[:3] for r in graph_run]),
+                                  np.array([r[:3] for r in in_process]))
 
 
 def test_image_relocalisation_baseline_locates_taught_views(teach):

@@ -270,9 +270,9 @@ def test_node_publishes_zero_until_relocalised_and_on_stop(ros_context):
         node._on_bumper(UInt8(data=4))  # pressed on the left: the next step backs off
         node.tick()
         sent.append(node.core.state)
-        assert node.bumper == 0  # taken by that step
+        assert node.stage.bumper == 0  # taken by that step
         node._on_reloc(String(data='garbage'))
-        assert not node.relocalised
+        assert not node.stage.relocalised
         node._on_stop(Bool(data=True))
         node.tick()
         sent.append(node.core.state)

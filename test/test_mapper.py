@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from collections import deque
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -294,33 +295,30 @@ def test_node_teach_mode_saves_atomically(ros_context, tmp_path):
         first = TeachMap.load(target)
         assert sorted(o.label for o in first.objects) == ['chair', 'tv']
         before = target.read_bytes()
-        node.map_path = str(tmp_path / 'missing' / 'route.json')
+        node.config = replace(node.config, map_path=str(tmp_path / 'missing' / 'route.json'))
         res = node._on_save(Trigger.Request(), Trigger.Response())
         assert not res.success and 'cannot write' in res.message
         assert target.read_bytes() == before
-        node.map_path = str(target)
+        node.config = replace(node.config, map_path=str(target))
     finally:
         node.destroy_node()  # teach mode: saves on shutdown too
     assert TeachMap.load(target).objects
 
 
 def test_node_drops_its_objects_when_slam_starts_a_new_map(ros_context):
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from std_msgs.msg import UInt32
     from semantic_vtr.nodes.semantic_mapper import SemanticMapperNode
     node = SemanticMapperNode(context=ros_context)
     published = []
     node.pub_map.publish = published.append  # what the relocaliser would receive
-
-    def status(map_id):
-        return DiagnosticArray(status=[DiagnosticStatus(
-            name='slam_frontend', values=[KeyValue(key='map_id', value=str(map_id))])])
     try:
         feed_node(node, np.random.default_rng(5), 2_000_000_000,
-                  after_frame=lambda: node._on_slam_status(status(0)))
+                  after_frame=lambda: node._on_map_id(UInt32(data=0)))
         assert len(node.core.objects()) == 2
-        node._on_slam_status(status(1))  # SLAM lost for long and started a new map
-        assert node.core.objects() == () and node.slam_map_id == 1
-        node.publish(3_000_000_000)
+        assert published  # the first frame's map, then one each publish period of stamps
+        node._on_map_id(UInt32(data=1))  # SLAM lost for long and started a new map
+        assert node.core.objects() == () and node.stage.slam_map_id == 1
+        node.publish()
         live = cv.msg_to_semantic_map(published[-1])
         assert live.objects == () and live.extras['slam_map_id'] == 1
     finally:

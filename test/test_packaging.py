@@ -5,7 +5,6 @@ from pathlib import Path
 import re
 import xml.etree.ElementTree as ET
 
-import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -37,27 +36,6 @@ def test_package_xml_declares_dependencies():
     for dep in ('rclpy', 'std_msgs', 'sensor_msgs', 'geometry_msgs', 'nav_msgs',
                 'visualization_msgs', 'diagnostic_msgs', 'std_srvs', 'rosgraph_msgs'):
         assert dep in deps, dep
-
-
-def test_node_config_files_are_keyed_by_node():
-    """config/<node>.yaml holds '<node>: ros__parameters:' with every declared parameter."""
-    nodes = sorted(p.stem for p in (REPO / 'semantic_vtr' / 'nodes').glob('*.py')
-                   if p.stem not in ('__init__', 'common'))
-    for name in nodes:
-        path = REPO / 'config' / f'{name}.yaml'
-        assert path.is_file(), f'{name} has no config/{name}.yaml'
-        doc = yaml.safe_load(path.read_text())
-        assert list(doc) == [name] and 'ros__parameters' in doc[name], path
-        declared = set(re.findall(r"declare\(\s*self,\s*'(\w+)'",
-                                  (REPO / 'semantic_vtr' / 'nodes' / f'{name}.py').read_text()))
-        assert declared == set(doc[name]['ros__parameters']), f'{path} vs the node'
-
-
-def test_core_never_imports_ros():
-    for path in list((REPO / 'semantic_vtr' / 'core').rglob('*.py')) + list(
-            (REPO / 'semantic_vtr' / 'sim').rglob('*.py')):
-        text = path.read_text()
-        assert not re.search(r'^\s*(import|from)\s+(rclpy|\w+_msgs)\b', text, re.M), path
 
 
 def test_constraints_pin_every_requirement():

@@ -1,6 +1,7 @@
 """Relocalisation: exact recovery, robustness, the paper's behaviour, degenerate inputs."""
 from __future__ import annotations
 
+from dataclasses import replace
 import json
 import math
 
@@ -17,6 +18,11 @@ from semantic_vtr.core.teach_map import Keyframe, TeachMap
 from semantic_vtr.core.geometry import wrap_angle
 
 METHODS = [relocalize_paper, relocalize_robust]
+
+
+# three agreeing objects at an inlier threshold of 8 % of the map: the estimator's behaviour on
+# the small layouts below (the relocalizer node, and so the pipeline, need four at 10 %)
+THREE = RobustConfig(min_inliers=3, inlier_threshold_rel=0.08)
 
 
 def objects(labels, positions, id0=0):
@@ -85,8 +91,10 @@ def test_robust_refuses_too_little_evidence():
         assert res.state == RelocState.NOT_RELOCALISED and 'fewer than two' in res.reason
         res = method(teach, objects(['sofa', 'bed'], [[1, 1, 0], [2, 2, 0]]))
         assert res.state == RelocState.NOT_RELOCALISED
-    two = relocalize_robust(teach, objects(['chair', 'tv'], [[0, 0, 0], [1, 0, 0]]))
+    two = relocalize_robust(teach, objects(['chair', 'tv'], [[0, 0, 0], [1, 0, 0]]), THREE)
     assert two.state == RelocState.NOT_RELOCALISED and 'need 3' in two.reason
+    two = relocalize_robust(teach, objects(['chair', 'tv'], [[0, 0, 0], [1, 0, 0]]))
+    assert two.state == RelocState.NOT_RELOCALISED and 'need 4' in two.reason  # the node's
 
 
 def test_objects_of_one_label_alone_do_not_relocalise():
@@ -158,7 +166,7 @@ def test_mirror_symmetric_collinear_layout_is_ambiguous():
     teach = objects(['chair', 'tv', 'chair', 'plant'],
                     [[0, 0, 0], [1, 0, 0], [2, 0, 0], [5, 4, 0]])
     rep = objects(['chair', 'tv', 'chair'], [[0, 0, 0], [0, 1, 0], [0, 2, 0]], 10)
-    res = relocalize_robust(teach, rep)
+    res = relocalize_robust(teach, rep, THREE)
     assert res.state == RelocState.AMBIGUOUS, res
     assert 'symmetric' in res.reason
     assert not res.ok
@@ -271,20 +279,20 @@ def _line_layout(tv_height=1.0, far_chair_height=0.9):
 
 def test_object_heights_break_a_symmetry_of_the_plane():
     teach, rep = _line_layout()
-    flat = relocalize_robust(teach, rep, RobustConfig(height_threshold_rel=0.0))
+    flat = relocalize_robust(teach, rep, replace(THREE, height_threshold_rel=0.0))
     assert flat.state == RelocState.AMBIGUOUS  # in the plane the flip explains as much
-    res = relocalize_robust(teach, rep)  # the flip puts the low chair on the high one
+    res = relocalize_robust(teach, rep, THREE)  # the flip puts the low chair on the high one
     assert res.state == RelocState.RELOCALISED, res
     assert abs(wrap_angle(res.transform.yaw_rad + math.pi / 2)) < 1e-6
     assert sorted(res.matches) == [(10, 0), (11, 1), (12, 2)]
-    strict = relocalize_robust(teach, rep, RobustConfig(first_fix_margin=3))
+    strict = relocalize_robust(teach, rep, replace(THREE, first_fix_margin=3))
     assert strict.state == RelocState.AMBIGUOUS  # margin 2: not enough for a first fix
 
 
 def test_the_prior_breaks_a_tie_but_never_a_deficit():
     teach, rep = _line_layout(far_chair_height=0.3)  # symmetric in 3D too
-    assert relocalize_robust(teach, rep).state == RelocState.AMBIGUOUS
-    reloc = Relocalizer(teach, config=RobustConfig(min_inliers=3))
+    assert relocalize_robust(teach, rep, THREE).state == RelocState.AMBIGUOUS
+    reloc = Relocalizer(teach, config=THREE)
     wider = objects(['chair', 'tv', 'chair', 'potted plant'],
                     [[0, 0, 0.3], [0, 1, 1.0], [0, 2, 0.3], [-4, 5, 0.4]], 10)
     first = reloc.update(wider)  # the plant settles it

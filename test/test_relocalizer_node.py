@@ -77,22 +77,24 @@ def test_relocalizer_node_drops_the_prior_on_a_new_slam_map(ros_context, tmp_pat
         objs = tuple(MapObject(int(i), lbl, 0, tuple(p)) for i, lbl, p in zip(
             case.repeat.ids, case.repeat.labels, case.repeat.positions))
         node._on_map(cv.semantic_map_to_msg(SemanticMapMessage(1, 'slam_map', objs)))
-        assert node.result.ok and node.core.last is not None
+        assert node.result.ok and node.stage.relocalizer.last is not None
         # SLAM started map 1: the mapper's map is empty, the old prior must not survive
         node._on_map(cv.semantic_map_to_msg(SemanticMapMessage(
             2, 'slam_map', (), extras={'slam_map_id': 1, 'scale_source': 'floor'})))
-        assert node.slam_map_id == 1 and node.core.last is None and not node.result.ok
+        assert node.stage.slam_map_id == 1 and node.stage.relocalizer.last is None
+        assert not node.result.ok
         # an unknown scale source: no scale prior, no crash
         node._on_map(cv.semantic_map_to_msg(SemanticMapMessage(
             3, 'slam_map', objs, metric_scale=0.02,
             extras={'slam_map_id': 1, 'scale_source': 'guess'})))
-        assert node.core.config.expected_scale is None and node.result.ok
+        assert node.stage.relocalizer.config.expected_scale is None and node.result.ok
+        assert 'scale_source' in node.stage.warning
         # slam/keyframes feed the view check
         T = np.eye(4)
         node._on_keyframes(cv.keyframes_to_path(np.array([T[:3, 3]] * 3),
                                                 np.array([[0.0, 0.0, 0.0, 1.0]] * 3),
                                                 [1, 2, 3], 'slam_map'))
-        assert node.keyframes.shape == (3, 4, 4)
-        np.testing.assert_allclose(node.keyframes[0], T)
+        assert node.stage.keyframes.shape == (3, 4, 4)
+        np.testing.assert_allclose(node.stage.keyframes[0], T)
     finally:
         node.destroy_node()

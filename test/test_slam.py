@@ -290,15 +290,15 @@ def test_node_bad_input(ros_context):
     try:
         img = cv.numpy_to_image(np.zeros((360, 640, 3), np.uint8), 'bgr8', 1_000, 'cam')
         node._on_image(img)  # no camera_info yet
-        assert node.dropped == 1 and node.slam is None
+        assert node.dropped == 1 and node.stage.slam is None
         info = cv.camera_to_camera_info(cv.camera_info_to_camera(
             cv.camera_to_camera_info(BagStreams(BAGS / 'lab_fwd01.mcap').camera)))
         bad_info = cv.camera_to_camera_info(BagStreams(BAGS / 'lab_fwd01.mcap').camera)
         bad_info.k = [0.0] * 9
         node._on_info(bad_info)  # zero focal length: reported, ignored
-        assert node.slam is None
+        assert node.stage.slam is None
         node._on_info(info)
-        assert node.slam is not None
+        assert node.stage.slam is not None
         yuv = Image(height=360, width=640, encoding='yuv422', step=1280)
         yuv.data = bytes(360 * 1280)
         node._on_image(yuv)
@@ -312,7 +312,7 @@ def test_node_bad_input(ros_context):
         for k in range(5):  # blank frames: no crash, no pose
             node._on_image(cv.numpy_to_image(np.zeros((360, 640), np.uint8), 'mono8',
                                              10_000 + k, 'cam'))
-        assert node.last is not None and node.last.T_map_cam is None
+        assert node.last is not None and node.last.frame.T_map_cam is None
     finally:
         node.destroy_node()
 

@@ -89,7 +89,7 @@ def detector_hits(sc: Scenario, bag: Path, gt: list[tuple[str, str, np.ndarray]]
     label holds the projection of its centre (at any range in the room). Tells the mapper's
     misses from the detector's."""
     from semantic_vtr.core.detector import default_model_path
-    from semantic_vtr.core.detector import make_detector
+    from semantic_vtr.core.engine.detection_stage import make_detector
     det = make_detector(default_model_path(), tiles=tiles)
     cam = camera_model(sc)
     fwd_m, height_m = 0.10, sc.camera.height_m  # the optical centre on base_link

@@ -18,11 +18,13 @@ import numpy as np
 from semantic_vtr.core.detector import default_model_path
 from semantic_vtr.core.image_relocalization import ImageRelocalizer
 from semantic_vtr.io.bag_sources import BagStreams
-from semantic_vtr.io.bag import BagReader
-from semantic_vtr.core.detector import make_detector
+from semantic_vtr.core.engine.detection_stage import make_detector
 from semantic_vtr.io.offline_teach import teach_from_bag, TeachRun
 from semantic_vtr.io.sim_recorder import plan_runs, record_run, RunSpec
-from semantic_vtr.pipeline.repeat import RepeatResult, route_goals, run_repeat, SYSTEMS
+from semantic_vtr.bench.graph_repeat import GRAPH_SYSTEMS, lockstep_repeat, realtime_repeat
+from semantic_vtr.errors import ConfigError
+from semantic_vtr.pipeline.repeat import RepeatResult, run_repeat, SYSTEMS
+from semantic_vtr.sim.scenario import taught_route_goals
 from semantic_vtr.sim.scenario import Scenario
 from semantic_vtr.sim.world import SimWorld
 
@@ -69,13 +71,18 @@ def _group_summary(g: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def repeat_systems(sc: Scenario, teach_run: TeachRun, teach_bag: Path,
-                   specs: Iterable[RunSpec], systems: Iterable[str], max_time_s: float
+                   specs: Iterable[RunSpec], systems: Iterable[str], max_time_s: float,
+                   graph: str | None = None, teach_path: str = '', rtf: float = 1.0
                    ) -> Iterator[tuple[RunSpec, str, RepeatResult]]:
     """Closed-loop repeats of each system from each start against the teach run of
     ``teach_bag`` (built with ``image_features_every`` for the image baseline), yielded one by
-    one; the goals are where the teach drive ended (forward) and started (backward)."""
-    goal = route_goals([m for _, _, m in BagReader(teach_bag).read_all(
-        ['/ground_truth/pose'])])
+    one; the goals are where the teach drive ended (forward) and started (backward).
+    ``graph``: None (the stages in this process), ``'lockstep'`` (the DDS node graph, the
+    teach map read from ``teach_path``) or ``'realtime'`` (the graph in a process of its own,
+    the simulator free-running at ``rtf``; each result carries a ``graph`` block), for the
+    systems the node graph runs; the baselines run in this process."""
+    goal = taught_route_goals(teach_run.teach_map.metadata)
+    assert goal is not None, 'the teach bag has no ground truth'
     camera = BagStreams(teach_bag).camera
     assert camera is not None
     image_reloc = ImageRelocalizer(camera, teach_run.image_keyframes)
@@ -86,17 +93,27 @@ def repeat_systems(sc: Scenario, teach_run: TeachRun, teach_bag: Path,
     try:
         for spec in specs:
             for system in systems:
-                yield spec, system, run_repeat(
-                    sc.with_moved_objects() if spec.moved else sc, teach_run.teach_map,
-                    detector, spec.start, goal[spec.kind], spec.kind, max_time_s=max_time_s,
-                    system=system, image_reloc=image_reloc, world=world)
+                mode = graph if system in GRAPH_SYSTEMS else None
+                if mode == 'lockstep':
+                    res = lockstep_repeat(teach_path, spec, system, goal[spec.kind],
+                                          str(sc.path or sc.name), world, max_time_s)
+                elif mode == 'realtime':  # a renderer of its own, in the timing thread
+                    res, res.graph = realtime_repeat(
+                        teach_path, spec, system, goal[spec.kind], sc, rtf, max_time_s)
+                else:
+                    res = run_repeat(
+                        sc.with_moved_objects() if spec.moved else sc, teach_run.teach_map,
+                        detector, spec.start, goal[spec.kind], spec.kind,
+                        max_time_s=max_time_s, system=system, image_reloc=image_reloc,
+                        world=world)
+                yield spec, system, res
     finally:
         world.close()
 
 
 def run(sc: Scenario, full: bool = False, max_time_s: float = 120.0,
         systems: tuple[str, ...] = SYSTEMS, starts: list[str] | None = None,
-        log: Any = None) -> dict[str, Any]:
+        log: Any = None, graph: str | None = None, rtf: float = 1.0) -> dict[str, Any]:
     """Closed-loop repeats of every system from the protocol's starts (``full``), the given
     ``starts``, or by default one forward and one backward start."""
     runs = plan_runs(sc)
@@ -116,14 +133,20 @@ def run(sc: Scenario, full: bool = False, max_time_s: float = 120.0,
             world.close()
         teach_run = teach_from_bag(bag, image_features_every=5)
         teach = teach_run.teach_map
+        teach_path = str(teach.save(Path(tmp) / 'teach.json'))
+        if graph is not None and set(systems) - set(GRAPH_SYSTEMS):
+            raise ConfigError(f'the node graph runs {GRAPH_SYSTEMS}, not '
+                              f'{sorted(set(systems) - set(GRAPH_SYSTEMS))}')
         for spec, system, res in repeat_systems(sc, teach_run, bag, chosen, systems,
-                                                max_time_s):
+                                                max_time_s, graph, teach_path, rtf):
             row = {'system': system, 'run': spec.name, 'moved_objects': spec.moved,
                    'start_distance_to_goal_m': round(math.hypot(
                        spec.start[0] - res.goal_pose[0], spec.start[1] - res.goal_pose[1]),
                        3), **res.to_dict(),
                    'p90_frame_ms': round(float(np.percentile(res.frame_ms, 90)), 1)
                    if res.frame_ms else None}
+            if res.graph is not None:
+                row['graph'] = res.graph
             rows.append(row)
             if log is not None:
                 log(f"{system:13s} {spec.name:12s} {row['final_state']:9s} end "
@@ -140,12 +163,20 @@ def run(sc: Scenario, full: bool = False, max_time_s: float = 120.0,
             if g:
                 per[group] = _group_summary(g)
         summary[system] = per
-    return {'scenario': sc.name, 'full_protocol': full, 'teach_objects': len(teach.objects),
+    return {'scenario': sc.name, 'full_protocol': full, 'graph': graph or 'in-process',
+            'teach_objects': len(teach.objects),
             'teach_image_keyframes': len(teach_run.image_keyframes),
             'systems': {k: SYSTEM_NOTES[k] for k in systems}, 'runs': rows,
             'summary': summary, 'paper_table_i': PAPER_TABLE_I,
             'peak_rss_mb_whole_process': round(resource.getrusage(
                 resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1),
-            'note': 'frame_ms: the whole pipeline per camera frame in one process (SLAM, '
-                    'detector, mapper, relocaliser, follower; not the renderer); the peak RSS '
-                    'includes the simulator and its renderer'}
+            'note': FRAME_NOTES[graph]}
+
+
+FRAME_NOTES = {
+    None: 'frame_ms: the whole pipeline per camera frame in one process (SLAM, detector, '
+          'mapper, relocaliser, follower; not the renderer); the peak RSS includes the '
+          'simulator and its renderer',
+    'lockstep': 'frame_ms: a frame through the DDS node graph in lockstep, rendering, '
+                'messages and the control ticks included (not a latency: the nodes run one '
+                'after the other); the peak RSS includes the simulator and its renderer'}

@@ -21,27 +21,47 @@ from typing import Any
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-import yaml
 
+from semantic_vtr.core.engine import (DetectionStageConfig, FollowingStageConfig,
+                                      LocalizationStageConfig, MappingStageConfig,
+                                      SlamStageConfig)
+from semantic_vtr.core.mount import CameraMount
+from semantic_vtr.core.params import node_config, param_specs, ros_values
+from semantic_vtr.core.teach_map import TeachMap
 from semantic_vtr.errors import ConfigError, MapFormatError
+from semantic_vtr.io.playback import PlaybackConfig
+from semantic_vtr.bringup.observer import GraphObserver, Observed
 from semantic_vtr.nodes.common import NodeThreads
-from semantic_vtr.share import config_path
+from semantic_vtr.sim.scenario import load_scenario, resolve_scenario, taught_route_goals
+from semantic_vtr.sim.simulator import SimNodeConfig
 
-__all__ = ['GraphSpec', 'node_parameters', 'build_graph', 'run_graph']
+__all__ = ['NODE_CONFIGS', 'GraphSpec', 'node_parameters', 'mount_overrides', 'build_graph',
+           'run_graph', 'summary_of', 'REPEAT_ORDER']
 
 
-def node_parameters(node: str, overrides: dict[str, Any] | None = None) -> list[Parameter]:
-    """The ``ros__parameters`` of ``config/<node>.yaml`` with ``overrides`` applied."""
-    doc = yaml.safe_load(config_path(f'{node}.yaml').read_text()) or {}
-    try:
-        params = dict(doc[node]['ros__parameters'])
-    except (KeyError, TypeError) as err:
-        raise ConfigError(f'config/{node}.yaml has no {node}.ros__parameters') from err
-    unknown = set(overrides or {}) - set(params)
+# each node's config class: its parameters, their defaults and their checks
+NODE_CONFIGS: dict[str, type] = {
+    'slam_frontend': SlamStageConfig, 'detector': DetectionStageConfig,
+    'semantic_mapper': MappingStageConfig, 'relocalizer': LocalizationStageConfig,
+    'path_follower': FollowingStageConfig, 'turtlebot_sim': SimNodeConfig,
+    'bag_player': PlaybackConfig}
+
+
+def node_parameters(node: str, overrides: dict[str, Any] | None = None,
+                    params_file: str | None = None) -> list[Parameter]:
+    """The parameters of ``config/<node>.yaml`` (or ``params_file``) with ``overrides``
+    applied, checked against the node's config (ConfigError naming a bad one)."""
+    cls = NODE_CONFIGS[node]
+    unknown = set(overrides or {}) - {s.name for s in param_specs(cls)}
     if unknown:
         raise ConfigError(f'{node} has no parameter(s) {sorted(unknown)}')
-    params.update(overrides or {})
-    return [Parameter(k, value=v) for k, v in params.items()]
+    return [Parameter(k, value=v) for k, v in
+            ros_values(node_config(cls, node, overrides, params_file)).items()]
+
+
+def mount_overrides(mount: CameraMount) -> dict[str, Any]:
+    """The ``camera_*`` parameters of a camera mount (every node that has them)."""
+    return ros_values(mount)
 
 
 @dataclass
@@ -57,6 +77,12 @@ class GraphSpec:
     model_path: str = ''
     cmd_vel_topic: str = 'cmd_vel'
     remap: dict[str, str] = field(default_factory=dict)  # topic -> topic for every node
+    # the simulator steps a frame when the graph has answered the last (bringup/lockstep.py)
+    lockstep: bool = False
+    use_sim_time: bool | None = None  # None: with the simulator
+    # the camera on the robot for every node (None: the simulated one with the simulator,
+    # else config/); a graph for a simulator that runs in another process takes its mount here
+    camera_mount: CameraMount | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in ('teach', 'repeat'):
@@ -64,10 +90,19 @@ class GraphSpec:
         if self.direction not in ('forward', 'backward'):
             raise ConfigError(f"direction must be 'forward' or 'backward', got "
                               f'{self.direction!r}')
+        if self.lockstep and self.sim_start is None:
+            raise ConfigError('lockstep needs the simulator (a sim start)')
 
 
-def build_graph(spec: GraphSpec, context: Context | None = None) -> dict[str, Node]:
-    """Create the nodes of ``spec`` (in ``context``), keyed by node name."""
+# the repeat graph's nodes upstream first: the order the lockstep driver steps them in
+REPEAT_ORDER = ('turtlebot_sim', 'slam_frontend', 'detector', 'semantic_mapper', 'relocalizer',
+                'path_follower')
+
+
+def build_graph(spec: GraphSpec, context: Context | None = None, world: Any = None
+                ) -> dict[str, Node]:
+    """Create the nodes of ``spec`` (in ``context``), keyed by node name, upstream first;
+    ``world``: a compiled SimWorld for the simulator to render in (a benchmark's runs)."""
     from semantic_vtr.nodes.detector import DetectorNode
     from semantic_vtr.nodes.path_follower import PathFollowerNode
     from semantic_vtr.nodes.relocalizer import RelocalizerNode
@@ -79,21 +114,32 @@ def build_graph(spec: GraphSpec, context: Context | None = None) -> dict[str, No
         remap['cmd_vel'] = spec.cmd_vel_topic
     cli = ['--ros-args'] + [a for k, v in remap.items() for a in ('-r', f'{k}:={v}')] \
         if remap else None
-    sim_time = [Parameter('use_sim_time', value=True)] if sim else []
+    sim_time = [Parameter('use_sim_time', value=True)] \
+        if (sim if spec.use_sim_time is None else spec.use_sim_time) else []
+    # with the simulator, every node knows the simulated camera's mount
+    mount = mount_overrides(spec.camera_mount) if spec.camera_mount is not None else \
+        mount_overrides(load_scenario(resolve_scenario(spec.scenario)).camera.mount) \
+        if sim else {}
+
+    def params(name: str, overrides: dict[str, Any] | None = None) -> list[Parameter]:
+        names = {s.name for s in param_specs(NODE_CONFIGS[name])}
+        given = {k: v for k, v in mount.items() if k in names}
+        given.update(overrides or {})
+        return node_parameters(name, given) + sim_time
 
     def make(cls: Callable[..., Node], name: str, overrides: dict[str, Any] | None = None
              ) -> Node:
-        return cls(context=context, cli_args=cli,
-                   parameter_overrides=node_parameters(name, overrides) + sim_time)
+        return cls(context=context, cli_args=cli, parameter_overrides=params(name, overrides))
     nodes: dict[str, Node] = {}
     if sim:
         from semantic_vtr.nodes.turtlebot_sim import TurtlebotSim
         nodes['turtlebot_sim'] = TurtlebotSim(
-            context=context, cli_args=cli, parameter_overrides=node_parameters(
+            world=world, context=context, cli_args=cli, parameter_overrides=params(
                 'turtlebot_sim', {'scenario': spec.scenario, 'start': spec.sim_start,
                                   'real_time_factor': spec.real_time_factor,
                                   'ground_truth_detections': False,
-                                  'drive_teach_route': spec.mode == 'teach'}))
+                                  'drive_teach_route': spec.mode == 'teach',
+                                  'lockstep': spec.lockstep}))
     nodes['slam_frontend'] = make(SlamFrontendNode, 'slam_frontend')
     nodes['detector'] = make(DetectorNode, 'detector', {'model_path': spec.model_path})
     nodes['semantic_mapper'] = make(SemanticMapperNode, 'semantic_mapper',
@@ -107,14 +153,63 @@ def build_graph(spec: GraphSpec, context: Context | None = None) -> dict[str, No
     return nodes
 
 
+def summary_of(spec: GraphSpec, seen: Observed, reason: str, wall_s: float,
+               sim: Any = None) -> dict[str, Any]:
+    """The run's summary from what the graph's topics said (and the simulator's truth)."""
+    summary: dict[str, Any] = {'mode': spec.mode, 'ended': reason, 'wall_s': round(wall_s, 1),
+                               'objects': seen.objects}
+    if spec.mode == 'repeat':
+        summary['follower_state'] = seen.follower_state
+        summary['relocalisation'] = seen.relocalisation
+    if sim is not None and sim.sim is not None:
+        s = sim.sim.state
+        summary['true_end_pose'] = [round(s.x, 3), round(s.y, 3), round(math.degrees(s.yaw), 1)]
+        summary['sim_frames'] = sim.frames
+        if spec.mode == 'repeat':
+            goal = route_end(spec)
+            if goal is not None:
+                summary['distance_to_route_end_m'] = round(math.hypot(s.x - goal[0],
+                                                                      s.y - goal[1]), 3)
+    return summary
+
+
+def peak_rss_mb() -> float | None:
+    """This process's peak resident memory [MB] (VmHWM; None where /proc has none)."""
+    try:
+        with open('/proc/self/status') as f:
+            for line in f:
+                if line.startswith('VmHWM:'):
+                    return round(int(line.split()[1]) / 1024.0, 1)
+    except OSError:
+        pass
+    return None
+
+
+def route_end(spec: GraphSpec) -> tuple[float, float, float] | None:
+    """Where the taught route ends in the simulated world in ``spec``'s direction, from the
+    teach run's ground truth that its map recorded (``metadata.ground_truth_route``: the first
+    and last base poses), else None."""
+    try:
+        goals = taught_route_goals(TeachMap.load(spec.map_path).metadata)
+    except MapFormatError:
+        return None
+    return None if goals is None else goals[spec.direction]
+
+
 def run_graph(spec: GraphSpec, timeout_s: float | None = None, context: Context | None = None,
-              log: Callable[[str], None] = print) -> dict[str, Any]:
+              log: Callable[[str], None] = print, stop: Any = None) -> dict[str, Any]:
     """Run the graph until it is done (teach: the simulated route driven; repeat: ARRIVED or
-    GAVE_UP), ``timeout_s`` of wall time passes, or Ctrl-C; return a summary."""
+    GAVE_UP, as ``vtr/status`` says), ``timeout_s`` of wall time passes, ``stop`` (an Event)
+    is set, or Ctrl-C; return a summary, with each node's CPU time and the process's peak RSS.
+    With ``spec.lockstep`` the simulator and the graph are stepped together from this thread
+    (:mod:`semantic_vtr.bringup.lockstep`)."""
+    if spec.lockstep:
+        from semantic_vtr.bringup.lockstep import run_lockstep
+        return run_lockstep(spec, timeout_s, context, log)
     nodes = build_graph(spec, context)
-    threads = NodeThreads(nodes.values(), context).start()  # each node spins in its own thread
+    observer = GraphObserver(context=context)
+    threads = NodeThreads(list(nodes.values()) + [observer], context).start()
     sim = nodes.get('turtlebot_sim')
-    follower = nodes.get('path_follower')
     t0 = time.monotonic()
     done_at: float | None = None
     reason = 'timeout'
@@ -126,14 +221,16 @@ def run_graph(spec: GraphSpec, timeout_s: float | None = None, context: Context 
                 name, err = threads.errors[0] if threads.errors else ('?', 'shut down')
                 reason = f'node {name} stopped: {err}'
                 break
-            if follower is not None and follower.core is not None:  # type: ignore[attr-defined]
-                state = follower.core.state.value  # type: ignore[attr-defined]
-                if state != last_state:
-                    log(f'[{time.monotonic() - t0:6.1f} s] path_follower: {state}')
-                    last_state = state
-                if state in ('ARRIVED', 'GAVE_UP'):
-                    reason = state
-                    break
+            state = observer.seen.follower_state
+            if spec.mode == 'repeat' and state != last_state:
+                log(f'[{time.monotonic() - t0:6.1f} s] path_follower: {state}')
+                last_state = state
+            if spec.mode == 'repeat' and state in ('ARRIVED', 'GAVE_UP'):
+                reason = state
+                break
+            if stop is not None and stop.is_set():
+                reason = 'stopped'
+                break
             if sim is not None and spec.mode == 'teach' and \
                     sim.route_done.is_set():  # type: ignore[attr-defined]
                 done_at = done_at or time.monotonic()
@@ -142,36 +239,19 @@ def run_graph(spec: GraphSpec, timeout_s: float | None = None, context: Context 
                     break
     except KeyboardInterrupt:
         reason = 'interrupted'
-    summary: dict[str, Any] = {'mode': spec.mode, 'ended': reason,
-                               'wall_s': round(time.monotonic() - t0, 1)}
     try:
-        mapper = nodes['semantic_mapper']
-        if spec.mode == 'teach':  # (the node writes it again, identically, on destroy)
-            try:
-                summary['map'] = mapper.save()  # type: ignore[attr-defined]
-            except MapFormatError as err:
-                summary['map_error'] = str(err)
-        core = mapper.core  # type: ignore[attr-defined]
-        summary['objects'] = 0 if core is None else len(core.objects())
-        if follower is not None and follower.core is not None:  # type: ignore[attr-defined]
-            summary['follower_state'] = follower.core.state.value  # type: ignore[attr-defined]
-        reloc = nodes.get('relocalizer')
-        if reloc is not None and reloc.result is not None:  # type: ignore[attr-defined]
-            summary['relocalisation'] = (f'{reloc.result.state.value}: '  # type: ignore
-                                         f'{reloc.result.reason}')  # type: ignore[attr-defined]
-        if sim is not None and sim.sim is not None:  # type: ignore[attr-defined]
-            s = sim.sim.state  # type: ignore[attr-defined]
-            summary['true_end_pose'] = [round(s.x, 3), round(s.y, 3),
-                                        round(math.degrees(s.yaw), 1)]
-            summary['sim_frames'] = sim.frames  # type: ignore[attr-defined]
-            if spec.mode == 'repeat':  # the route's end in this direction, in the world
-                sc = sim.scenario  # type: ignore[attr-defined]
-                end = sc.teach_waypoints[-1] if spec.direction == 'forward' else \
-                    sc.teach_waypoints[0]
-                summary['distance_to_route_end_m'] = round(math.hypot(s.x - end[0],
-                                                                      s.y - end[1]), 3)
+        summary = summary_of(spec, observer.seen, reason, time.monotonic() - t0, sim)
+        summary['graph'] = {'cpu_s': {k: round(v, 2) for k, v in threads.cpu_seconds().items()},
+                            'peak_rss_mb': peak_rss_mb()}
     finally:
         threads.shutdown(timeout_s=2.0)
-        for n in nodes.values():
-            n.destroy_node()
+        for n in list(nodes.values()) + [observer]:
+            n.destroy_node()  # the mapper writes the teach map here in teach mode
+    if spec.mode == 'teach':
+        try:
+            m = TeachMap.load(spec.map_path)
+            summary.update({'map': spec.map_path, 'objects': len(m.objects),
+                            'keyframes': len(m.keyframes)})
+        except MapFormatError as err:
+            summary['map_error'] = str(err)
     return summary

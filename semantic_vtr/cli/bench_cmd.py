@@ -30,6 +30,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='repeat: systems to run (semantic_vtr paper odometry orb_images)')
     parser.add_argument('--starts', nargs='*', default=None,
                         help='repeat: these starts (e.g. fwd01 bwd03) instead of the default')
+    parser.add_argument('--graph', action='store_true',
+                        help='repeat: through the DDS node graph (the bringup\'s nodes over '
+                             'topics) instead of the stages in one process; with --lockstep '
+                             '(the default) or --rtf')
+    parser.add_argument('--rtf', type=float, default=None, metavar='FACTOR',
+                        help='repeat --graph: free running at this fraction of real time (1.0: '
+                             'real time, the 10 Hz camera), with per-node frames, latency and '
+                             'CPU, and the graph\'s peak RSS')
+    parser.add_argument('--lockstep', action='store_true',
+                        help='repeat --graph: the simulator steps a frame when the graph has '
+                             'answered the last (independent of the machine)')
     parser.set_defaults(func=run)
 
 
@@ -81,14 +92,20 @@ def _repeat(args: argparse.Namespace) -> dict[str, Any]:
     from semantic_vtr.bench import repeat_bench
     from semantic_vtr.sim.scenario import load_scenario, resolve_scenario
     from semantic_vtr.pipeline.repeat import SYSTEMS
-    systems = tuple(args.systems) if args.systems else SYSTEMS
+    from semantic_vtr.bench.graph_repeat import GRAPH_SYSTEMS
+    from semantic_vtr.errors import ConfigError
+    graph = ('lockstep' if args.lockstep or args.rtf is None else 'realtime') \
+        if args.graph else None
+    if not args.graph and (args.lockstep or args.rtf is not None):
+        raise ConfigError('--lockstep and --rtf go with --graph')
+    systems = tuple(args.systems) if args.systems else GRAPH_SYSTEMS if graph else SYSTEMS
     unknown = set(systems) - set(SYSTEMS)
     if unknown:
-        from semantic_vtr.errors import ConfigError
         raise ConfigError(f'unknown system(s) {sorted(unknown)}; choose from {SYSTEMS}')
     return repeat_bench.run(load_scenario(resolve_scenario(args.scenario)), full=args.full,
                             systems=systems, starts=args.starts,
-                            log=lambda m: sys.stderr.write(m + '\n'))
+                            log=lambda m: sys.stderr.write(m + '\n'), graph=graph,
+                            rtf=args.rtf or 1.0)
 
 
 RUNNERS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {

@@ -9,9 +9,10 @@ What exists of the pipeline runs end to end on the default scenario:
    top-down (like the paper's Fig. 2);
 4. each repeat start builds its own map and is relocalised against the teach map with both the
    paper's method and the robust one, scored against the simulator's ground truth;
-5. closed-loop repeats in the simulator (camera -> SLAM + detector -> mapper -> relocaliser ->
-   follower -> the simulated Kobuki, in one process) from a forward and a backward start, for
-   four systems side by side: this project, the paper's, odometry only, ORB image features;
+5. closed-loop repeats in the simulator from a forward and a backward start, for four systems
+   side by side: this project and the paper's through the DDS node graph in lockstep (camera
+   -> slam_frontend + detector -> semantic_mapper -> relocalizer -> path_follower -> the
+   simulated Kobuki), odometry only and ORB image features in one process;
 6. a report (Markdown + JSON + PNG) is written.
 """
 from __future__ import annotations
@@ -135,9 +136,11 @@ def run(args: argparse.Namespace) -> int:
         f'{", ".join(systems)}\n')
     by_name = {r.name: r for r in plan_runs(sc)}
     repeats = []
+    # this project's and the paper's system through the DDS node graph (lockstep), the
+    # baselines (odometry, ORB images) in this process
     for spec, system, res in repeat_systems(sc, teach, bags['teach'],
                                             [by_name[n] for n in args.closed_loop], systems,
-                                            args.max_repeat_s):
+                                            args.max_repeat_s, 'lockstep', str(teach_path)):
         repeats.append((spec.name, system, res))
         log(f'      {spec.name} ({spec.kind}) {system}: {res.final_state}, end error '
             f'{res.end_error_m:.2f} m, heading error {res.heading_error_deg:.1f} deg - '

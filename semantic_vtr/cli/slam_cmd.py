@@ -22,9 +22,11 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from semantic_vtr.bench.trajectory import ate_sim3, path_length, write_tum
+    from semantic_vtr.core.mount import CameraMount
     from semantic_vtr.core.slam import SlamConfig
     from semantic_vtr.io.offline_slam import run_slam
-    res = run_slam(args.bag, SlamConfig(camera_pitch_rad=math.radians(args.pitch_deg)))
+    res = run_slam(args.bag, SlamConfig(mount=CameraMount(pitch_rad=math.radians(
+        args.pitch_deg))))
     idx = res.tracked()
     write_tum(args.out, [res.frames[i].stamp_ns for i in idx],
               [res.frames[i].T_map_cam for i in idx])  # type: ignore[misc]

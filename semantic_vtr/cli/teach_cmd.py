@@ -34,6 +34,9 @@ def add_live_arguments(parser: argparse.ArgumentParser) -> None:
     live.add_argument('--scenario', default='lab', help='simulator scenario')
     live.add_argument('--rtf', type=float, default=0.5,
                       help='simulator speed relative to the wall clock')
+    live.add_argument('--lockstep', action='store_true',
+                      help='with --sim: the simulator steps a frame when the graph has answered '
+                           'the last (results independent of the machine; --rtf is ignored)')
     live.add_argument('--timeout', type=float, default=None, help='stop after this many s')
     live.add_argument('--cmd-vel', default='cmd_vel',
                       help='velocity topic (kobuki_ros: commands/velocity)')
@@ -59,7 +62,8 @@ def run_live(args: argparse.Namespace, spec_kwargs: dict[str, object]) -> int:
     from semantic_vtr.bringup import GraphSpec, run_graph
     spec = GraphSpec(scenario=args.scenario, real_time_factor=args.rtf,
                      model_path=args.model or '', cmd_vel_topic=args.cmd_vel,
-                     remap=remappings(args.remap), **spec_kwargs)  # type: ignore[arg-type]
+                     remap=remappings(args.remap), lockstep=args.lockstep,
+                     **spec_kwargs)  # type: ignore[arg-type]
     rclpy.init()
     try:
         summary = run_graph(spec, args.timeout, log=lambda m: sys.stdout.write(m + '\n'))

@@ -41,7 +41,7 @@ from semantic_vtr.core.schemas import BoundingBox, Detection, DetectionArray
 from semantic_vtr.errors import ModelError
 
 __all__ = ['LAYOUTS', 'DetectorConfig', 'Detector', 'nms', 'letterbox', 'load_class_names',
-           'load_class_filter', 'make_detector', 'default_model_path']
+           'load_class_filter', 'default_model_path']
 
 LOG = logging.getLogger(__name__)
 LAYOUTS = ('auto', 'yolox', 'yolov5', 'yolov8', 'fastestdet')
@@ -67,19 +67,6 @@ def load_class_filter(path: str | os.PathLike[str]) -> tuple[str, ...]:
         return tuple(str(c) for c in doc.get('classes', []) or [])
     except (OSError, yaml.YAMLError, AttributeError) as err:
         raise ModelError(f'cannot read class filter {path}: {err}') from err
-
-
-def make_detector(model_path: str | os.PathLike[str], class_filter: tuple[str, ...] | None = None,
-                  tiles: int = 0) -> Detector:
-    """The detector as the ``detector`` node makes it by default: COCO-80 names
-    (``config/coco80.txt``), the indoor classes (``config/indoor_classes.yaml``) unless
-    ``class_filter`` is given."""
-    from semantic_vtr.share import config_path
-    names = load_class_names(config_path('coco80.txt'))
-    filt = load_class_filter(config_path('indoor_classes.yaml')) if class_filter is None \
-        else class_filter
-    return Detector(DetectorConfig(str(model_path), class_names=names, class_filter=filt,
-                                   tiles=tiles))
 
 
 def default_model_path() -> Path:

@@ -16,19 +16,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from semantic_vtr.core.geometry import wrap_angle
+from semantic_vtr.core.params import param
 
-__all__ = ['FollowerConfig', 'FollowerState', 'Command', 'TaughtPath', 'GoalFollower',
-           'base_pose_from_camera']
-
-
-def base_pose_from_camera(T_map_cam: NDArray[np.float64], forward: float
-                          ) -> tuple[float, float, float]:
-    """The base (x, y, yaw) under a level, forward-looking optical frame (z forward) that sits
-    ``forward`` (map units) ahead of it."""
-    fwd = T_map_cam[:3, 2]
-    yaw = math.atan2(fwd[1], fwd[0])
-    return (float(T_map_cam[0, 3] - forward * math.cos(yaw)),
-            float(T_map_cam[1, 3] - forward * math.sin(yaw)), yaw)
+__all__ = ['FollowerConfig', 'FollowerState', 'Command', 'TaughtPath', 'GoalFollower']
 
 
 class FollowerState(str, enum.Enum):
@@ -46,44 +36,73 @@ class FollowerState(str, enum.Enum):
 
 @dataclass(frozen=True)
 class FollowerConfig:
-    direction: str = 'forward'  # 'forward' | 'backward'
-    controller: str = 'pursuit'  # 'pursuit' (regulated pure pursuit) | 'paper'
-    goal_spacing_m: float = 1.0  # the paper's goal points, about 1 m apart
+    direction: str = field(default='forward', metadata=param(
+        'Repeat the route to its end (forward) or back to its start (backward).',
+        choices=('forward', 'backward')))
+    controller: str = field(default='pursuit', metadata=param(
+        "A regulated pure pursuit, or the paper's rotate-then-drive.",
+        choices=('pursuit', 'paper')))
+    goal_spacing_m: float = field(default=1.0, metadata=param(
+        'Goal points along the route this far apart (the paper: about 1 m).', 'm',
+        (0.1, 10.0), live=True))
     goal_spacing_keyframes: float = 4.0  # without a metric scale
-    max_linear_mps: float = 0.3  # a careful repeat; the Kobuki allows 0.7
-    max_angular_rps: float = 1.2  # the Kobuki allows pi
+    max_linear_mps: float = field(default=0.3, metadata=param(
+        'Speed limit (the Kobuki allows 0.7).', 'm/s', (0.0, 0.7), live=True))
+    max_angular_rps: float = field(default=1.2, metadata=param(
+        'Turn rate limit (the Kobuki allows pi).', 'rad/s', (0.0, math.pi), live=True))
     max_linear_accel: float = 0.5  # [m/s^2]
     max_angular_accel: float = 3.0  # [rad/s^2]
     lookahead_m: float = 0.5
-    arrival_tolerance_m: float = 0.03
+    arrival_tolerance_m: float = field(default=0.03, metadata=param(
+        'Arrived within this of the end point (or once it is behind the robot within '
+        'arrival_passed_m).', 'm', (0.005, 2.0), live=True))
     # or the end point is already behind the robot and this near (it passed beside it)
     arrival_passed_m: float = 0.12
     # aligning to the final heading, the pose estimate moved this far from the end point (the
     # relocaliser corrected its fix): drive to the end point again
     realign_distance_m: float = 0.25
-    heading_tolerance_rad: float = math.radians(2.0)
+    heading_tolerance_rad: float = field(default=math.radians(2.0), metadata=param(
+        'Then aligned to the final heading within this.', 'deg', (0.1, 45.0), live=True,
+        name='heading_tolerance_deg', scale=math.pi / 180.0))
     paper_turn_threshold_rad: float = math.radians(10.0)
     rotate_in_place_rad: float = math.radians(60.0)
-    stale_timeout_s: float = 0.5
+    stale_timeout_s: float = field(default=0.5, metadata=param(
+        'Stop when the pose is older than this.', 's', (0.05, 10.0), live=True))
+    # a pose stamped further than this ahead of the node's clock is not trusted (stale)
+    max_future_s: float = field(default=0.2, metadata=param(
+        "Stop when the pose is stamped more than this ahead of the node's clock.", 's',
+        (0.0, 10.0), live=True))
     initial_turn_rps: float = 0.30
     initial_linear_mps: float = 0.12  # an arc, not a pure turn: monocular SLAM needs
     # translation to initialise and to place objects (radius v / w = 0.4 m, so the robot stays
     # within 0.8 m of its start; a tighter 0.23 m arc mapped the objects too poorly)
     # after the first turn the arc widens by this much per turn (a spiral: new viewpoints,
     # longer baselines), within about 1.6 m of where it began (the start, or where it left to)
-    initial_radius_growth_m: float = 0.3
-    initial_flip_after_s: float = 3.0  # SLAM not tracking this long: turn the other way (once)
+    initial_radius_growth_m: float = field(default=0.3, metadata=param(
+        'The search arc widens by this much per turn after the first.', 'm', (0.0, 2.0),
+        live=True))
+    initial_flip_after_s: float = field(default=3.0, metadata=param(
+        'SLAM not tracking this long in the search: turn the other way, once (0: never).', 's',
+        (0.0, 60.0), live=True))
     # the first turn goes toward the side of the image where SLAM tracks more features (their
     # balance, left - right over all, beyond this), else left: toward the room, away from a
     # blank wall beside the start (fwd02 turned left into a corner's walls and never got
     # out); > 1: always left
-    initial_turn_feature_balance: float = 0.2
+    initial_turn_feature_balance: float = field(default=0.2, metadata=param(
+        'The search first turns toward the side of the image where SLAM tracks more features, '
+        'when their balance (left - right over all, slam/feature_balance) is beyond this, '
+        'else left (> 1: always left).', '', (0.0, 2.0), live=True))
     # after this much turning without a fix the robot leaves its place (a corner, a wall):
     # toward the 30 deg sector where the views showed the most free room ahead (their median),
     # the arc is straightened for half of it, at most initial_leave_max_m, then the tight arc
     # starts again there (0: never leave)
-    initial_leave_after_rad: float = 2.0 * math.pi
-    initial_leave_max_m: float = 1.2
+    initial_leave_after_rad: float = field(default=2.0 * math.pi, metadata=param(
+        'Search turns without a fix before the robot leaves toward the most free room '
+        '(0: never).', 'turns', (0.0, 10.0), live=True, name='initial_leave_after_turns',
+        scale=2.0 * math.pi))
+    initial_leave_max_m: float = field(default=1.2, metadata=param(
+        'The drive out toward the most free room seen: at most this far (and half of it).',
+        'm', (0.0, 5.0), live=True))
     initial_leave_min_depth_m: float = 1.5  # no direction this deep: stay
     initial_leave_mps: float = 0.2
     # The search moves blind but for the camera: the arcs and the drive out turn in place
@@ -92,34 +111,49 @@ class FollowerConfig:
     # (search_lookahead_m ahead of the base and search_half_width_m to each side of that lie on
     # rays seen free), or for search_blind_m in all before SLAM has seen anything (it needs to
     # move to initialise)
-    search_clearance_m: float = 0.5
+    search_clearance_m: float = field(default=0.5, metadata=param(
+        'The search turns in place while SLAM sees something nearer than this ahead (not the '
+        'floor; slam/free_ahead).', 'm', (0.0, 5.0), live=True))
     search_lookahead_m: float = 0.35
     search_half_width_m: float = 0.2  # the points beside it too: the Kobuki's radius is 0.175 m
     search_blind_m: float = 0.6
-    initial_motion_max_s: float = 80.0
-    initial_motion_max_rad: float = 4.5 * math.pi
+    initial_motion_max_s: float = field(default=80.0, metadata=param(
+        'The initial search motion: at most this long.', 's', (0.0, 600.0), live=True))
+    initial_motion_max_rad: float = field(default=4.5 * math.pi, metadata=param(
+        'The initial search motion: at most this many turns of arc (turning in place does not '
+        'count).', 'turns', (0.0, 10.0), live=True, name='initial_motion_max_turns',
+        scale=2.0 * math.pi))
     # relocalisation lost or ambiguous while driving: stop at once; after recovery_after_s
     # still without it, search with the initial-motion arc again (at most recovery_max_s, then
     # give up). A standing robot sees nothing new, so waiting alone would never resolve it.
-    recovery_after_s: float = 2.0  # < 0: never search, stay stopped
-    recovery_max_s: float = 30.0
+    recovery_after_s: float = field(default=2.0, metadata=param(
+        'Relocalisation lost this long: search with the slow arc (< 0: stay stopped).', 's',
+        (-1.0, 60.0), live=True))
+    recovery_max_s: float = field(default=30.0, metadata=param(
+        'Give up a search after this long.', 's', (0.0, 600.0), live=True))
     # The Kobuki's bumper (bits 1 right, 2 centre, 4 left, as kobuki_ros's SensorState):
     # pressed, the robot backs off bump_back_off_m, turns bump_turn_rad away from the side
     # that was hit (the centre alone: the way the search turns) and goes on; the search then
     # turns in place while the point it would drive to (search_lookahead_m ahead) is within
     # search_half_width_m + 0.1 m of a place the bumper touched. The bump_max-th press ends
     # the repeat (blocked).
-    bump_back_off_m: float = 0.15
+    bump_back_off_m: float = field(default=0.15, metadata=param(
+        'A bumper press: back off this far, then turn away from the side hit.', 'm',
+        (0.0, 1.0), live=True))
     bump_back_off_mps: float = 0.1
     bump_turn_rad: float = math.radians(45.0)
     bump_turn_rps: float = 0.6
-    bump_max: int = 8
+    bump_max: int = field(default=8, metadata=param(
+        'The repeat ends (GAVE_UP, blocked) at this many bumper presses.', '', (1, 1000),
+        live=True))
     bump_rim_m: float = 0.2  # where a press touched: this far from the base's centre
     # the pursuit passes the teach map's objects (GoalFollower.objects_xy) with the base's
     # centre at least this far from theirs (a Kobuki's 0.175 m radius, half a chair's
     # diagonal, 0.35 m, a margin for map error; 0: off). The taught route keeps 1 m from every
     # object, so this shapes only the drive to the route from the start and back to it.
-    object_clearance_m: float = 0.6
+    object_clearance_m: float = field(default=0.6, metadata=param(
+        "The pursuit passes the teach map's objects (vtr/teach_objects) with the base this far "
+        'from their centres (0: off).', 'm', (0.0, 3.0), live=True))
 
     def __post_init__(self) -> None:
         if self.direction not in ('forward', 'backward'):
@@ -293,6 +327,9 @@ class GoalFollower:
             return self._stop('pose is NaN')
         if now_s - pose_stamp_s > self.config.stale_timeout_s:
             return self._stop(f'pose is stale ({now_s - pose_stamp_s:.2f} s old)')
+        if pose_stamp_s - now_s > self.config.max_future_s:
+            return self._stop(f'pose is stamped {pose_stamp_s - now_s:.2f} s in the future '
+                              'of the clock: not trusted')
         self.ever_relocalised = True
         return self._drive(np.array(pose[:2]), float(pose[2]), dt)
 

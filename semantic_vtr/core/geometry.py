@@ -8,7 +8,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     'quat_from_matrix', 'matrix_from_quat', 'yaw_from_quat', 'quat_from_yaw', 'wrap_angle',
-    'umeyama_alignment', 'transform_points', 'camera_position_from_base',
+    'umeyama_alignment', 'transform_points', 'camera_position_from_base', 'pose_as_sent',
 ]
 
 
@@ -64,6 +64,17 @@ def quat_from_matrix(rot: NDArray[np.floating]) -> NDArray[np.float64]:
 def quat_from_yaw(yaw_rad: float) -> NDArray[np.float64]:
     """Quaternion ``(x, y, z, w)`` of a rotation about +z."""
     return np.array([0.0, 0.0, math.sin(yaw_rad / 2.0), math.cos(yaw_rad / 2.0)])
+
+
+def pose_as_sent(T: NDArray[np.floating]) -> NDArray[np.float64]:
+    """The 4x4 pose a consumer of a ``geometry_msgs/Pose`` made from ``T`` gets back: the
+    rotation through its unit quaternion (equal to ``T`` to a few ulp). The in-process pipeline
+    hands poses on through this, so that it computes bit for bit what the node graph does."""
+    T = np.asarray(T, dtype=np.float64)
+    out = np.eye(4)
+    out[:3, :3] = matrix_from_quat(quat_from_matrix(T[:3, :3]))
+    out[:3, 3] = T[:3, 3]
+    return out
 
 
 def yaw_from_quat(q_xyzw: NDArray[np.floating] | list[float]) -> float:

@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from semantic_vtr.core.camera import PinholeCamera
+from semantic_vtr.core.params import param
 from semantic_vtr.core.schemas import Detection, DetectionArray, MapObject
 
 __all__ = ['MapperConfig', 'Observation', 'Landmark', 'SemanticMapper', 'StampSync',
@@ -44,9 +45,14 @@ LOG = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class MapperConfig:
-    lifting: str = 'robust'  # 'robust' | 'paper'
-    fusion: str = 'robust'  # 'robust' | 'paper'
-    unique_labels_only: bool = False
+    lifting: str = field(default='robust', metadata=param(
+        "How a box becomes a 3D position: the ground contact and the box's points, or the "
+        "paper's points near the box's upper middle.", choices=('robust', 'paper')))
+    fusion: str = field(default='robust', metadata=param(
+        "How sightings become landmarks: by label, distance and box, or the paper's by label "
+        'and distance.', choices=('robust', 'paper')))
+    unique_labels_only: bool = field(default=False, metadata=param(
+        "Keep one object per label nearby (the paper's policy)."))
     min_score: float = 0.3
     paper_pixel_threshold: float = 30.0  # [px] around the upper-middle point
     box_shrink: float = 0.1  # each side, as a fraction of the box size
@@ -55,7 +61,8 @@ class MapperConfig:
     centre_depth_factor: float = 0.0  # move the centre behind the visible front: x min(w, h)
     upper_fraction: float = 0.7  # use the points in the upper part of the box
     gate_rel: float = 0.35  # association gate / median scene depth
-    promote_after: int = 3
+    promote_after: int = field(default=3, metadata=param(
+        'Sightings before an object is mapped.', '', (1, 100), live=True))
     cull_after_frames: int = 40  # a landmark seen fewer than promote_after times by then goes
     max_spread_rel: float = 0.3  # spread / median scene depth above this: inconsistent
     max_observations: int = 60

@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 
 from semantic_vtr.core.camera import PinholeCamera
 from semantic_vtr.core.geometry import wrap_angle
+from semantic_vtr.core.params import param
 from semantic_vtr.core.visibility import check_views
 
 if TYPE_CHECKING:
@@ -297,13 +298,18 @@ def relocalize_paper(teach: ObjectSet, repeat: ObjectSet) -> RelocalizationResul
 class RobustConfig:
     """Settings of the robust estimator (``relocalizer`` node parameters)."""
 
-    inlier_threshold_rel: float = 0.08  # inlier distance as a fraction of the teach map's size
+    inlier_threshold_rel: float = field(default=0.10, metadata=param(
+        "Inlier distance as a fraction of the teach map's size.", '', (0.001, 1.0),
+        live=True))
     inlier_threshold_m: float | None = None  # absolute [teach units], overrides the relative one
-    min_inliers: int = 3
+    min_inliers: int = field(default=4, metadata=param(
+        'Objects that must agree on a fix.', '', (2, 100), live=True))
     # the agreeing objects must carry this many distinct labels: objects of one label (the
     # chairs) can be permuted among themselves, so a fit of chairs alone is weak evidence
     # (moved_fwd01 and moved_fwd07 once arrived 3.7 m off on four chairs)
-    min_labels: int = 2
+    min_labels: int = field(default=2, metadata=param(
+        'Distinct labels among the agreeing objects (chairs permute among themselves).', '',
+        (1, 100), live=True))
     # matched teach objects nearer each other than this many inlier thresholds count as one
     # place toward min_inliers: one thing seen under two labels (a potted plant also taken for
     # a vase, in the teach and in the repeat run) is one piece of evidence, not two (fwd01 once
@@ -316,7 +322,9 @@ class RobustConfig:
     # matched objects' heights must agree (after scale and a common offset) within this
     # fraction of the teach map's size (0: no height test)
     height_threshold_rel: float = 0.05
-    max_hypotheses: int = 600  # exhaustive below this, sampled above
+    max_hypotheses: int = field(default=600, metadata=param(
+        'Hypothesis budget: exhaustive below it, sampled above.', '', (10, 100000),
+        live=True))
     scale_range: tuple[float, float] = (0.05, 20.0)  # plausible repeat->teach scales
     refine_iterations: int = 3
     distinct_yaw_rad: float = math.radians(15.0)

@@ -98,7 +98,7 @@ class Detection:
     truncated: bool = False  # the box touches the image border (a partial view)
 
     def to_dict(self) -> dict[str, Any]:
-        return {'class_id': self.class_id, 'label': self.label, 'score': round(self.score, 6),
+        return {'class_id': self.class_id, 'label': self.label, 'score': float(self.score),
                 'bbox': {'center': {'x': self.bbox.center_x, 'y': self.bbox.center_y},
                          'size_x': self.bbox.size_x, 'size_y': self.bbox.size_y},
                 'truncated': self.truncated}

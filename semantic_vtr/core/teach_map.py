@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from semantic_vtr.core.camera import PinholeCamera
+from semantic_vtr.core.geometry import matrix_from_quat
 from semantic_vtr.core.schemas import MapObject
 from semantic_vtr.core.validation import (as_dict, as_float, as_int, as_list, as_str, as_vector,
                                            require)
@@ -43,6 +44,14 @@ class Keyframe:
     stamp_ns: int
     position: tuple[float, float, float]
     orientation_xyzw: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+
+    @property
+    def matrix(self) -> NDArray[np.float64]:
+        """The camera pose as a 4x4 matrix (teach map)."""
+        T = np.eye(4)
+        T[:3, :3] = matrix_from_quat(self.orientation_xyzw)
+        T[:3, 3] = self.position
+        return T
 
     def to_dict(self) -> dict[str, Any]:
         return {'stamp_ns': int(self.stamp_ns), 'position': [float(v) for v in self.position],

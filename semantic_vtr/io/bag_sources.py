@@ -81,6 +81,18 @@ class BagStreams:
         o[:, 3] = np.unwrap(o[:, 3])  # so that the heading interpolates across +-pi
         return o
 
+    def true_route(self) -> dict[str, list[float]] | None:
+        """The first and last ground-truth base poses ``{'start': [x, y, yaw], 'end': ...}``
+        (a simulated run), None without ground truth."""
+        if self.gt_topic is None:
+            return None
+        poses = []
+        for _, _, m in self.reader.read_all([self.gt_topic]):
+            q = m.pose.orientation
+            poses.append([m.pose.position.x, m.pose.position.y,
+                          yaw_from_quat([q.x, q.y, q.z, q.w])])
+        return {'start': poses[0], 'end': poses[-1]} if poses else None
+
     def odom_at(self, stamp_ns: int) -> tuple[float, float, float] | None:
         """The wheel odometry's base ``(x, y, yaw)`` at a stamp, interpolated."""
         o = self.odom

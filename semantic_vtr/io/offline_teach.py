@@ -10,7 +10,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from semantic_vtr.core.detector import make_detector
+from semantic_vtr.core.engine.detection_stage import make_detector
 from semantic_vtr.core.geometry import camera_position_from_base, quat_from_matrix
 from semantic_vtr.core.image_relocalization import keyframe_features
 from semantic_vtr.core.mapper import MapperConfig, SemanticMapper
@@ -104,6 +104,9 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
     meta: dict[str, Any] = {'bag': str(bag), 'frames': run.frames, 'tracked_frames': run.tracked,
                             'lifting': mapper.cfg.lifting, 'mapper_stats': mapper.stats}
     meta.update({f'bag_{k}': v for k, v in streams.metadata.items()})
+    route = streams.true_route()
+    if route is not None:  # a simulated teach run: where the route starts and ends in the world
+        meta['ground_truth_route'] = route
     run.teach_map = TeachMap(
         objects=mapper.objects(), keyframes=kfs, camera=streams.camera,
         detector_model=det.model_name if det is not None else 'ground_truth',

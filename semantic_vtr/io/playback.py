@@ -1,9 +1,42 @@
-"""Playback timing for bag replay (no ROS): when each message is due on the wall clock."""
+"""Bag replay without ROS: the player's settings, and when each message is due on the wall
+clock."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-__all__ = ['PlaybackSchedule']
+from semantic_vtr.core.params import param
+
+__all__ = ['PlaybackConfig', 'PlaybackSchedule']
+
+
+@dataclass(frozen=True)
+class PlaybackConfig:
+    """``bag_player``'s parameters."""
+
+    bag: str = field(default='', metadata=param(
+        'Path of the .mcap file or rosbag2 directory (required).'))
+    topics: tuple[str, ...] = field(default=('',), metadata=param(
+        'Topics to play (empty: every topic).'))
+    rate: float = field(default=1.0, metadata=param('Playback speed factor.', '',
+                                                    (0.01, 100.0)))
+    start_offset_s: float = field(default=0.0, metadata=param(
+        'Skip this much bag time from the start.', 's', (0.0, 1e6)))
+    loop: bool = field(default=False, metadata=param('Start again at the end.'))
+    publish_clock: bool = field(default=True, metadata=param(
+        'Publish rosgraph_msgs/Clock on /clock with the bag time (run the graph with '
+        'use_sim_time).'))
+    clock_hz: float = field(default=100.0, metadata=param(
+        'Rate of /clock between messages.', 'Hz', (1.0, 1000.0)))
+    reliability: str = field(default='reliable', metadata=param(
+        'QoS reliability of the publishers: reliable matches every subscriber, sensor-data '
+        'ones included.', choices=('reliable', 'best_effort')))
+    queue_depth: int = field(default=10, metadata=param(
+        'Publisher history depth.', 'messages', (1, 1000)))
+    wait_for_subscribers_s: float = field(default=0.0, metadata=param(
+        'Before playing, wait up to this long until every played topic has a subscriber.',
+        's', (0.0, 600.0)))
+    shutdown_when_done: bool = field(default=False, metadata=param(
+        'Shut the process down when playback ends.'))
 
 
 @dataclass(frozen=True)

@@ -75,8 +75,7 @@ def odometry_msg(sample: OdometrySample) -> Odometry:
     msg.child_frame_id = 'base_link'
     msg.pose.pose.position.x = sample.x
     msg.pose.pose.position.y = sample.y
-    q = quat_from_yaw(sample.yaw)
-    msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = float(q[2]), float(q[3])
+    msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = sample.qz, sample.qw
     msg.twist.twist.linear.x = sample.v
     msg.twist.twist.angular.z = sample.w
     cov = [0.0] * 36
@@ -115,10 +114,9 @@ def record_run(scenario: Scenario, run: RunSpec, out: Path, seed: int | None = N
     """Simulate one run and write it to ``out`` (an ``.mcap`` path). Returns a summary."""
     seed = scenario.seed if seed is None else seed
     sc = scenario.with_moved_objects() if run.moved else scenario
-    if world is not None:  # reuse the renderer; put the objects where this run wants them
-        for i, o in enumerate(sc.objects):
-            world.move_object(i, o.x, o.y, o.yaw_rad)
-    sim = Simulator(sc, start=run.start, seed=seed + zlib.crc32(run.name.encode()) % 1000, world=world)
+    # a given world is reused (the renderer), the objects put where this run wants them
+    sim = Simulator(sc, start=run.start, seed=seed + zlib.crc32(run.name.encode()) % 1000,
+                    world=world)
     det_rng = np.random.default_rng(seed)
     frames = 0
     with BagWriter(out) as bag:

@@ -1,8 +1,6 @@
 """``bag_player``: replay an MCAP bag (or rosbag2 directory) onto DDS, with ``/clock``.
 
-Parameters (see ``config/bag_player.yaml``): ``bag``, ``topics`` (empty: all), ``rate``,
-``start_offset_s``, ``loop``, ``publish_clock``, ``clock_hz``, ``reliability``, ``queue_depth``,
-``wait_for_subscribers_s``, ``shutdown_when_done``.
+Parameters: :class:`~semantic_vtr.io.playback.PlaybackConfig` (``config/bag_player.yaml``).
 
 Messages are published as the recorded CDR bytes (``publish`` of raw bytes), so what arrives is
 bit-identical to what was recorded.
@@ -21,8 +19,8 @@ from rosgraph_msgs.msg import Clock
 from semantic_vtr.conversions import ns_to_stamp
 from semantic_vtr.errors import BagError
 from semantic_vtr.io.bag import BagReader, msg_class
-from semantic_vtr.io.playback import PlaybackSchedule
-from semantic_vtr.nodes.common import declare, reliable_qos, run_node
+from semantic_vtr.io.playback import PlaybackConfig, PlaybackSchedule
+from semantic_vtr.nodes.common import declare_config, reliable_qos, run_node
 
 __all__ = ['BagPlayer', 'main']
 
@@ -32,41 +30,22 @@ class BagPlayer(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('bag_player', **kwargs)
-        self.bag_path = declare(self, 'bag', '', 'Path of the .mcap file or rosbag2 directory.')
-        topics = declare(self, 'topics', [''], 'Topics to play (empty: every topic).')
-        self.rate = declare(self, 'rate', 1.0, 'Playback speed factor [-].',
-                            float_range=(0.01, 100.0))
-        self.start_offset_s = declare(self, 'start_offset_s', 0.0,
-                                      'Skip this much bag time from the start [s].',
-                                      float_range=(0.0, 1e6))
-        self.loop = declare(self, 'loop', False, 'Start again at the end.')
-        self.publish_clock = declare(self, 'publish_clock', True,
-                                     'Publish rosgraph_msgs/Clock on /clock with the bag time.')
-        self.clock_hz = declare(self, 'clock_hz', 100.0, 'Rate of /clock between messages [Hz].',
-                                float_range=(1.0, 1000.0))
-        reliability = declare(self, 'reliability', 'reliable',
-                              "QoS reliability of the publishers: 'reliable' (matches every "
-                              "subscriber, sensor-data ones included) or 'best_effort'.")
-        depth = declare(self, 'queue_depth', 10, 'Publisher history depth [messages].',
-                        int_range=(1, 1000))
-        self.wait_for_subscribers_s = declare(
-            self, 'wait_for_subscribers_s', 0.0,
-            'Before playing, wait up to this long until every played topic has a subscriber [s].',
-            float_range=(0.0, 600.0))
-        self.shutdown_when_done = declare(self, 'shutdown_when_done', False,
-                                          'Shut the process down when playback ends.')
+        c: PlaybackConfig = declare_config(self, PlaybackConfig)
+        self.config = c
+        self.bag_path, self.rate, self.start_offset_s, self.loop = \
+            c.bag, c.rate, c.start_offset_s, c.loop
+        self.publish_clock, self.clock_hz = c.publish_clock, c.clock_hz
+        self.wait_for_subscribers_s = c.wait_for_subscribers_s
+        self.shutdown_when_done = c.shutdown_when_done
         if not self.bag_path:
             raise BagError('parameter bag is empty: give the path of a bag to play')
-        if reliability not in ('reliable', 'best_effort'):
-            raise BagError(f"parameter reliability must be 'reliable' or 'best_effort', "
-                           f"got {reliability!r}")
         self.reader = BagReader(self.bag_path)
-        selected = [t for t in topics if t]
+        selected = [t for t in c.topics if t]
         self.topics = selected or sorted(self.reader.topics)
         self.reader.check_topics(self.topics)
         self.reader.check_types(self.topics)
-        qos: QoSProfile = reliable_qos(depth)
-        if reliability == 'best_effort':
+        qos: QoSProfile = reliable_qos(c.queue_depth)
+        if c.reliability == 'best_effort':
             qos.reliability = ReliabilityPolicy.BEST_EFFORT
         self._pubs = {t: self.create_publisher(msg_class(self.reader.topics[t].typename), t, qos)
                       for t in self.topics}

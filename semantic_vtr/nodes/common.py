@@ -3,37 +3,89 @@ thread per node, ``main()``."""
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
+import os
 import threading
 import time
-from typing import Any
+from typing import Any, TypeVar
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, ShutdownException, \
     SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
 
-__all__ = ['declare', 'sensor_qos', 'reliable_qos', 'latched_qos', 'NodeThreads', 'run_node']
+__all__ = ['declare_config', 'sensor_qos', 'reliable_qos', 'latched_qos',
+           'NodeThreads', 'run_node']
+
+C = TypeVar('C')
 
 
-def declare(node: Node, name: str, default: Any, description: str, *,
-            float_range: tuple[float, float] | None = None,
-            int_range: tuple[int, int] | None = None, read_only: bool = False,
-            dynamic_typing: bool = False) -> Any:
-    """Declare one parameter with a description (include the unit) and range; return its value."""
-    desc = ParameterDescriptor(description=description, read_only=read_only,
-                               dynamic_typing=dynamic_typing)
-    if float_range is not None:
-        desc.floating_point_range = [FloatingPointRange(from_value=float(float_range[0]),
-                                                        to_value=float(float_range[1]),
-                                                        step=0.0)]
-    if int_range is not None:
-        desc.integer_range = [IntegerRange(from_value=int(int_range[0]),
-                                           to_value=int(int_range[1]), step=1)]
-    return node.declare_parameter(name, default, desc).value
+def declare_config(node: Node, cls: type[C], on_change: Callable[[C], None] | None = None
+                   ) -> C:
+    """Declare the parameters of config class ``cls`` (:mod:`semantic_vtr.core.params`: the
+    description with its unit, the range, read-only unless the field is ``live``) and return
+    the config of their values (ConfigError naming a bad one). Live parameters set while the
+    node runs are checked against the whole config (a refused set says why) and passed to
+    ``on_change`` as the new config; read-only ones are refused by rclpy with the reason."""
+    from semantic_vtr.core.params import config_from, param_specs
+    from semantic_vtr.errors import ConfigError
+    specs = param_specs(cls)
+    values = {}
+    for s in specs:
+        p = s.param
+        desc = ParameterDescriptor(description=p.text(), read_only=not p.live)
+        if p.range is not None and s.kind is float:
+            desc.floating_point_range = [FloatingPointRange(
+                from_value=float(p.range[0]), to_value=float(p.range[1]), step=0.0)]
+        elif p.range is not None and s.kind is int:
+            desc.integer_range = [IntegerRange(from_value=int(p.range[0]),
+                                               to_value=int(p.range[1]), step=1)]
+        if p.choices:
+            desc.additional_constraints = f"one of: {', '.join(p.choices)}"
+        values[s.name] = node.declare_parameter(s.name, s.default, desc).value
+    try:
+        config = config_from(cls, values)
+    except ValueError as err:
+        raise ConfigError(f'{node.get_name()}: {err}') from err
+    live = {s.name for s in specs if s.param.live}
+    if live and on_change is not None:
+        _LiveConfig(node, cls, config, live, on_change)
+    return config
+
+
+class _LiveConfig:
+    """Checks and applies live parameter sets to a node's config."""
+
+    def __init__(self, node: Node, cls: type, config: Any, names: set[str],
+                 on_change: Callable[[Any], None]) -> None:
+        self.cls, self.config, self.names, self.on_change = cls, config, names, on_change
+        node.add_on_set_parameters_callback(self._check)
+        node.add_post_set_parameters_callback(self._apply)
+
+    def _values(self, params: list[Parameter]) -> dict[str, Any]:
+        return {p.name: p.value for p in params if p.name in self.names}
+
+    def _check(self, params: list[Parameter]) -> SetParametersResult:
+        from semantic_vtr.core.params import config_from
+        mine = self._values(params)
+        if mine:
+            try:
+                config_from(self.cls, mine, base=self.config)
+            except ValueError as err:
+                return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    def _apply(self, params: list[Parameter]) -> None:
+        from semantic_vtr.core.params import config_from
+        mine = self._values(params)
+        if mine:
+            self.config = config_from(self.cls, mine, base=self.config)
+            self.on_change(self.config)
 
 
 def sensor_qos(depth: int = 5) -> QoSProfile:
@@ -112,6 +164,22 @@ class NodeThreads:
     def alive(self) -> bool:
         """True while every node's thread spins."""
         return all(t.is_alive() for t in self._threads)
+
+    def cpu_seconds(self) -> dict[str, float]:
+        """CPU time each node's thread used so far [s] (Linux; empty elsewhere)."""
+        out = {}
+        tick = os.sysconf('SC_CLK_TCK') if hasattr(os, 'sysconf') else 100
+        for thread in self._threads:
+            if thread.native_id is None:
+                continue
+            try:
+                with open(f'/proc/self/task/{thread.native_id}/stat') as f:
+                    fields = f.read().rsplit(')', 1)[1].split()
+            except OSError:
+                continue
+            name = thread.name[len('spin_'):]
+            out[name] = (int(fields[11]) + int(fields[12])) / tick  # utime + stime
+        return out
 
     def wait(self, period_s: float = 0.1) -> None:
         """Block until a thread ends (shutdown or a failed callback); Ctrl-C interrupts."""

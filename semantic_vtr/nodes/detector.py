@@ -20,12 +20,10 @@ from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import String
 
 from semantic_vtr import conversions as cv
-from semantic_vtr.core.detector import (default_model_path, Detector, DetectorConfig,
-                                        draw_detections, LAYOUTS, load_class_filter,
-                                        load_class_names)
-from semantic_vtr.errors import ConversionError, ModelError, SchemaError
-from semantic_vtr.nodes.common import declare, reliable_qos, run_node, sensor_qos
-from semantic_vtr.share import config_path
+from semantic_vtr.core.detector import Detector, draw_detections
+from semantic_vtr.core.engine import DetectionStageConfig
+from semantic_vtr.errors import ConfigError, ConversionError, ModelError, SchemaError
+from semantic_vtr.nodes.common import declare_config, reliable_qos, run_node, sensor_qos
 
 __all__ = ['DetectorNode', 'main']
 
@@ -35,23 +33,8 @@ class DetectorNode(LifecycleNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('detector', **kwargs)
-        declare(self, 'model_path', '', 'ONNX model file (empty: the default YOLOX-Nano path).')
-        declare(self, 'layout', 'auto', f'Output layout: {", ".join(LAYOUTS)}.')
-        declare(self, 'score_threshold', 0.3, 'Minimum detection score [-].',
-                float_range=(0.0, 1.0))
-        declare(self, 'nms_iou', 0.45, 'IoU threshold of the class-aware NMS [-].',
-                float_range=(0.01, 1.0))
-        declare(self, 'num_threads', 1, 'onnxruntime intra-op threads.', int_range=(1, 64))
-        declare(self, 'tiles', 0, 'Also detect in this many overlapping square crops (small, far '
-                'objects; tiles + 1 inferences per image; 0: the whole image only).',
-                int_range=(0, 8))
-        declare(self, 'class_names_file', '', 'Class names, one per line (empty: COCO-80).')
-        declare(self, 'class_filter_file', '',
-                'YAML with the classes to keep (empty: config/indoor_classes.yaml; '
-                "'none': keep all).")
-        declare(self, 'compressed', False, 'Subscribe camera/image_raw/compressed instead.')
-        declare(self, 'publish_debug_image', False, 'Publish detections/image.')
-        declare(self, 'autostart', True, 'Configure and activate at start-up.')
+        self.config: DetectionStageConfig = declare_config(self, DetectionStageConfig,
+                                                           self._on_config)
         self.detector: Detector | None = None
         self._active = False
         self.processed = 0
@@ -60,31 +43,26 @@ class DetectorNode(LifecycleNode):
         self._sub: Any = None
         self._pub: Any = None
         self._pub_image: Any = None
-        if self.get_parameter('autostart').value:
+        if self.config.autostart:
             if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
                 self.trigger_activate()
 
+    def _on_config(self, config: DetectionStageConfig) -> None:
+        self.config = config
+        if self.detector is not None:
+            config.live(self.detector)
+
     # ------------------------------------------------------------------ lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        p = {n: self.get_parameter(n).value for n in (
-            'model_path', 'layout', 'score_threshold', 'nms_iou', 'num_threads', 'tiles',
-            'class_names_file', 'class_filter_file')}
         try:
-            names = load_class_names(p['class_names_file'] or config_path('coco80.txt'))
-            filt_file = p['class_filter_file'] or str(config_path('indoor_classes.yaml'))
-            class_filter = () if filt_file == 'none' else load_class_filter(filt_file)
-            self.detector = Detector(DetectorConfig(
-                model_path=p['model_path'] or str(default_model_path()), layout=p['layout'],
-                score_threshold=p['score_threshold'], nms_iou=p['nms_iou'],
-                num_threads=p['num_threads'], class_names=names, class_filter=class_filter,
-                tiles=p['tiles']))
-        except ModelError as err:
+            self.detector = Detector(self.config.detector_config())
+        except (ModelError, ConfigError) as err:
             self.get_logger().error(f'cannot configure the detector: {err}')
             return TransitionCallbackReturn.FAILURE
         self._pub = self.create_publisher(String, 'detections', reliable_qos(10))
-        if self.get_parameter('publish_debug_image').value:
+        if self.config.publish_debug_image:
             self._pub_image = self.create_publisher(Image, 'detections/image', sensor_qos())
-        if self.get_parameter('compressed').value:
+        if self.config.compressed:
             self._sub = self.create_subscription(CompressedImage, 'camera/image_raw/compressed',
                                                  self._on_image, sensor_qos(1),
                                                  callback_group=self._group)

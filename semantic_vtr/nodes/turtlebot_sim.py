@@ -27,11 +27,12 @@ from std_msgs.msg import String, UInt8
 from semantic_vtr import conversions as cv
 from semantic_vtr.errors import ConfigError, SemanticVtrError
 from semantic_vtr.io.sim_recorder import odometry_msg, plan_runs, true_pose_msg
-from semantic_vtr.nodes.common import declare, reliable_qos, run_node, sensor_qos
+from semantic_vtr.nodes.common import declare_config, reliable_qos, run_node, sensor_qos
 from semantic_vtr.sim.detections import ground_truth_detections
 from semantic_vtr.sim.operator import WaypointOperator
 from semantic_vtr.sim.scenario import load_scenario, resolve_scenario
-from semantic_vtr.sim.simulator import Simulator
+from semantic_vtr.sim.simulator import SensorFrame, SimNodeConfig, Simulator
+from semantic_vtr.sim.world import SimWorld
 
 __all__ = ['TurtlebotSim', 'main']
 
@@ -39,27 +40,20 @@ __all__ = ['TurtlebotSim', 'main']
 class TurtlebotSim(Node):
     """Runs :class:`~semantic_vtr.sim.simulator.Simulator` and publishes its sensors."""
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, world: SimWorld | None = None, start_thread: bool = True,
+                 **kwargs: Any) -> None:
+        """``world``: render in this (already compiled) world, its objects moved into the
+        scenario's places (a benchmark's many runs in one world, in lockstep: the world is
+        bound to the thread that made it). ``start_thread``: False to call
+        :meth:`start_thread` later (once the graph's subscribers are there)."""
         super().__init__('turtlebot_sim', **kwargs)
-        scenario = declare(self, 'scenario', 'lab',
-                           'Scenario name (config/scenario_<name>.yaml) or YAML path.')
-        start = declare(self, 'start', 'teach',
-                        "Start pose: a run name of the scenario ('teach', 'fwd01', 'bwd03', "
-                        "'moved_fwd01') or 'x,y,yaw_deg' in the world [m, m, deg].")
-        self.rtf = declare(self, 'real_time_factor', 1.0,
-                           'Target sim speed relative to the wall clock (0: as fast as possible).',
-                           float_range=(0.0, 100.0))
-        self.compressed = declare(self, 'compressed', False,
-                                  'Publish camera/image_raw/compressed (JPEG) instead of raw.')
-        self.publish_gt = declare(self, 'ground_truth_detections', True,
-                                  'Run the segmentation pass and publish ground-truth boxes.')
-        seed = declare(self, 'seed', 0, 'Odometry and image-noise seed.', int_range=(0, 2**31 - 1))
-        self.camera_frame = declare(self, 'camera_frame_id', 'camera_optical_frame',
-                                    'frame_id of the images and camera_info.')
-        self.drive_teach = declare(self, 'drive_teach_route', False,
-                                   "A scripted operator drives the scenario's teach route "
-                                   '(cmd_vel ignored); route_done is set at its end.')
-        sc = load_scenario(resolve_scenario(scenario))
+        c: SimNodeConfig = declare_config(self, SimNodeConfig, self._on_config)
+        self.config = c
+        self.rtf, self.compressed, self.publish_gt = c.real_time_factor, c.compressed, \
+            c.ground_truth_detections
+        self.camera_frame, self.drive_teach, start, seed = c.camera_frame_id, \
+            c.drive_teach_route, c.start, c.seed
+        sc = load_scenario(resolve_scenario(c.scenario))
         pose, moved = self._start_pose(sc, start)
         if moved:
             sc = sc.with_moved_objects()
@@ -87,11 +81,21 @@ class TurtlebotSim(Node):
         self.pub_clock = self.create_publisher(Clock, '/clock', 10)
         self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, reliable_qos(10))
         self.frames = 0
+        # what a benchmark scores and times: the true base pose and the wall time
+        # (monotonic) at which each frame was published, by stamp
+        self.trajectory: list[tuple[float, float, float]] = []
+        self.published_ns: dict[int, int] = {}
+        self._world = world
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name='turtlebot_sim', daemon=True)
-        self._thread.start()
+        if not c.lockstep and start_thread:
+            self._thread.start()
         self.get_logger().info(f'simulating {sc.name} from ({pose[0]:.2f}, {pose[1]:.2f}, '
-                               f'{math.degrees(pose[2]):.0f} deg)')
+                               f'{math.degrees(pose[2]):.0f} deg)' +
+                               (', in lockstep' if c.lockstep else ''))
+
+    def _on_config(self, config: SimNodeConfig) -> None:
+        self.config, self.rtf = config, config.real_time_factor
 
     @staticmethod
     def _start_pose(sc: Any, start: str) -> tuple[tuple[float, float, float], bool]:
@@ -114,22 +118,81 @@ class TurtlebotSim(Node):
             else:
                 self.sim.command(float(msg.linear.x), float(msg.angular.z))
 
-    def _loop(self) -> None:
-        try:
-            sim = Simulator(self.scenario, start=self._start, seed=self._seed,
-                            ground_truth=self.publish_gt)
-        except Exception as err:  # a broken scenario or missing assets: say why, publish nothing
-            self.get_logger().error(f'cannot start the simulation: {type(err).__name__}: {err}')
-            return
+    def start_thread(self) -> None:
+        """Start the timing thread (it builds the simulator and runs it)."""
+        if self.config.lockstep:
+            raise ConfigError('in lockstep the simulation is stepped, not run by a thread')
+        if not self._thread.is_alive():
+            self._thread.start()
+
+    def start_simulation(self) -> Simulator:
+        """Build the simulator in the calling thread (which then owns the renderer)."""
+        sim = Simulator(self.scenario, start=self._start, seed=self._seed,
+                        ground_truth=self.publish_gt, world=self._world)
         with self._lock:
             self.sim = sim
             if self._pending_cmd is not None:
                 sim.command(*self._pending_cmd)
         self.ready.set()
+        return sim
+
+    def _loop(self) -> None:
+        try:
+            sim = self.start_simulation()
+        except Exception as err:  # a broken scenario or missing assets: say why, publish nothing
+            self.get_logger().error(f'cannot start the simulation: {type(err).__name__}: {err}')
+            return
         try:
             self._run(sim)
         finally:
-            sim.close()
+            if self._world is None:
+                sim.close()
+
+    # ------------------------------------------------------------------ publishing
+    def publish_odometry(self) -> None:
+        """The odometry samples since the last call (each with /clock unless in lockstep,
+        where the clock moves only at the control ticks)."""
+        assert self.sim is not None
+        with self._lock:
+            odom = self.sim.pop_odometry()
+        for sample in odom:
+            if not self.config.lockstep:
+                self.pub_clock.publish(Clock(clock=cv.ns_to_stamp(sample.stamp_ns)))
+            self.pub_odom.publish(odometry_msg(sample))
+
+    def publish_clock(self, stamp_ns: int) -> None:
+        self.pub_clock.publish(Clock(clock=cv.ns_to_stamp(stamp_ns)))
+
+    def publish_frame(self, frame: SensorFrame) -> None:
+        """One camera frame: the image, camera_info, bumper and the ground truth."""
+        assert self.sim is not None
+        t = frame.stamp_ns
+        if self.compressed:
+            self.pub_image.publish(cv.numpy_to_compressed(
+                frame.image_bgr, 'jpeg', t, self.camera_frame,
+                self.sim.scenario.camera.jpeg_quality))
+        else:
+            self.pub_image.publish(cv.numpy_to_image(frame.image_bgr, 'bgr8', t,
+                                                     self.camera_frame))
+        self.pub_info.publish(cv.camera_to_camera_info(self.sim.camera, t, self.camera_frame))
+        self.pub_bumper.publish(UInt8(data=frame.bumper))
+        self.pub_gt.publish(true_pose_msg(t, *frame.true_pose))
+        if self.publish_gt:
+            dets = ground_truth_detections(frame.boxes, t, self.sim.camera.width,
+                                           self.sim.camera.height, self.camera_frame)
+            self.pub_dets.publish(cv.detections_to_msg(dets))
+        self.frames += 1
+        self.trajectory.append(frame.true_pose)
+        self.published_ns[t] = time.monotonic_ns()
+
+    def drive(self) -> None:
+        """The scripted operator's command for now, when it drives (teach)."""
+        if self._operator is not None and self.sim is not None:
+            st = self.sim.state
+            self.sim.command(*self._operator.command(st.x, st.y, st.yaw))
+            if self._operator.done and not self.route_done.is_set():
+                self.get_logger().info('teach route driven to its end')
+                self.route_done.set()
 
     def _run(self, sim: Simulator) -> None:
         wall0 = time.monotonic()
@@ -137,35 +200,11 @@ class TurtlebotSim(Node):
         try:
             while not self._stop.is_set():
                 with self._lock:
-                    if self._operator is not None:
-                        st = sim.state
-                        sim.command(*self._operator.command(st.x, st.y, st.yaw))
-                        if self._operator.done and not self.route_done.is_set():
-                            self.get_logger().info('teach route driven to its end')
-                            self.route_done.set()
+                    self.drive()
                     frame = sim.advance_to_next_frame()
-                    odom = sim.pop_odometry()
-                for sample in odom:
-                    self.pub_clock.publish(Clock(clock=cv.ns_to_stamp(sample.stamp_ns)))
-                    self.pub_odom.publish(odometry_msg(sample))
-                t = frame.stamp_ns
-                self.pub_clock.publish(Clock(clock=cv.ns_to_stamp(t)))
-                if self.compressed:
-                    self.pub_image.publish(cv.numpy_to_compressed(
-                        frame.image_bgr, 'jpeg', t, self.camera_frame,
-                        sim.scenario.camera.jpeg_quality))
-                else:
-                    self.pub_image.publish(cv.numpy_to_image(frame.image_bgr, 'bgr8', t,
-                                                             self.camera_frame))
-                self.pub_info.publish(cv.camera_to_camera_info(sim.camera, t,
-                                                               self.camera_frame))
-                self.pub_gt.publish(true_pose_msg(t, *frame.true_pose))
-                self.pub_bumper.publish(UInt8(data=frame.bumper))
-                if self.publish_gt:
-                    dets = ground_truth_detections(frame.boxes, t, sim.camera.width,
-                                                   sim.camera.height, self.camera_frame)
-                    self.pub_dets.publish(cv.detections_to_msg(dets))
-                self.frames += 1
+                self.publish_odometry()
+                self.publish_clock(frame.stamp_ns)
+                self.publish_frame(frame)
                 if self.rtf > 0:
                     ahead = (sim.time_s - sim0) / self.rtf - (time.monotonic() - wall0)
                     if ahead > 0:

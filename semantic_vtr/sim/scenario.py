@@ -12,10 +12,11 @@ from typing import Any
 
 import yaml
 
+from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.errors import ConfigError
 
 __all__ = ['ObjectPlacement', 'Prop', 'CameraConfig', 'RobotConfig', 'StartPose', 'Scenario',
-           'load_scenario', 'resolve_scenario']
+           'load_scenario', 'resolve_scenario', 'route_goals', 'taught_route_goals']
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,11 @@ class CameraConfig:
     @property
     def fovy_rad(self) -> float:
         return 2.0 * math.atan2(self.height / 2.0, self.fx)
+
+    @property
+    def mount(self) -> CameraMount:
+        """Where this camera sits on the robot (what the nodes' ``camera_*`` parameters say)."""
+        return CameraMount(self.forward_m, self.height_m, self.pitch_rad)
 
 
 @dataclass(frozen=True)
@@ -137,6 +143,28 @@ def _f(d: dict[str, Any], key: str, default: Any = None) -> float:
 def _start(name: str, v: Any) -> StartPose:
     x, y, yaw = (float(t) for t in v)
     return StartPose(name, x, y, math.radians(yaw))
+
+
+def route_goals(start: tuple[float, float, float], end: tuple[float, float, float]
+                ) -> dict[str, tuple[float, float, float]]:
+    """Where a taught route ends in the world, per direction, from the teach run's first and
+    last ground-truth base poses (x, y, yaw): forward where the teach run ended, backward where
+    it started, facing the other way (a robot returning home)."""
+    x, y, yaw = start
+    return {'forward': (float(end[0]), float(end[1]), float(end[2])),
+            'backward': (float(x), float(y), float(yaw) + math.pi)}
+
+
+def taught_route_goals(metadata: dict[str, Any]) -> dict[str, tuple[float, float, float]] | None:
+    """:func:`route_goals` of a teach map's ``metadata.ground_truth_route`` (the simulated
+    teach run's first and last base poses), None when it has none."""
+    try:
+        route = metadata['ground_truth_route']
+        start, end = route['start'], route['end']
+        return route_goals((float(start[0]), float(start[1]), float(start[2])),
+                           (float(end[0]), float(end[1]), float(end[2])))
+    except (KeyError, TypeError, ValueError, IndexError):
+        return None
 
 
 def resolve_scenario(name: str | Path) -> Path:

@@ -18,22 +18,61 @@ import numpy as np
 from numpy.typing import NDArray
 
 from semantic_vtr.core.camera import PinholeCamera
+from semantic_vtr.core.geometry import quat_from_yaw, yaw_from_quat
+from semantic_vtr.core.params import param
 from semantic_vtr.sim.contacts import Footprints
 from semantic_vtr.sim.robot import BaseState, KobukiBase, WheelOdometry
 from semantic_vtr.sim.scenario import Scenario
 from semantic_vtr.sim.world import GroundTruthBox, SimWorld
 
-__all__ = ['SensorFrame', 'OdometrySample', 'Simulator']
+__all__ = ['SimNodeConfig', 'SensorFrame', 'OdometrySample', 'Simulator']
+
+
+@dataclass(frozen=True)
+class SimNodeConfig:
+    """``turtlebot_sim``'s parameters."""
+
+    scenario: str = field(default='lab', metadata=param(
+        'Scenario name (config/scenario_<name>.yaml) or YAML path.'))
+    start: str = field(default='teach', metadata=param(
+        "Start pose: a run name of the scenario ('teach', 'fwd01', 'bwd03', 'moved_fwd01') or "
+        "'x,y,yaw_deg' in the world [m, m, deg]."))
+    real_time_factor: float = field(default=1.0, metadata=param(
+        'Target sim speed relative to the wall clock (0: as fast as possible).', '',
+        (0.0, 100.0), live=True))
+    compressed: bool = field(default=False, metadata=param(
+        'Publish camera/image_raw/compressed (JPEG) instead of raw.'))
+    ground_truth_detections: bool = field(default=True, metadata=param(
+        'Run the segmentation pass and publish ground-truth boxes.'))
+    seed: int = field(default=0, metadata=param('Odometry and image-noise seed.', '',
+                                                (0, 2**31 - 1)))
+    camera_frame_id: str = field(default='camera_optical_frame', metadata=param(
+        'frame_id of the images and camera_info.'))
+    drive_teach_route: bool = field(default=False, metadata=param(
+        "A scripted operator drives the scenario's teach route (cmd_vel ignored)."))
+    lockstep: bool = field(default=False, metadata=param(
+        'No timing thread: whoever runs the graph steps the simulation (bringup.lockstep), '
+        'one frame when the graph has answered the last.'))
 
 
 @dataclass(frozen=True)
 class OdometrySample:
+    """The wheel odometry at one instant, its heading also as the quaternion (z, w) that a
+    driver reports (nav_msgs/Odometry): :attr:`pose` is what a consumer of that message gets."""
+
     stamp_ns: int
     x: float
     y: float
     yaw: float
     v: float
     w: float
+    qz: float = 0.0
+    qw: float = 1.0
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        """(x, y, heading) as a consumer of the odometry message reads it."""
+        return self.x, self.y, yaw_from_quat((0.0, 0.0, self.qz, self.qw))
 
 
 @dataclass
@@ -56,7 +95,8 @@ class Simulator:
         start: initial base pose (x, y, yaw) in the world.
         seed: odometry and image-noise seed.
         ground_truth: run the segmentation pass for ground-truth boxes on each frame.
-        world: reuse an existing :class:`SimWorld` (its objects stay where they are).
+        world: reuse an existing :class:`SimWorld` of this room (its objects are moved into
+            the scenario's places).
     """
 
     def __init__(self, scenario: Scenario, start: tuple[float, float, float] = (0.0, 0.0, 0.0),
@@ -64,6 +104,9 @@ class Simulator:
                  cache_dir: Path | None = None, start_time_ns: int = 1_000_000_000) -> None:
         self.scenario = scenario
         self.world = world or SimWorld(scenario, cache_dir=cache_dir, segmentation=ground_truth)
+        if world is not None:
+            for i, o in enumerate(scenario.objects):
+                world.move_object(i, o.x, o.y, o.yaw_rad)
         self.ground_truth = ground_truth
         self.base = KobukiBase(scenario.robot, *start)
         self.odom = WheelOdometry(scenario.robot, seed=seed)
@@ -71,10 +114,12 @@ class Simulator:
         self.dt_ns = int(round(1e9 / scenario.robot.physics_hz))
         self.camera_period_ns = int(round(1e9 / scenario.camera.rate_hz))
         self.odom_period_ns = int(round(1e9 / scenario.robot.odom_rate_hz))
+        self.start_time_ns = start_time_ns
         self.time_ns = start_time_ns
         self._next_camera_ns = start_time_ns
-        self._next_odom_ns = start_time_ns
-        self.odom_samples: list[OdometrySample] = []
+        # the odometry reports from the start: its origin at the start time, then each period
+        self._next_odom_ns = start_time_ns + self.odom_period_ns
+        self.odom_samples: list[OdometrySample] = [self._odometry_sample()]
         self.distance_m = 0.0
         r = scenario.robot
         self.footprints = Footprints.of_scenario(
@@ -109,7 +154,8 @@ class Simulator:
 
     def _odometry_sample(self) -> OdometrySample:
         o = self.odom
-        return OdometrySample(self.time_ns, o.x, o.y, o.yaw, o.v, o.w)
+        q = quat_from_yaw(o.yaw)
+        return OdometrySample(self.time_ns, o.x, o.y, o.yaw, o.v, o.w, float(q[2]), float(q[3]))
 
     def step(self) -> None:
         """One physics step."""
@@ -139,13 +185,24 @@ class Simulator:
         self.clearance_m = d
         self.min_clearance_m = min(self.min_clearance_m, d)
 
-    def advance_to_next_frame(self) -> SensorFrame:
-        """Step until the next camera instant, collecting odometry on the way, and render."""
-        while self.time_ns < self._next_camera_ns:
+    @property
+    def next_frame_ns(self) -> int:
+        """When the next camera frame is due."""
+        return self._next_camera_ns
+
+    def advance_until(self, time_ns: int) -> None:
+        """Step the physics until ``time_ns`` (at most the next camera instant), collecting
+        odometry on the way."""
+        end = min(time_ns, self._next_camera_ns)
+        while self.time_ns < end:
             self.step()
             if self.time_ns >= self._next_odom_ns:
                 self.odom_samples.append(self._odometry_sample())
                 self._next_odom_ns += self.odom_period_ns
+
+    def advance_to_next_frame(self) -> SensorFrame:
+        """Step until the next camera instant, collecting odometry on the way, and render."""
+        self.advance_until(self._next_camera_ns)
         self._next_camera_ns += self.camera_period_ns
         return self.render()
 
@@ -167,7 +224,7 @@ class Simulator:
         self.base = KobukiBase(self.scenario.robot, *start)
         self.odom = WheelOdometry(self.scenario.robot,
                                   seed=self.odom.rng.integers(1 << 31) if seed is None else seed)
-        self.odom_samples = []
+        self.odom_samples = [self._odometry_sample()]
         self.distance_m = 0.0
         self._reset_contacts()
 

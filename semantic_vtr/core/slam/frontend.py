@@ -26,6 +26,8 @@ from numpy.typing import NDArray
 
 from semantic_vtr.core.camera import PinholeCamera
 from semantic_vtr.core.geometry import camera_position_from_base, wrap_angle
+from semantic_vtr.core.mount import CameraMount
+from semantic_vtr.core.params import group, param
 from semantic_vtr.core.slam.bundle import bundle_adjust
 
 __all__ = ['SlamState', 'SlamConfig', 'SlamFrame', 'MonoSlam', 'T_map_c0', 'free_ahead_m']
@@ -44,7 +46,8 @@ class SlamState(str, enum.Enum):
 class SlamConfig:
     """Front-end settings (``slam_frontend`` parameters)."""
 
-    max_features: int = 500
+    max_features: int = field(default=500, metadata=param('Tracked features.', '',
+                                                          (50, 5000)))
     min_feature_distance_px: int = 12
     feature_quality: float = 0.005
     klt_window_px: int = 21
@@ -70,14 +73,17 @@ class SlamConfig:
     # scale in the bundle adjustment (a 10 % scale error costs this x 0.1 px); 0: off
     odometry_baseline_weight_px: float = 20.0
     odometry_min_baseline_m: float = 0.1
-    # the optical centre ahead of the odometry frame's origin (base_link) [m]: with an odometry
-    # heading the scale is measured on the camera's own path (on an arc it is longer)
-    camera_forward_m: float = 0.10
+    # the camera on the base: the optical centre ahead of the odometry frame's origin
+    # (base_link; with an odometry heading the scale is measured on the camera's own path, on
+    # an arc it is longer) and its pitch (the map's gravity alignment)
+    mount: CameraMount = field(default_factory=CameraMount, metadata=group())
     lost_frames_before_reset: int = 50
     # with a metric scale and the odometry heading: after this many lost frames the map is
     # not started anew but continued from the dead-reckoned pose (0: never); a search arc
     # that turns to a blank wall otherwise loses every object the repeat map held
-    odometry_bridge_after_frames: int = 20
+    odometry_bridge_after_frames: int = field(default=20, metadata=param(
+        'Lost this many frames with odometry: continue the map from the dead-reckoned pose '
+        'instead of starting a new one (0: never).', 'frames', (0, 100000)))
     relocalisation_keyframes: int = 30
     # a pose from PnP must be plausible for a camera on a ground robot: the inlier points in
     # front of it, the camera level like the keyframes (it turns about the vertical only), near
@@ -86,7 +92,6 @@ class SlamConfig:
     max_tilt_change_deg: float = 15.0
     max_relocalisation_distance_rel: float = 3.0  # x median scene depth from a keyframe
     max_step_rel: float = 0.5  # translation per frame while tracking, x median scene depth
-    camera_pitch_rad: float = 0.0  # positive: looking down
     undistort: bool = True  # remap images of a camera with distortion coefficients
 
 
@@ -193,7 +198,7 @@ class MonoSlam:
         self.cfg = config or SlamConfig()
         self.camera = camera
         self.K = camera.K
-        self.T_map_c0 = T_map_c0(self.cfg.camera_pitch_rad)
+        self.T_map_c0 = T_map_c0(self.cfg.mount.pitch_rad)
         self._orb = cv2.ORB_create(nfeatures=1000)
         self._matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
         self._undistort_maps = None
@@ -335,12 +340,16 @@ class MonoSlam:
         if gray.ndim != 2 or gray.dtype != np.uint8:
             raise ValueError(f'MonoSlam needs uint8 gray images, got {gray.dtype} {gray.shape}')
         self.frame_index += 1
+        # OpenCV's RANSAC draws from the calling thread's generator: seeded per frame, a frame's
+        # result depends on the frames before it alone, not on what else ran in that thread
+        # (the in-process pipeline, the node's executor thread, a benchmark's earlier runs)
+        cv2.setRNGSeed(self.frame_index)
         if self._undistort_maps is not None:  # work on the undistorted image, same K
             gray = cv2.remap(gray, self._undistort_maps[0], self._undistort_maps[1],
                              cv2.INTER_LINEAR)
         if odom is not None and all(math.isfinite(v) for v in odom):
             if len(odom) >= 3:  # the base's pose: the camera is camera_forward_m ahead
-                self.last_odom = camera_position_from_base(odom, self.cfg.camera_forward_m)
+                self.last_odom = camera_position_from_base(odom, self.cfg.mount.forward_m)
                 self.last_base_odom = (float(odom[0]), float(odom[1]), float(odom[2]))
             else:
                 self.last_odom = (float(odom[0]), float(odom[1]))
@@ -421,7 +430,7 @@ class MonoSlam:
                     baseline_m < cfg.odometry_min_baseline_m:
                 return self._empty(stamp_ns, f'initialising: {why}, waiting for parallax')
             rel = _moved(np.eye(4), self.ref_base_odom, self.last_base_odom, metres_per_unit,
-                         self.T_map_c0, cfg.camera_forward_m)
+                         self.T_map_c0, cfg.mount.forward_m)
             inl = np.ones(len(p0), bool)
             source = 'odometry'
         else:
@@ -774,7 +783,7 @@ class MonoSlam:
             return None
         T_a, odom_a = self._anchor
         return _moved(T_a, odom_a, self.last_base_odom, self.metric_scale, self.T_map_c0,
-                      self.cfg.camera_forward_m)
+                      self.cfg.mount.forward_m)
 
     def _start_bridge(self) -> None:
         """Initialise anew from the dead-reckoned pose, keeping the map, its keyframes and

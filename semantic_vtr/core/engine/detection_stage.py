@@ -1,0 +1,67 @@
+"""The detection stage: camera images -> detections (the ONNX detector, its class names and the
+classes it keeps, as the ``detector`` node and the in-process pipeline make it)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+import os
+
+from semantic_vtr.core.detector import (default_model_path, Detector, DetectorConfig, LAYOUTS,
+                                        load_class_filter, load_class_names)
+from semantic_vtr.core.params import param
+
+__all__ = ['DetectionStageConfig', 'make_detector']
+
+
+@dataclass(frozen=True)
+class DetectionStageConfig:
+    """``detector``'s parameters."""
+
+    model_path: str = field(default='', metadata=param(
+        'ONNX model file (empty: $SEMANTIC_VTR_MODEL, else the YOLOX-Nano of the share '
+        'directory).'))
+    layout: str = field(default='auto', metadata=param(
+        "The model's output layout.", choices=LAYOUTS))
+    score_threshold: float = field(default=0.3, metadata=param(
+        'Minimum detection score.', '', (0.0, 1.0), live=True))
+    nms_iou: float = field(default=0.45, metadata=param(
+        'IoU threshold of the class-aware NMS.', '', (0.01, 1.0), live=True))
+    num_threads: int = field(default=1, metadata=param(
+        'onnxruntime intra-op threads.', '', (1, 64)))
+    tiles: int = field(default=0, metadata=param(
+        'Also detect in this many overlapping square crops (small, far objects; tiles + 1 '
+        'inferences per image; 0: the whole image only).', '', (0, 8)))
+    class_names_file: str = field(default='', metadata=param(
+        'Class names, one per line (empty: config/coco80.txt).'))
+    class_filter_file: str = field(default='', metadata=param(
+        "YAML with the classes to keep (empty: config/indoor_classes.yaml; 'none': keep all)."))
+    compressed: bool = field(default=False, metadata=param(
+        'Subscribe camera/image_raw/compressed instead of camera/image_raw.'))
+    publish_debug_image: bool = field(default=False, metadata=param(
+        'Publish detections/image (the boxes drawn on the image).'))
+    autostart: bool = field(default=True, metadata=param(
+        'Configure and activate the lifecycle node at start-up.'))
+
+    def detector_config(self) -> DetectorConfig:
+        """The detector's settings (ModelError when a file cannot be read)."""
+        from semantic_vtr.share import config_path
+        names = load_class_names(self.class_names_file or config_path('coco80.txt'))
+        filt_file = self.class_filter_file or str(config_path('indoor_classes.yaml'))
+        return DetectorConfig(
+            model_path=self.model_path or str(default_model_path()), layout=self.layout,
+            score_threshold=self.score_threshold, nms_iou=self.nms_iou,
+            num_threads=self.num_threads, class_names=names,
+            class_filter=() if filt_file == 'none' else load_class_filter(filt_file),
+            tiles=self.tiles)
+
+    def live(self, detector: Detector) -> None:
+        """Apply the live parameters to a running detector."""
+        detector.config = replace(detector.config, score_threshold=self.score_threshold,
+                                  nms_iou=self.nms_iou)
+
+
+def make_detector(model_path: str | os.PathLike[str] = '',
+                  class_filter: tuple[str, ...] | None = None, tiles: int = 0) -> Detector:
+    """The detector as the ``detector`` node makes it with its defaults (YOLOX-Nano, COCO-80
+    names, the indoor classes), with another model, class filter or tiles if given."""
+    cfg = DetectionStageConfig(model_path=str(model_path), tiles=tiles).detector_config()
+    return Detector(cfg if class_filter is None else replace(cfg, class_filter=class_filter))

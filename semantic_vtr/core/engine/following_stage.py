@@ -1,0 +1,151 @@
+"""The following stage: the taught route, the robot's pose in the teach map and the other
+inputs the follower acts on -> a velocity command at each control step.
+
+The route and the poses arrive as *camera* poses in the teach map; the base sits the camera
+mount's ``forward_m`` behind each, in teach-map units once the teach map's metric scale is known
+(the route is rebuilt with it while the robot has not started to follow it). Every input keeps
+its newest value; bumper presses are held until the next step takes them. A step at a time no
+later than the last one returns the last command (a clock that did not move, as at a timer's
+first tick on simulated time).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from semantic_vtr.core.follower import (Command, FollowerConfig, FollowerState, GoalFollower,
+                                        TaughtPath)
+from semantic_vtr.core.mount import CameraMount
+from semantic_vtr.core.params import group, param
+
+__all__ = ['FollowingStageConfig', 'FollowingStage', 'taught_path']
+
+
+@dataclass(frozen=True)
+class FollowingStageConfig:
+    """``path_follower``'s parameters."""
+
+    follower: FollowerConfig = field(default_factory=FollowerConfig, metadata=group())
+    mount: CameraMount = field(default_factory=CameraMount, metadata=group())
+    control_hz: float = field(default=20.0, metadata=param(
+        'Control rate (cmd_vel, on the node clock: simulated time with use_sim_time).', 'Hz',
+        (1.0, 100.0)))
+
+
+def taught_path(camera_poses: NDArray[np.float64], metres_per_unit: float | None,
+                mount: CameraMount) -> TaughtPath:
+    """The base's route under the teach keyframes' camera poses ``(K, 4, 4)`` (teach map)."""
+    poses = [mount.base_pose(T, metres_per_unit)
+             for T in np.asarray(camera_poses, dtype=np.float64).reshape(-1, 4, 4)]
+    return TaughtPath(np.array([p[:2] for p in poses]).reshape(-1, 2),
+                      np.array([p[2] for p in poses]), metres_per_unit)
+
+
+class FollowingStage:
+    """:class:`~semantic_vtr.core.follower.GoalFollower` with the graph's inputs."""
+
+    def __init__(self, config: FollowingStageConfig | None = None) -> None:
+        self.config = config or FollowingStageConfig()
+        self.follower: GoalFollower | None = None
+        self._route: NDArray[np.float64] | None = None  # teach camera poses
+        self.metric_scale: float | None = None  # metres per teach-map unit
+        self.objects_xy: NDArray[np.float64] | None = None
+        self.pose: tuple[float, float, float] | None = None  # the base, teach map
+        self.pose_stamp_s: float | None = None
+        self.relocalised = False
+        self.tracking = True
+        self.free_ahead_m: float | None = None
+        self.feature_balance: float | None = None
+        self.stop = False
+        self.bumper = 0  # bits pressed since the last step
+        self._last: tuple[float, Command] | None = None
+
+    @property
+    def state(self) -> FollowerState:
+        return FollowerState.WAITING if self.follower is None else self.follower.state
+
+    def set_config(self, config: FollowingStageConfig) -> None:
+        """Live parameters (speed and turn limits, tolerances, thresholds)."""
+        self.config = config
+        if self.follower is not None:
+            self.follower.config = config.follower
+
+    # ------------------------------------------------------------------ the route
+    def set_route(self, camera_poses: NDArray[np.float64]) -> None:
+        """The teach keyframes' camera poses ``(K, 4, 4)``; ValueError if they make no route."""
+        route = np.asarray(camera_poses, dtype=np.float64).reshape(-1, 4, 4)
+        taught_path(route, self.metric_scale, self.config.mount)  # raises if unusable
+        self._route = route
+        self._build()
+
+    def set_teach_scale(self, metres_per_unit: float | None) -> None:
+        if metres_per_unit is None or not math.isfinite(metres_per_unit) or metres_per_unit <= 0:
+            return
+        self.metric_scale = float(metres_per_unit)
+        if self.state in (FollowerState.WAITING, FollowerState.INITIAL_MOTION):
+            self._build()  # not following yet: the camera offset in teach units from now on
+        else:
+            assert self.follower is not None
+            self.follower.route.metric_scale = self.metric_scale
+
+    def set_objects(self, xy: NDArray[np.float64] | None) -> None:
+        """The teach map's objects (M, 2): the pursuit passes them."""
+        self.objects_xy = None if xy is None else np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        if self.follower is not None:
+            self.follower.objects_xy = self.objects_xy
+
+    def _build(self) -> None:
+        if self._route is None:
+            return
+        self.follower = GoalFollower(taught_path(self._route, self.metric_scale,
+                                                 self.config.mount),
+                                     self.config.follower, self.objects_xy)
+
+    # ------------------------------------------------------------------ inputs
+    def on_pose(self, T_teach_cam: NDArray[np.float64] | None, stamp_s: float) -> None:
+        """The camera pose in the teach map (None or non-finite: the follower stops)."""
+        if T_teach_cam is None or not np.isfinite(T_teach_cam).all():
+            self.pose = (math.nan, math.nan, math.nan)
+        else:
+            self.pose = self.config.mount.base_pose(T_teach_cam, self.metric_scale)
+        self.pose_stamp_s = float(stamp_s)
+
+    def on_relocalization(self, state: str) -> None:
+        self.relocalised = state == 'RELOCALISED'
+
+    def on_tracking(self, tracking: bool) -> None:
+        self.tracking = bool(tracking)
+
+    def on_free_ahead(self, metres: float | None) -> None:
+        self.free_ahead_m = metres if metres is not None and math.isfinite(metres) and \
+            metres > 0 else None
+
+    def on_feature_balance(self, balance: float | None) -> None:
+        self.feature_balance = balance if balance is not None and -1.0 <= balance <= 1.0 \
+            else None
+
+    def on_bumper(self, bits: int) -> None:
+        self.bumper |= int(bits) & 7
+
+    def on_stop(self, stop: bool) -> None:
+        self.stop = bool(stop)
+
+    # ------------------------------------------------------------------ output
+    def step(self, now_s: float) -> Command:
+        """One control step at the node clock's ``now_s``."""
+        if self._last is not None and now_s <= self._last[0]:
+            return self._last[1]
+        if self.follower is None:
+            cmd = Command(0.0, 0.0, FollowerState.WAITING, 'no taught path yet')
+        else:
+            bumper, self.bumper = self.bumper, 0
+            cmd = self.follower.step(now_s, self.pose, self.pose_stamp_s, self.relocalised,
+                                     self.tracking, self.stop, self.free_ahead_m,
+                                     self.feature_balance, bumper)
+        if not (math.isfinite(cmd.linear_mps) and math.isfinite(cmd.angular_rps)):
+            cmd = Command(0.0, 0.0, FollowerState.STOPPED, 'non-finite command: stopped')
+        self._last = (now_s, cmd)
+        return cmd

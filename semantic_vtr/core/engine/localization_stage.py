@@ -1,0 +1,105 @@
+"""The localisation stage: the live repeat map against the teach map (the 4-DoF similarity,
+re-estimated on every live map with the last estimate as a prior), and the camera's pose in the
+teach map for each SLAM pose.
+
+A SLAM pose is put in the teach map with the newest estimate made from a live map of an
+*earlier* frame, whatever the order in which the pose and the maps arrive: the in-process
+pipeline and the DDS graph (where a frame's pose comes straight from SLAM and its map later,
+through the detector and the mapper) then place every pose alike. A live map from another SLAM
+map (``extras.slam_map_id``) drops the prior; its ``extras.scale_source`` sets how far the
+repeat -> teach scale may stray from the expected one (:func:`with_scale_prior`).
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from semantic_vtr.core.params import group, param
+from semantic_vtr.core.relocalization import (ObjectSet, RelocalizationResult, Relocalizer,
+                                              RobustConfig, SCALE_SOURCES, with_scale_prior)
+from semantic_vtr.core.schemas import SemanticMapMessage
+from semantic_vtr.core.teach_map import TeachMap
+
+__all__ = ['LocalizationStageConfig', 'LocalizationStage']
+
+
+@dataclass(frozen=True)
+class LocalizationStageConfig:
+    """``relocalizer``'s parameters."""
+
+    teach_map: str = field(default='', metadata=param('Teach-map file (required).'))
+    method: str = field(default='robust', metadata=param(
+        "The robust estimator, or the paper's best pair (a baseline).",
+        choices=('robust', 'paper')))
+    robust: RobustConfig = field(default_factory=RobustConfig, metadata=group())
+    teach_frame_id: str = field(default='teach_map', metadata=param(
+        'Frame of vtr/pose, vtr/teach_path and vtr/teach_objects.'))
+
+
+class LocalizationStage:
+    """:class:`~semantic_vtr.core.relocalization.Relocalizer` with the graph's rules."""
+
+    def __init__(self, teach: TeachMap, config: LocalizationStageConfig | None = None) -> None:
+        self.config = config or LocalizationStageConfig()
+        self.teach = teach
+        # the view check (negative evidence) needs the camera and the teach map's scale
+        self.relocalizer = Relocalizer(ObjectSet.from_objects(teach.objects),
+                                       self.config.method, self.config.robust,
+                                       camera=teach.camera, teach_m_per_unit=teach.metric_scale)
+        self.keyframes: NDArray[np.float64] | None = None  # repeat camera poses (K, 4, 4)
+        self.slam_map_id = 0
+        self.result: RelocalizationResult | None = None  # the newest
+        # (live map stamp, result) of the recent estimates, newest last
+        self._results: deque[tuple[int, RelocalizationResult]] = deque(maxlen=8)
+        self.warning = ''  # what was wrong with the last live map, if anything
+
+    def set_config(self, config: LocalizationStageConfig) -> None:
+        """Live parameters (the robust estimator's thresholds); the next map uses them."""
+        self.config = config
+
+    def set_keyframes(self, keyframes: NDArray[np.float64] | None) -> None:
+        """The repeat run's keyframe camera poses (for the view check)."""
+        self.keyframes = None if keyframes is None else \
+            np.asarray(keyframes, dtype=np.float64).reshape(-1, 4, 4)
+
+    def _new_map(self, map_id: int) -> None:
+        self.slam_map_id = map_id
+        self.relocalizer.reset()
+        self.result = None
+        self._results.clear()
+        self.keyframes = None  # the old map's; the new ones follow
+
+    def on_map(self, live: SemanticMapMessage) -> RelocalizationResult:
+        """Relocalise the live map (and keep the result for the poses of later frames)."""
+        map_id = live.extras.get('slam_map_id', 0)
+        if map_id != self.slam_map_id:  # the repeat map was started anew: the prior is void
+            self._new_map(map_id)
+        source, scale = live.extras.get('scale_source') or 'odometry', live.metric_scale
+        self.warning = ''
+        if source not in SCALE_SOURCES:
+            self.warning = f'unknown scale_source {source!r} in the semantic map: no scale prior'
+            source, scale = 'odometry', None
+        self.relocalizer.config = with_scale_prior(self.config.robust, scale, source,
+                                                   self.teach.metric_scale)
+        result = self.relocalizer.update(ObjectSet.from_objects(live.objects), self.keyframes)
+        self.result = result
+        self._results.append((live.stamp_ns, result))
+        return result
+
+    def transform_at(self, stamp_ns: int) -> RelocalizationResult | None:
+        """The newest estimate from a live map older than ``stamp_ns``."""
+        for map_stamp, result in reversed(self._results):
+            if map_stamp < stamp_ns:
+                return result
+        return None
+
+    def locate(self, T_slam_cam: NDArray[np.float64], stamp_ns: int
+               ) -> NDArray[np.float64] | None:
+        """The camera pose in the teach map at ``stamp_ns`` (None while not relocalised)."""
+        r = self.transform_at(stamp_ns)
+        if r is None or not r.ok or r.transform is None:
+            return None
+        return r.transform.apply_pose(T_slam_cam)
