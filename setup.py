@@ -23,7 +23,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
-        (f'share/{PACKAGE}/config', glob('config/*.yaml') + glob('config/*.txt')),
+        (f'share/{PACKAGE}/config', glob('config/*.yaml') + glob('config/*.txt') +
+         glob('config/*.xml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

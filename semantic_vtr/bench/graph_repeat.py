@@ -26,7 +26,8 @@ from semantic_vtr.core.geometry import wrap_angle
 from semantic_vtr.io.sim_recorder import RunSpec
 from semantic_vtr.pipeline.repeat import RepeatResult
 
-__all__ = ['GRAPH_SYSTEMS', 'graph_spec', 'lockstep_repeat', 'realtime_repeat']
+__all__ = ['GRAPH_SYSTEMS', 'graph_spec', 'lockstep_repeat', 'realtime_repeat',
+           'use_large_data_profile']
 
 GRAPH_SYSTEMS = tuple(REPEAT_SYSTEMS)  # the systems the node graph runs
 
@@ -85,6 +86,16 @@ def lockstep_repeat(teach_path: str, spec: RunSpec, system: str, goal: tuple[flo
                            seen.relocalisation, traj, frame_ms)
         finally:
             graph.close()
+
+
+def use_large_data_profile() -> None:
+    """Camera images between this process and the graph's in shared memory (Fast DDS reads
+    the profile when the process's first participant is made): ``config/fastdds_large_data.xml``
+    unless a profile is set already."""
+    import os
+    from semantic_vtr.share import config_path
+    os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE',
+                          str(config_path('fastdds_large_data.xml')))
 
 
 def _graph_process(spec: GraphSpec, domain_id: int, stop: Any, out: Any) -> None:
@@ -161,6 +172,7 @@ def realtime_repeat(teach_path: str, spec: RunSpec, system: str,
     ``rtf`` x real time; the result and the ``graph`` block."""
     import multiprocessing as mp
     from dataclasses import replace
+    use_large_data_profile()
     from semantic_vtr.bringup.graph import node_parameters
     from semantic_vtr.bringup.observer import GraphObserver
     from semantic_vtr.bringup.replay import unique_domain_id

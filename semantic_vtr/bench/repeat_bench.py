@@ -179,4 +179,9 @@ FRAME_NOTES = {
           'simulator and its renderer',
     'lockstep': 'frame_ms: a frame through the DDS node graph in lockstep, rendering, '
                 'messages and the control ticks included (not a latency: the nodes run one '
-                'after the other); the peak RSS includes the simulator and its renderer'}
+                'after the other); the peak RSS includes the simulator and its renderer',
+    'realtime': 'the DDS node graph in a process of its own, the simulator free-running in '
+                'this one: each run\'s graph block has what each node received, processed and '
+                'dropped (as the topics tell), its CPU share of one core, the image -> cmd_vel '
+                'latency and the graph process\'s peak RSS (no renderer in it); the peak RSS '
+                'of this process includes the simulator and its renderer'}

@@ -60,7 +60,10 @@ class LockstepGraph:
         self._readers: dict[str, list[int]] = {}
         for i, node in enumerate(order):
             for sub in node.subscriptions:
-                self._readers.setdefault(sub.topic_name, []).append(i)
+                # /clock wakes only the nodes whose timers it drives (the follower's control
+                # tick); the others take the newest clock with their next frame's callbacks
+                if sub.topic_name != '/clock' or node.timers:
+                    self._readers.setdefault(sub.topic_name, []).append(i)
         for node in order:
             for pub in node.publishers:
                 pub.publish = self._marking(pub)  # type: ignore[method-assign]

@@ -98,6 +98,9 @@ def _repeat(args: argparse.Namespace) -> dict[str, Any]:
         if args.graph else None
     if not args.graph and (args.lockstep or args.rtf is not None):
         raise ConfigError('--lockstep and --rtf go with --graph')
+    if graph == 'realtime':
+        from semantic_vtr.bench.graph_repeat import use_large_data_profile
+        use_large_data_profile()  # before this process's first DDS participant
     systems = tuple(args.systems) if args.systems else GRAPH_SYSTEMS if graph else SYSTEMS
     unknown = set(systems) - set(SYSTEMS)
     if unknown:
