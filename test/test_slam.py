@@ -13,6 +13,7 @@ from semantic_vtr import conversions as cv
 from semantic_vtr.bench.trajectory import ate_sim3, path_length
 from semantic_vtr.cli.main import main as cli_main
 from semantic_vtr.core.geometry import camera_position_from_base
+from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.core.slam import MonoSlam, SlamFrame, SlamState, free_ahead_m
 from semantic_vtr.io.bag_sources import BagStreams
 from semantic_vtr.io.offline_slam import run_slam
@@ -112,7 +113,7 @@ def test_with_odometry_a_long_loss_is_bridged_in_the_same_map():
         ids.append(out.map_id)
         if out.T_map_cam is not None:
             xy.append(out.T_map_cam[:2, 3])
-            gt.append(camera_position_from_base(fr.true_pose, 0.10))
+            gt.append(camera_position_from_base(fr.true_pose, CameraMount().forward_m))
     assert set(ids) == {0} and slam.bridges == 1
     assert slam.state == SlamState.TRACKING
     # one similarity for the frames before and after the gap: measured 0.025 m
@@ -138,7 +139,7 @@ def test_without_a_usable_essential_matrix_odometry_gives_the_initial_pose(monke
             if use_odometry and out.T_map_cam is not None:
                 first = k if first is None else first
                 xy.append(out.T_map_cam[:2, 3])
-                gt.append(camera_position_from_base(fr.true_pose, 0.10))
+                gt.append(camera_position_from_base(fr.true_pose, CameraMount().forward_m))
         if not use_odometry:
             assert slam.state == SlamState.INITIALISING  # no relative pose, no map
     assert first is not None and first <= 15 and len(xy) >= 0.9 * (120 - first)

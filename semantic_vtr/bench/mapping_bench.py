@@ -13,6 +13,7 @@ from scipy.optimize import linear_sum_assignment
 
 from semantic_vtr.core.geometry import umeyama_alignment
 from semantic_vtr.core.mapper import MapperConfig
+from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.io.bag_sources import BagStreams
 from semantic_vtr.io.offline_teach import teach_from_bag
 from semantic_vtr.share import config_path
@@ -92,7 +93,7 @@ def detector_hits(sc: Scenario, bag: Path, gt: list[tuple[str, str, np.ndarray]]
     from semantic_vtr.core.engine.detection_stage import make_detector
     det = make_detector(default_model_path(), tiles=tiles)
     cam = camera_model(sc)
-    fwd_m, height_m = 0.10, sc.camera.height_m  # the optical centre on base_link
+    fwd_m, height_m = sc.camera.forward_m, sc.camera.height_m  # the optical centre on base_link
     hits = {n: 0 for n, _, _ in gt}
     for fr in BagStreams(bag).frames():
         if fr.true_pose is None:
@@ -116,13 +117,14 @@ def detector_hits(sc: Scenario, bag: Path, gt: list[tuple[str, str, np.ndarray]]
 def evaluate_map(run: Any, gt: list[tuple[str, str, np.ndarray]], seen: set[str],
                  max_match_m: float = 0.6, hits: dict[str, int] | None = None,
                  min_hits: int = 5, clean: set[str] | None = None,
-                 unoccluded: set[str] | None = None) -> dict[str, Any]:
+                 unoccluded: set[str] | None = None,
+                 camera_height_m: float = CameraMount().height_m) -> dict[str, Any]:
     """The map against the ground truth. ``seen``: objects in view and in range in enough
     frames; ``clean``: objects in clean view (unoccluded, not truncated, large enough) in
     enough frames -- with it, *detectable* (the issue's "classes the detector recognises, seen
     unoccluded") means in both, and the in-view-only figure is kept as ``in_view_*``."""
     est = np.array(run.camera_positions)
-    truth = np.array([[x, y, 0.45] for x, y in run.true_camera_xy])
+    truth = np.array([[x, y, camera_height_m] for x, y in run.true_camera_xy])
     s, R, t = umeyama_alignment(est, truth)
     objs = run.teach_map.objects
     pos = np.array([s * R @ np.array(o.position) + t for o in objs]).reshape(-1, 3)

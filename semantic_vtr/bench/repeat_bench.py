@@ -70,6 +70,49 @@ def _group_summary(g: list[dict[str, Any]]) -> dict[str, Any]:
                 [r['p90_frame_ms'] for r in g if r['p90_frame_ms']], 90)), 1) if ms else None}
 
 
+def differences(rows: list[dict[str, Any]], other: dict[str, Any]) -> dict[str, Any]:
+    """Run for run against another ``bench repeat`` result (the same system and start): the
+    differences of the true end point and heading errors, and whether the outcome is the same."""
+    theirs = {(r['system'], r['run']): r for r in other.get('runs', [])}
+    per = []
+    for r in rows:
+        o = theirs.get((r['system'], r['run']))
+        if o is None:
+            continue
+        per.append({'system': r['system'], 'run': r['run'],
+                    'end_error_m': [r['end_error_m'], o['end_error_m']],
+                    'delta_end_error_m': round(abs(r['end_error_m'] - o['end_error_m']), 3),
+                    'delta_heading_deg': round(abs(r['heading_error_deg'] -
+                                                   o['heading_error_deg']), 2),
+                    'same_outcome': r['final_state'] == o['final_state']})
+    d = [p['delta_end_error_m'] for p in per]
+    return {'against': other.get('graph', 'in-process'), 'runs': per, 'compared': len(per),
+            'within_0_05_m': sum(1 for x in d if x <= 0.05),
+            'max_delta_end_error_m': max(d, default=None),
+            'same_outcome': sum(1 for p in per if p['same_outcome'])}
+
+
+def _graph_summary(blocks: list[dict[str, Any]]) -> dict[str, Any]:
+    """The real-time runs' graph blocks together: frames SLAM dropped of all it was sent,
+    the runs' latency percentiles (median over runs and the worst), CPU shares (median over
+    runs), the largest graph RSS."""
+    sent = sum(b['nodes']['slam_frontend']['received'] for b in blocks)
+    done = sum(b['nodes']['slam_frontend']['processed'] for b in blocks)
+    lat = [b['image_to_cmd_vel_ms'] for b in blocks if b['image_to_cmd_vel_ms']]
+    nodes = blocks[0]['nodes'].keys()
+    return {'runs': len(blocks),
+            'slam_dropped_fraction': round(1.0 - done / sent, 4) if sent else None,
+            'image_to_cmd_vel_ms': {
+                'p50_median': round(float(np.median([x['p50'] for x in lat])), 1),
+                'p99_median': round(float(np.median([x['p99'] for x in lat])), 1),
+                'p99_worst': round(float(max(x['p99'] for x in lat)), 1)} if lat else None,
+            'cpu_share_median': {n: round(float(np.median(
+                [b['nodes'][n]['cpu_share'] for b in blocks
+                 if b['nodes'][n]['cpu_share'] is not None] or [np.nan])), 3) for n in nodes},
+            'graph_peak_rss_mb': max((b['graph_peak_rss_mb'] for b in blocks
+                                      if b['graph_peak_rss_mb'] is not None), default=None)}
+
+
 def repeat_systems(sc: Scenario, teach_run: TeachRun, teach_bag: Path,
                    specs: Iterable[RunSpec], systems: Iterable[str], max_time_s: float,
                    graph: str | None = None, teach_path: str = '', rtf: float = 1.0
@@ -113,7 +156,8 @@ def repeat_systems(sc: Scenario, teach_run: TeachRun, teach_bag: Path,
 
 def run(sc: Scenario, full: bool = False, max_time_s: float = 120.0,
         systems: tuple[str, ...] = SYSTEMS, starts: list[str] | None = None,
-        log: Any = None, graph: str | None = None, rtf: float = 1.0) -> dict[str, Any]:
+        log: Any = None, graph: str | None = None, rtf: float = 1.0,
+        against: dict[str, Any] | None = None) -> dict[str, Any]:
     """Closed-loop repeats of every system from the protocol's starts (``full``), the given
     ``starts``, or by default one forward and one backward start."""
     runs = plan_runs(sc)
@@ -163,7 +207,10 @@ def run(sc: Scenario, full: bool = False, max_time_s: float = 120.0,
             if g:
                 per[group] = _group_summary(g)
         summary[system] = per
-    return {'scenario': sc.name, 'full_protocol': full, 'graph': graph or 'in-process',
+        if any('graph' in r for r in mine):
+            per['graph'] = _graph_summary([r['graph'] for r in mine if 'graph' in r])
+    extra = {} if against is None else {'differences': differences(rows, against)}
+    return {'scenario': sc.name, 'full_protocol': full, 'graph': graph or 'in-process', **extra,
             'teach_objects': len(teach.objects),
             'teach_image_keyframes': len(teach_run.image_keyframes),
             'systems': {k: SYSTEM_NOTES[k] for k in systems}, 'runs': rows,

@@ -154,13 +154,14 @@ def orbslam3_side_by_side(bag: Path, ours: dict[str, Any]) -> dict[str, Any]:
 
     from semantic_vtr.bench.orbslam3_compare import run_orbslam3
     from semantic_vtr.core.geometry import camera_position_from_base
+    from semantic_vtr.core.mount import CameraMount
     from semantic_vtr.io.bag_sources import BagStreams
     streams = BagStreams(bag)
     frames, gt = [], {}
     for f in streams.frames():
         frames.append((f.stamp_ns, cv2.cvtColor(f.image_bgr, cv2.COLOR_BGR2GRAY)))
         if f.true_pose is not None:
-            gt[f.stamp_ns] = camera_position_from_base(f.true_pose, 0.10)
+            gt[f.stamp_ns] = camera_position_from_base(f.true_pose, CameraMount().forward_m)
     assert streams.camera is not None
     with tempfile.TemporaryDirectory() as tmp:
         r = run_orbslam3(frames, streams.camera, Path(tmp))

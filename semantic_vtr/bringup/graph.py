@@ -13,7 +13,7 @@ kobuki_ros. The same nodes run separately with ``ros2 run semantic_vtr <node> --
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 import time
 from typing import Any
@@ -36,7 +36,7 @@ from semantic_vtr.sim.scenario import load_scenario, resolve_scenario, taught_ro
 from semantic_vtr.sim.simulator import SimNodeConfig
 
 __all__ = ['NODE_CONFIGS', 'GraphSpec', 'node_parameters', 'mount_overrides', 'build_graph',
-           'run_graph', 'summary_of', 'REPEAT_ORDER']
+           'run_graph', 'summary_of', 'teach_summary', 'REPEAT_ORDER']
 
 
 # each node's config class: its parameters, their defaults and their checks
@@ -248,10 +248,21 @@ def run_graph(spec: GraphSpec, timeout_s: float | None = None, context: Context 
         for n in list(nodes.values()) + [observer]:
             n.destroy_node()  # the mapper writes the teach map here in teach mode
     if spec.mode == 'teach':
-        try:
-            m = TeachMap.load(spec.map_path)
-            summary.update({'map': spec.map_path, 'objects': len(m.objects),
-                            'keyframes': len(m.keyframes)})
-        except MapFormatError as err:
-            summary['map_error'] = str(err)
+        summary.update(teach_summary(spec.map_path, sim))
     return summary
+
+
+def teach_summary(map_path: str, sim: Any = None) -> dict[str, Any]:
+    """The written teach map's summary; with the simulator, the teach run's true first and
+    last base poses are recorded in it (``metadata.ground_truth_route``: where a repeat should
+    end, for the repeat's summary and the benchmarks)."""
+    try:
+        m = TeachMap.load(map_path)
+        traj = getattr(sim, 'trajectory', None)
+        if traj:
+            m = replace(m, metadata={**m.metadata, 'ground_truth_route': {
+                'start': list(traj[0]), 'end': list(traj[-1])}})
+            m.save(map_path)
+        return {'map': map_path, 'objects': len(m.objects), 'keyframes': len(m.keyframes)}
+    except MapFormatError as err:
+        return {'map_error': str(err)}

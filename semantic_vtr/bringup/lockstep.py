@@ -27,7 +27,8 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor, TimeoutException
 from rclpy.node import Node
 
-from semantic_vtr.bringup.graph import build_graph, GraphSpec, REPEAT_ORDER, summary_of
+from semantic_vtr.bringup.graph import (build_graph, GraphSpec, REPEAT_ORDER, summary_of,
+                                        teach_summary)
 from semantic_vtr.bringup.observer import GraphObserver
 
 __all__ = ['LockstepGraph', 'run_lockstep']
@@ -185,5 +186,7 @@ def run_lockstep(spec: GraphSpec, timeout_s: float | None = None,
                              graph.sim_node)
         summary['lockstep_callbacks'] = graph.callbacks
     finally:
-        graph.close()
+        graph.close()  # the mapper writes the teach map here in teach mode
+    if spec.mode == 'teach':
+        summary.update(teach_summary(spec.map_path, graph.sim_node))
     return summary

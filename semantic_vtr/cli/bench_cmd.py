@@ -38,6 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='repeat --graph: free running at this fraction of real time (1.0: '
                              'real time, the 10 Hz camera), with per-node frames, latency and '
                              'CPU, and the graph\'s peak RSS')
+    parser.add_argument('--against', metavar='JSON', default=None,
+                        help='repeat: another bench repeat result (e.g. the in-process run): '
+                             'the per-run differences of the end errors beside the runs')
     parser.add_argument('--lockstep', action='store_true',
                         help='repeat --graph: the simulator steps a frame when the graph has '
                              'answered the last (independent of the machine)')
@@ -108,7 +111,20 @@ def _repeat(args: argparse.Namespace) -> dict[str, Any]:
     return repeat_bench.run(load_scenario(resolve_scenario(args.scenario)), full=args.full,
                             systems=systems, starts=args.starts,
                             log=lambda m: sys.stderr.write(m + '\n'), graph=graph,
-                            rtf=args.rtf or 1.0)
+                            rtf=args.rtf or 1.0, against=_load_json(args.against))
+
+
+def _load_json(path: str | None) -> dict[str, Any] | None:
+    if path is None:
+        return None
+    from semantic_vtr.errors import ConfigError
+    try:
+        doc = json.loads(open(path, encoding='utf-8').read())
+    except (OSError, ValueError) as err:
+        raise ConfigError(f'cannot read {path}: {err}') from err
+    if not isinstance(doc, dict) or not isinstance(doc.get('runs'), list):
+        raise ConfigError(f'{path} is not a bench repeat result (no runs)')
+    return doc
 
 
 RUNNERS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {

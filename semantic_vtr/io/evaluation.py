@@ -8,12 +8,13 @@ from typing import Any
 import numpy as np
 
 from semantic_vtr.core.geometry import umeyama_alignment, wrap_angle
+from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.core.relocalization import RelocalizationResult, Similarity4
 
 __all__ = ['slam_to_world', 'true_repeat_to_teach', 'relocalisation_errors']
 
 
-def slam_to_world(run: Any, camera_height_m: float = 0.45) -> Similarity4:
+def slam_to_world(run: Any, camera_height_m: float = CameraMount().height_m) -> Similarity4:
     """The similarity slam_map -> world of an offline run (camera positions vs ground truth)."""
     est = np.array(run.camera_positions)
     truth = np.array([[x, y, camera_height_m] for x, y in run.true_camera_xy])

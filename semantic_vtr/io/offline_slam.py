@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from semantic_vtr.core.geometry import camera_position_from_base
+from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.core.slam import MonoSlam, SlamConfig, SlamFrame
 from semantic_vtr.io.bag_sources import BagStreams
 
@@ -30,7 +31,7 @@ class SlamRun:
 
 
 def run_slam(bag: str | Path, config: SlamConfig | None = None,
-             camera_forward_m: float = 0.10) -> SlamRun:
+             camera_forward_m: float = CameraMount().forward_m) -> SlamRun:
     streams = BagStreams(bag)
     assert streams.camera is not None
     slam = MonoSlam(streams.camera, config)

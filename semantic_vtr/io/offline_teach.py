@@ -1,7 +1,7 @@
 """Teach offline on a bag: SLAM + detector + mapper in one process, no DDS, deterministic."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import logging
 from pathlib import Path
 import time
@@ -11,12 +11,15 @@ import cv2
 import numpy as np
 
 from semantic_vtr.core.engine.detection_stage import make_detector
-from semantic_vtr.core.geometry import camera_position_from_base, quat_from_matrix
+from semantic_vtr.core.engine.mapping_stage import MappingStage, MappingStageConfig
+from semantic_vtr.core.engine.slam_stage import SlamStage, SlamStageConfig
+from semantic_vtr.core.geometry import camera_position_from_base, pose_as_sent
 from semantic_vtr.core.image_relocalization import keyframe_features
 from semantic_vtr.core.mapper import MapperConfig, SemanticMapper
+from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.core.schemas import DetectionArray
 from semantic_vtr.core.slam import MonoSlam, SlamConfig
-from semantic_vtr.core.teach_map import Keyframe, TeachMap
+from semantic_vtr.core.teach_map import TeachMap
 from semantic_vtr.io.bag_sources import BagStreams
 
 __all__ = ['TeachRun', 'teach_from_bag']
@@ -40,7 +43,8 @@ class TeachRun:
 def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
                    mapper_config: MapperConfig | None = None,
                    slam_config: SlamConfig | None = None, detections: str = 'detector',
-                   camera_forward_m: float = 0.10, max_frames: int | None = None,
+                   camera_forward_m: float = CameraMount().forward_m,
+                   max_frames: int | None = None,
                    image_features_every: int = 0, detector_tiles: int = 0) -> TeachRun:
     """Build the teach map of a bag.
 
@@ -57,8 +61,10 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
     from semantic_vtr.io.bag import deserialize
     streams = BagStreams(bag)
     assert streams.camera is not None
-    slam = MonoSlam(streams.camera, slam_config)
-    mapper = SemanticMapper(streams.camera, mapper_config)
+    # the teach graph's stages (slam_frontend, semantic_mapper in teach mode), in its order
+    slam = SlamStage(SlamStageConfig(slam=slam_config or SlamConfig()), streams.camera)
+    mapping = MappingStage(MappingStageConfig(mapper=mapper_config or MapperConfig(),
+                                              mode='teach'), streams.camera)
     det = None
     gt_dets: dict[int, DetectionArray] = {}
     if detections == 'ground_truth':
@@ -67,27 +73,30 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
             gt_dets[d.stamp_ns] = d
     else:
         det = make_detector(model_path or default_model_path(), tiles=detector_tiles)
-    run = TeachRun(TeachMap((), ()), mapper, slam)
+    assert slam.slam is not None and mapping.mapper is not None
+    run = TeachRun(TeachMap((), ()), mapping.mapper, slam.slam)
     orb = cv2.ORB_create() if image_features_every > 0 else None
-    map_id = 0
     for k, fr in enumerate(streams.frames()):
         if max_frames is not None and k >= max_frames:
             break
         run.frames += 1
-        out = slam.process(cv2.cvtColor(fr.image_bgr, cv2.COLOR_BGR2GRAY), fr.stamp_ns,
-                           fr.odom)
-        if out.map_id != map_id:  # a new SLAM map: the objects so far are in another frame
-            map_id = out.map_id
+        gray = cv2.cvtColor(fr.image_bgr, cv2.COLOR_BGR2GRAY)
+        if slam.refuse(fr.stamp_ns, gray.shape[1], gray.shape[0]) is not None:
+            continue
+        step = slam.process(gray, fr.stamp_ns, fr.odom)
+        if mapping.new_map(step.map_id):  # a new SLAM map: the objects so far are elsewhere
             LOG.warning('SLAM started a new map at frame %d: the objects so far are dropped',
                         run.frames)
-            mapper.reset()
+        if step.keyframes is not None:
+            mapping.set_keyframes(step.keyframes)
+        mapping.set_metric_scale(step.metric_scale)
+        out = step.frame
         if out.T_map_cam is None:
             continue
         run.tracked += 1
         if orb is not None and run.tracked % image_features_every == 0:
-            kf = keyframe_features(orb, cv2.cvtColor(fr.image_bgr, cv2.COLOR_BGR2GRAY),
-                                   fr.stamp_ns, out.T_map_cam, out.points_xyz, out.points_uv,
-                                   out.point_ids)
+            kf = keyframe_features(orb, gray, fr.stamp_ns, out.T_map_cam, out.points_xyz,
+                                   out.points_uv, out.point_ids)
             if kf is not None:
                 run.image_keyframes.append(kf)
         run.camera_positions.append(out.T_map_cam[:3, 3].copy())
@@ -96,20 +105,19 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
         dets = det.detect(fr.image_bgr, fr.stamp_ns) if det is not None else \
             gt_dets.get(fr.stamp_ns, DetectionArray(fr.stamp_ns, '', 1, 1))
         t0 = time.perf_counter()
-        mapper.update(out.T_map_cam, out.points_xyz, out.points_uv, dets)
+        mapping.update(fr.stamp_ns, pose_as_sent(out.T_map_cam), out.points_xyz, out.points_uv,
+                       dets)
         run.mapping_ms.append((time.perf_counter() - t0) * 1e3)
-    kfs = tuple(Keyframe(t, (float(T[0, 3]), float(T[1, 3]), float(T[2, 3])),
-                         tuple(float(v) for v in quat_from_matrix(T[:3, :3])))  # type: ignore[arg-type]
-                for t, T in slam.keyframe_poses_map)
     meta: dict[str, Any] = {'bag': str(bag), 'frames': run.frames, 'tracked_frames': run.tracked,
-                            'lifting': mapper.cfg.lifting, 'mapper_stats': mapper.stats}
+                            'lifting': run.mapper.cfg.lifting, 'mapper_stats': run.mapper.stats}
     meta.update({f'bag_{k}': v for k, v in streams.metadata.items()})
     route = streams.true_route()
     if route is not None:  # a simulated teach run: where the route starts and ends in the world
         meta['ground_truth_route'] = route
-    run.teach_map = TeachMap(
-        objects=mapper.objects(), keyframes=kfs, camera=streams.camera,
-        detector_model=det.model_name if det is not None else 'ground_truth',
-        detector_classes=tuple(det.class_names[i] for i in np.flatnonzero(det._keep))
-        if det is not None else (), metric_scale=slam.metric_scale, metadata=meta)
+    teach = mapping.teach_map(meta)
+    # what the detector keeps (all its classes), not only the labels it fired on
+    run.teach_map = replace(teach, detector_model=det.model_name if det is not None else
+                            'ground_truth', detector_classes=tuple(
+                                det.class_names[i] for i in np.flatnonzero(det._keep))
+                            if det is not None else ())
     return run

@@ -48,9 +48,10 @@ class CameraConfig:
     width: int = 640
     height: int = 360
     fx: float = 264.5  # ZED2 intrinsics scaled to 640x360 (the paper's camera)
-    height_m: float = 0.45  # optical centre above the floor
-    forward_m: float = 0.10  # optical centre ahead of base_link
-    pitch_rad: float = 0.0  # positive: looking down
+    # the camera on the robot (core/mount.py: a TurtleBot2's front camera by default)
+    height_m: float = CameraMount.height_m  # optical centre above the floor
+    forward_m: float = CameraMount.forward_m  # optical centre ahead of base_link
+    pitch_rad: float = CameraMount.pitch_rad  # positive: looking down
     rate_hz: float = 10.0
     jpeg_quality: int = 85
     noise_sigma: float = 0.0  # additive Gaussian pixel noise [grey levels]

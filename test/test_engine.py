@@ -1,0 +1,166 @@
+"""The stages of core/engine: the rules the nodes and the in-process pipeline share."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from semantic_vtr import conversions as cv
+from semantic_vtr.core.camera import PinholeCamera
+from semantic_vtr.core.engine import (FollowingStage, FollowingStageConfig, LocalizationStage,
+                                      MappingStage, MappingStageConfig, repeat_configs,
+                                      RepeatConfigs, SlamStage)
+from semantic_vtr.core.follower import FollowerState
+from semantic_vtr.core.geometry import pose_as_sent, quat_from_matrix
+from semantic_vtr.core.mount import CameraMount
+from semantic_vtr.core.schemas import DetectionArray, MapObject, SemanticMapMessage
+from semantic_vtr.core.teach_map import Keyframe, TeachMap
+
+CAM = PinholeCamera(640, 360, 264.5, 264.5, 319.5, 179.5)
+LOOK_X = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # optical z along +x
+
+
+def camera_at(x: float, y: float = 0.0) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = LOOK_X
+    T[:3, 3] = (x, y, 0.45)
+    return T
+
+
+def teach_map() -> TeachMap:
+    rng = np.random.default_rng(3)
+    labels = ['chair', 'tv', 'plant', 'chair', 'bottle', 'couch', 'tv', 'clock']
+    objs = tuple(MapObject(i, lbl, 0, (float(rng.uniform(-4, 4)), float(rng.uniform(-3, 3)),
+                                       float(rng.uniform(0, 1))))
+                 for i, lbl in enumerate(labels))
+    q = tuple(float(v) for v in quat_from_matrix(LOOK_X))
+    kfs = tuple(Keyframe(k, (0.3 * k, 0.0, 0.45), q) for k in range(10))  # type: ignore[arg-type]
+    return TeachMap(objects=objs, keyframes=kfs, camera=CAM, metric_scale=1.0)
+
+
+def live_map(teach: TeachMap, stamp: int, shift: float = 0.0) -> SemanticMapMessage:
+    """The teach objects seen from the repeat run, its frame shifted by ``shift`` in x."""
+    return SemanticMapMessage(stamp, 'slam_map', tuple(
+        MapObject(100 + o.id, o.label, 0, (o.position[0] - shift, o.position[1], o.position[2]))
+        for o in teach.objects), metric_scale=1.0, extras={'scale_source': 'odometry'})
+
+
+def test_a_pose_is_placed_with_an_earlier_frames_estimate_whatever_the_order():
+    """The DDS graph may hand the relocaliser a frame's SLAM pose before or after that frame's
+    live map; the pose lands in the teach map the same either way."""
+    teach = teach_map()
+    T = camera_at(1.0)
+    results = []
+    for pose_first in (True, False):
+        stage = LocalizationStage(teach)
+        assert stage.on_map(live_map(teach, 100, shift=0.5)).ok  # frame 100's map
+        if pose_first:
+            placed = stage.locate(T, 200)
+            stage.on_map(live_map(teach, 200, shift=0.7))  # frame 200's map: a new estimate
+        else:
+            stage.on_map(live_map(teach, 200, shift=0.7))
+            placed = stage.locate(T, 200)
+        results.append(placed)
+        later = stage.locate(T, 201)  # the next frame uses frame 200's estimate
+        assert later[0, 3] == pytest.approx(1.7, abs=1e-6)
+    np.testing.assert_array_equal(results[0], results[1])
+    assert results[0][0, 3] == pytest.approx(1.5, abs=1e-6)  # frame 100's estimate
+    assert LocalizationStage(teach).locate(T, 300) is None  # not relocalised yet
+
+
+def test_a_new_slam_map_drops_the_prior_and_what_was_mapped():
+    teach = teach_map()
+    stage = LocalizationStage(teach)
+    assert stage.on_map(live_map(teach, 1)).ok
+    empty = SemanticMapMessage(2, 'slam_map', (), extras={'slam_map_id': 1})
+    assert not stage.on_map(empty).ok
+    assert stage.relocalizer.last is None and stage.locate(camera_at(0.0), 3) is None
+    mapping = MappingStage(MappingStageConfig(), CAM)
+    assert not mapping.new_map(0) and mapping.new_map(1) and mapping.slam_map_id == 1
+
+
+def test_the_live_map_comes_on_a_cadence_of_image_stamps():
+    mapping = MappingStage(MappingStageConfig(publish_hz=2.0), CAM)
+    dets = DetectionArray(0, 'cam', 640, 360)
+    empty = np.zeros((0, 3)), np.zeros((0, 2))
+    due = [mapping.update(t, camera_at(0.0), *empty, dets) is not None
+           for t in range(0, 2_000_000_001, 100_000_000)]  # 10 Hz for 2 s
+    assert due == [k % 5 == 0 for k in range(21)]  # every 0.5 s of stamps, the first at once
+
+
+def test_slam_refuses_frames_it_cannot_use():
+    stage = SlamStage()
+    assert 'camera_info' in stage.refuse(1, 640, 360)
+    stage.set_camera(CAM)
+    gray = np.full((360, 640), 128, np.uint8)
+    step = stage.process(gray, 10, (0.0, 0.0, 0.0))
+    assert not step.tracking and step.map_id == 0 and step.free_ahead_m is None
+    assert 'out of order' in stage.refuse(10, 640, 360)
+    assert 'does not match' in stage.refuse(20, 320, 180)
+    assert stage.refuse(20, 640, 360) is None and stage.dropped == 3
+
+
+def following() -> FollowingStage:
+    stage = FollowingStage(FollowingStageConfig())
+    stage.set_teach_scale(1.0)
+    stage.set_route(np.array([camera_at(0.3 * k) for k in range(10)]))
+    stage.on_relocalization('RELOCALISED')
+    return stage
+
+
+def test_the_follower_stops_on_a_pose_from_the_future_and_on_nan():
+    stage = following()
+    stage.on_pose(camera_at(0.0, -0.5), 1.0)
+    assert stage.step(1.0).state == FollowerState.DRIVING
+    stage.on_pose(camera_at(0.1, -0.5), 1000.0)  # stamped 999 s ahead of the clock
+    c = stage.step(1.05)
+    assert (c.linear_mps, c.angular_rps) == (0.0, 0.0) and 'future' in c.reason
+    stage.on_pose(np.full((4, 4), np.nan), 1.1)
+    c = stage.step(1.1)
+    assert (c.linear_mps, c.angular_rps) == (0.0, 0.0) and c.state == FollowerState.STOPPED
+
+
+def test_a_step_at_no_later_time_repeats_the_last_command():
+    stage = following()
+    stage.on_pose(camera_at(0.0, -0.5), 1.0)
+    first = stage.step(1.0)
+    stage.on_bumper(4)  # held for the next step that moves the clock on
+    assert stage.step(1.0) is first and stage.bumper == 4
+    assert stage.step(1.05).state == FollowerState.BUMPED and stage.bumper == 0
+
+
+def test_the_route_and_the_poses_are_of_the_base_behind_the_camera():
+    stage = following()
+    mount = CameraMount()
+    assert stage.follower is not None
+    np.testing.assert_allclose(stage.follower.path.xy[0], [-mount.forward_m, 0.0], atol=1e-12)
+    stage.on_pose(camera_at(1.0, 0.2), 2.0)
+    assert stage.pose == pytest.approx((1.0 - mount.forward_m, 0.2, 0.0), abs=1e-12)
+    with pytest.raises(ValueError):
+        stage.set_route(np.array([camera_at(0.0)]))  # one pose is no route
+
+
+def test_repeat_configs_pick_the_system_and_the_mount_everywhere():
+    mount = CameraMount(forward_m=0.2, height_m=0.3, pitch_rad=math.radians(5))
+    cfg = repeat_configs(RepeatConfigs(), 'paper', 'backward', mount)
+    assert cfg.localization.method == 'paper' and cfg.following.follower.controller == 'paper'
+    assert cfg.following.follower.direction == 'backward' and cfg.mapping.mode == 'repeat'
+    assert cfg.slam.slam.mount == cfg.mapping.mount == cfg.following.mount == mount
+    with pytest.raises(ValueError, match='unknown system'):
+        repeat_configs(RepeatConfigs(), 'odometry')
+
+
+def test_poses_are_handed_on_as_a_message_carries_them():
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        x, y, z, w = q
+        T = np.eye(4)
+        T[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+        T[:3, 3] = rng.normal(size=3)
+        sent = cv.pose_to_matrix(cv.pose_stamped(T, 0, 'm').pose)
+        np.testing.assert_array_equal(pose_as_sent(T), sent)
