@@ -26,6 +26,7 @@ from typing import Any
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor, TimeoutException
 from rclpy.node import Node
+from rclpy.subscription import Subscription
 
 from semantic_vtr.bringup.graph import (build_graph, GraphSpec, REPEAT_ORDER, summary_of,
                                         teach_summary)
@@ -56,19 +57,25 @@ class LockstepGraph:
             self.executors.append(ex)
         self._resumed = [False] * len(self.executors)  # the last call yielded work
         self._all = order
-        # which executors a topic's messages go to; a publish marks them to be run (only
-        # those are waited on: an rclpy wait costs about half a millisecond of Python)
+        # which executors a topic's messages go to: a publish counts a message for each
         self._readers: dict[str, list[int]] = {}
+        self._counted: list[set[Subscription]] = [set() for _ in order]
         for i, node in enumerate(order):
             for sub in node.subscriptions:
                 # /clock wakes only the nodes whose timers it drives (the follower's control
                 # tick); the others take the newest clock with their next frame's callbacks
-                if sub.topic_name != '/clock' or node.timers:
+                if sub.topic_name != '/clock' or list(node.timers):
                     self._readers.setdefault(sub.topic_name, []).append(i)
+                    self._counted[i].add(sub)
         for node in order:
             for pub in node.publishers:
                 pub.publish = self._marking(pub)  # type: ignore[method-assign]
-        self._dirty = [True] * len(self.executors)
+        # messages published to each executor and not yet taken; whether it must be waited on
+        # once more (at first: what discovery delivered, the latched topics; a node with timers
+        # after each callback)
+        self._pending = [0] * len(self.executors)
+        self._check = [True] * len(self.executors)
+        self._timed = [bool(list(node.timers)) for node in order]
         self.sim_node: Any = self.nodes['turtlebot_sim']
         self.sim = self.sim_node.start_simulation()  # this thread owns the renderer
         self.tick_ns = int(round(1e9 / self.nodes['path_follower'].config.control_hz)) \
@@ -84,11 +91,13 @@ class LockstepGraph:
         ex = self.executors[i]
         for _ in range(2 if self._resumed[i] else 1):
             try:
-                handler, _, _ = ex.wait_for_ready_callbacks(timeout_sec=0.0)
+                handler, entity, _ = ex.wait_for_ready_callbacks(timeout_sec=0.0)
             except TimeoutException:
                 self._resumed[i] = False
                 continue
             self._resumed[i] = True
+            if entity in self._counted[i]:  # (what discovery delivered was not counted)
+                self._pending[i] = max(0, self._pending[i] - 1)
             handler()
             err = handler.exception()
             if err is not None:
@@ -102,21 +111,30 @@ class LockstepGraph:
         def publish_and_mark(msg: Any) -> None:
             publish(msg)
             for i in readers.get(pub.topic_name, ()):
-                self._dirty[i] = True
+                self._pending[i] += 1
         return publish_and_mark
 
+    def _drain(self, i: int) -> int:
+        """Run executor ``i`` until its messages are taken (and, for a node with timers, until a
+        wait finds nothing: a clock message may have made a timer ready); the callbacks run."""
+        ran = 0
+        while self._pending[i] > 0 or self._check[i]:
+            if not self._run_one(i):
+                self._pending[i] = 0  # a keep-last queue dropped some: none left
+                self._check[i] = False
+                break
+            ran += 1
+            self._check[i] = self._timed[i]
+        return ran
+
     def settle(self, max_callbacks: int = 100000) -> int:
-        """Run the executors that were published to, upstream first, until none has
-        anything ready; the number of callbacks run."""
+        """Run the executors that were published to, upstream first, until none has a
+        message left; the number of callbacks run. (Only executors with messages pending are
+        waited on: an rclpy wait costs about half a millisecond of Python.)"""
         done = 0
-        while any(self._dirty):
+        while any(self._pending) or any(self._check):
             for i in range(len(self.executors)):
-                if not self._dirty[i]:
-                    continue
-                while self._run_one(i):  # its own callbacks may publish to it again
-                    done += 1
-                    self._dirty[i] = False
-                self._dirty[i] = False
+                done += self._drain(i)
             if done > max_callbacks:
                 raise RuntimeError(f'the graph did not settle after {done} callbacks')
         self.callbacks += done
