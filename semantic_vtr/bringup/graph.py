@@ -153,6 +153,16 @@ def build_graph(spec: GraphSpec, context: Context | None = None, world: Any = No
     return nodes
 
 
+def run_over(spec: GraphSpec, follower_state: str, route_done: bool) -> str | None:
+    """Why a run is over (repeat: the follower ARRIVED or GAVE_UP; teach: the simulated
+    route was driven), None while it goes on."""
+    if spec.mode == 'repeat' and follower_state in ('ARRIVED', 'GAVE_UP'):
+        return follower_state
+    if spec.mode == 'teach' and route_done:
+        return 'teach route done'
+    return None
+
+
 def summary_of(spec: GraphSpec, seen: Observed, reason: str, wall_s: float,
                sim: Any = None) -> dict[str, Any]:
     """The run's summary from what the graph's topics said (and the simulator's truth)."""
@@ -225,18 +235,19 @@ def run_graph(spec: GraphSpec, timeout_s: float | None = None, context: Context 
             if spec.mode == 'repeat' and state != last_state:
                 log(f'[{time.monotonic() - t0:6.1f} s] path_follower: {state}')
                 last_state = state
-            if spec.mode == 'repeat' and state in ('ARRIVED', 'GAVE_UP'):
-                reason = state
-                break
+            over = run_over(spec, state, sim is not None and
+                            sim.route_done.is_set())  # type: ignore[attr-defined]
             if stop is not None and stop.is_set():
                 reason = 'stopped'
                 break
-            if sim is not None and spec.mode == 'teach' and \
-                    sim.route_done.is_set():  # type: ignore[attr-defined]
+            if over == 'teach route done':
                 done_at = done_at or time.monotonic()
                 if time.monotonic() - done_at > 2.0:  # let the last frames through
-                    reason = 'teach route done'
+                    reason = over
                     break
+            elif over is not None:
+                reason = over
+                break
     except KeyboardInterrupt:
         reason = 'interrupted'
     try:

@@ -28,8 +28,8 @@ from rclpy.executors import SingleThreadedExecutor, TimeoutException
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 
-from semantic_vtr.bringup.graph import (build_graph, GraphSpec, REPEAT_ORDER, summary_of,
-                                        teach_summary)
+from semantic_vtr.bringup.graph import (build_graph, GraphSpec, REPEAT_ORDER, run_over,
+                                        summary_of, teach_summary)
 from semantic_vtr.bringup.observer import GraphObserver
 
 __all__ = ['LockstepGraph', 'run_lockstep']
@@ -188,11 +188,9 @@ def run_lockstep(spec: GraphSpec, timeout_s: float | None = None,
             if spec.mode == 'repeat' and state != last_state:
                 log(f'[{graph.sim.time_s - sim0:6.1f} s sim] path_follower: {state}')
                 last_state = state
-            if spec.mode == 'repeat' and state in ('ARRIVED', 'GAVE_UP'):
-                reason = state
-                break
-            if spec.mode == 'teach' and graph.sim_node.route_done.is_set():
-                reason = 'teach route done'
+            over = run_over(spec, state, graph.sim_node.route_done.is_set())
+            if over is not None:
+                reason = over
                 break
         else:
             reason = 'simulated time limit' if graph.sim.time_s - sim0 >= max_sim_s \
