@@ -25,6 +25,8 @@ def scenario():
 
 @pytest.fixture(scope='module')
 def teach(scenario):
+    if not default_model_path().is_file():  # the teach map needs the detector's weights
+        pytest.skip(f'detector model {default_model_path()} not present (../shared/models)')
     return teach_from_bag(TEACH_BAG, image_features_every=5)
 
 
