@@ -4,6 +4,7 @@ slam_frontend:
   ros__parameters:
     compressed: false          # subscribe camera/image_raw/compressed instead of camera/image_raw
     map_frame_id: slam_map
+    image_queue_depth: 2       # images waiting while SLAM is busy: few = fresh poses, more = fewer drops
     max_features: 500
     odometry_bridge_after_frames: 20  # lost this long with odometry: go on dead-reckoned, same map (0: never)
     # the camera on the base (the same in every node's file)

@@ -101,15 +101,32 @@ class Landmark:
     first_frame: int = 0
     last_frame: int = 0
     frames: set[int] = field(default_factory=set)
+    # the median of positions, computed once per change (add, absorb): the mapper asks for it
+    # for every pair of landmarks on every frame
+    _estimate: NDArray[np.float64] | None = field(default=None, repr=False, compare=False)
+
+    def add(self, position: NDArray[np.float64]) -> None:
+        self.positions.append(position)
+        self._estimate = None
+
+    def absorb(self, other: Landmark) -> None:
+        """``other`` (the same object) becomes part of this landmark."""
+        self.positions.extend(other.positions)
+        self.count += other.count
+        self.frames |= other.frames
+        self.first_frame = min(self.first_frame, other.first_frame)
+        self._estimate = None
 
     @property
     def estimate(self) -> NDArray[np.float64]:
-        return np.median(np.array(self.positions), axis=0)
+        if self._estimate is None:
+            self._estimate = np.median(np.array(self.positions), axis=0)
+        return self._estimate
 
     @property
     def spread(self) -> float:
         p = np.array(self.positions)
-        return float(np.sqrt(((p - np.median(p, axis=0)) ** 2).sum(axis=1).mean())) \
+        return float(np.sqrt(((p - self.estimate) ** 2).sum(axis=1).mean())) \
             if len(p) > 1 else 0.0
 
 
@@ -397,7 +414,7 @@ class SemanticMapper:
         if cfg.fusion == 'paper' and best.positions:
             best.last_frame = self.frame
             return  # the paper keeps the first position of an object
-        best.positions.append(o.position)
+        best.add(o.position)
         best.last_frame = self.frame
 
     def _cull(self) -> None:
@@ -426,10 +443,7 @@ class SemanticMapper:
             for i, a in enumerate(self.landmarks):
                 for b in self.landmarks[i + 1:]:
                     if a.label == b.label and np.linalg.norm(a.estimate - b.estimate) < gate:
-                        a.positions.extend(b.positions)
-                        a.count += b.count
-                        a.frames |= b.frames
-                        a.first_frame = min(a.first_frame, b.first_frame)
+                        a.absorb(b)
                         self.landmarks.remove(b)
                         merged = True
                         break

@@ -77,11 +77,12 @@ class SlamFrontendNode(Node):
                                  callback_group=group)
         self.create_subscription(Odometry, 'odom', self._on_odom, reliable_qos(50),
                                  callback_group=group)
+        image_qos = sensor_qos(self.config.image_queue_depth)
         if self.config.compressed:
             self.create_subscription(CompressedImage, 'camera/image_raw/compressed',
-                                     self._on_image, sensor_qos(10), callback_group=group)
+                                     self._on_image, image_qos, callback_group=group)
         else:
-            self.create_subscription(Image, 'camera/image_raw', self._on_image, sensor_qos(10),
+            self.create_subscription(Image, 'camera/image_raw', self._on_image, image_qos,
                                      callback_group=group)
 
     @property

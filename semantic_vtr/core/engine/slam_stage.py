@@ -33,6 +33,10 @@ class SlamStageConfig:
     compressed: bool = field(default=False, metadata=param(
         'Subscribe camera/image_raw/compressed instead of camera/image_raw.'))
     map_frame_id: str = field(default='slam_map', metadata=param('Frame of the outputs.'))
+    image_queue_depth: int = field(default=2, metadata=param(
+        'Camera images kept (keep-last) while SLAM is busy: 1-2 track the newest image (the '
+        'pose the follower steers by is fresh; a slow frame drops the next), more smooth a burst '
+        'at the cost of that many frames of latency.', '', (1, 30)))
     fx: float = field(default=0.0, metadata=param('Focal length x without camera_info.', 'px',
                                                   _PX))
     fy: float = field(default=0.0, metadata=param('Focal length y without camera_info.', 'px',

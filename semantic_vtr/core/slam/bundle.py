@@ -13,6 +13,7 @@ spinning after each call, slowed the KLT tracking of the following frames by 20-
 from __future__ import annotations
 
 import contextlib
+import functools
 from typing import Any
 
 import numpy as np
@@ -24,12 +25,21 @@ __all__ = ['bundle_adjust']
 _MIN_DEPTH = 1e-6
 
 
-def _one_blas_thread() -> Any:
+@functools.lru_cache(maxsize=1)
+def _threadpools() -> Any:
+    """The process's thread pools, found once (finding them walks every loaded library: 5-10 ms
+    a keyframe in a busy graph); None without threadpoolctl."""
     try:
-        from threadpoolctl import threadpool_limits
+        from threadpoolctl import ThreadpoolController
     except ImportError:  # a declared dependency; without it BLAS keeps its own threads
-        return contextlib.nullcontext()
-    return threadpool_limits(limits=1, user_api='blas')
+        return None
+    return ThreadpoolController()
+
+
+def _one_blas_thread() -> Any:
+    pools = _threadpools()
+    return contextlib.nullcontext() if pools is None else pools.limit(limits=1,
+                                                                        user_api='blas')
 
 
 def _skew(p: NDArray[np.float64]) -> NDArray[np.float64]:
