@@ -11,7 +11,7 @@ path_follower:
     heading_tolerance_deg: 2.0  # then aligned to the final heading within this
     stale_timeout_s: 0.5        # stop when the pose is older than this
     max_future_s: 0.2           # ... or stamped more than this ahead of the node clock
-    recovery_after_s: 2.0       # relocalisation lost this long: search with the slow arc (< 0: stay stopped)
+    recovery_after_s: 2.0       # relocalisation or SLAM tracking lost this long: search with the slow arc (< 0: stay stopped)
     recovery_max_s: 30.0        # then give up (zero velocity, GAVE_UP on vtr/status)
     initial_motion_max_s: 80.0  # the search motion before the first fix: a slow arc (radius 0.4 m),
     initial_motion_max_turns: 2.25  # turns of arc (in place: not counted), widening by initial_radius_growth_m per turn after the first

@@ -316,6 +316,28 @@ def test_relocalisation_lost_stops_then_searches_then_gives_up():
                FollowerState.STOPPED for k in range(50))
 
 
+def test_slam_lost_after_a_fix_stops_then_searches_until_slam_is_back():
+    """Standing still, SLAM could never initialise again (no parallax): after
+    recovery_after_s the robot searches with the slow arc, as for a lost relocalisation."""
+    cfg = FollowerConfig(recovery_after_s=1.0, recovery_max_s=3.0)
+    f = GoalFollower(l_path(), cfg)
+    for k in range(20):
+        f.step(0.05 * k, (0.0, 0.0, 0.0), 0.05 * k, relocalised=True)
+    lost = [f.step(1.0 + 0.1 * k, (0.1, 0.0, 0.0), 1.0 + 0.1 * k, relocalised=True,
+                   slam_ok=False) for k in range(20)]
+    assert (lost[0].linear_mps, lost[0].angular_rps) == (0.0, 0.0)
+    assert all(c.state == FollowerState.STOPPED and 'SLAM' in c.reason for c in lost[:10])
+    arc = [c for c in lost if c.state == FollowerState.RECOVERING]
+    assert arc and 'SLAM tracking lost' in arc[0].reason
+    assert 0.0 < max(c.linear_mps for c in arc) <= cfg.initial_linear_mps + 1e-9
+    c = f.step(3.1, (0.1, 0.0, 0.0), 3.1, relocalised=True, slam_ok=True)
+    assert c.state == FollowerState.DRIVING
+    gone = [f.step(4.0 + 0.1 * k, (0.1, 0.0, 0.0), 4.0 + 0.1 * k, relocalised=True,
+                   slam_ok=False) for k in range(50)]
+    assert gone[-1].state == FollowerState.GAVE_UP
+    assert (gone[-1].linear_mps, gone[-1].angular_rps) == (0.0, 0.0)
+
+
 def test_a_bumper_press_backs_off_and_turns_away_from_the_side_hit():
     """Pressed on the left while searching, the robot backs off 0.15 m (immediately, no
     smoothing), turns right about 45 deg in place, then searches on; pressed on the right it

@@ -123,11 +123,13 @@ class FollowerConfig:
         'The initial search motion: at most this many turns of arc (turning in place does not '
         'count).', 'turns', (0.0, 10.0), live=True, name='initial_motion_max_turns',
         scale=2.0 * math.pi))
-    # relocalisation lost or ambiguous while driving: stop at once; after recovery_after_s
-    # still without it, search with the initial-motion arc again (at most recovery_max_s, then
-    # give up). A standing robot sees nothing new, so waiting alone would never resolve it.
+    # relocalisation lost or ambiguous, or SLAM's tracking lost, after a fix: stop at once;
+    # after recovery_after_s still without it, search with the initial-motion arc again (at
+    # most recovery_max_s, then give up). A standing robot sees nothing new and gives SLAM no
+    # parallax to initialise again, so waiting alone would never resolve it.
     recovery_after_s: float = field(default=2.0, metadata=param(
-        'Relocalisation lost this long: search with the slow arc (< 0: stay stopped).', 's',
+        'Relocalisation or SLAM tracking lost this long: search with the slow arc (< 0: stay '
+        'stopped).', 's',
         (-1.0, 60.0), live=True))
     recovery_max_s: float = field(default=30.0, metadata=param(
         'Give up a search after this long.', 's', (0.0, 600.0), live=True))
@@ -316,11 +318,12 @@ class GoalFollower:
             return bumped
         if not self.ever_relocalised and not relocalised:
             return self._initial_motion(now_s, dt, slam_ok, feature_balance)
-        if not relocalised:
-            return self._recover(now_s, dt, slam_ok)
+        if not relocalised or not slam_ok:
+            # a stop at once, then the slow search: standing, SLAM could not initialise
+            # again (it needs parallax) nor the relocaliser see anything new
+            return self._recover(now_s, dt, slam_ok, 'relocalisation lost or ambiguous'
+                                 if not relocalised else 'SLAM tracking lost')
         self._lost_since = None
-        if not slam_ok:
-            return self._stop('SLAM tracking lost')
         if pose is None or pose_stamp_s is None:
             return self._stop('no pose')
         if not all(math.isfinite(v) for v in pose) or not math.isfinite(pose_stamp_s):
@@ -485,22 +488,24 @@ class GoalFollower:
             return None
         return best
 
-    def _recover(self, now_s: float, dt: float, slam_ok: bool) -> Command:
+    def _recover(self, now_s: float, dt: float, slam_ok: bool, why: str) -> Command:
+        """Relocalisation or SLAM tracking lost (``why``) after a fix: stopped for
+        ``recovery_after_s``, then the slow arc for at most ``recovery_max_s``, then give up."""
         cfg = self.config
         if self._lost_since is None:
             self._lost_since = now_s
         lost_for = now_s - self._lost_since
         if cfg.recovery_after_s < 0 or lost_for < cfg.recovery_after_s:
-            return self._stop('relocalisation lost or ambiguous')
+            return self._stop(why)
         if lost_for > cfg.recovery_after_s + cfg.recovery_max_s:
             self.state = FollowerState.GAVE_UP
-            return self._out(0.0, 0.0, 'recovery gave up: relocalisation not regained', dt,
+            return self._out(0.0, 0.0, f'recovery gave up: {why}, not regained', dt,
                              smooth=False)
         self.state = FollowerState.RECOVERING
         hold = self._hold(now_s, cfg.initial_linear_mps * dt)
         return self._out(0.0 if hold else cfg.initial_linear_mps,
                          self._turn_sign * cfg.initial_turn_rps,
-                         'relocalisation lost or ambiguous: searching with the slow arc' +
+                         f'{why}: searching with the slow arc' +
                          (f' ({hold}: turning in place)' if hold else '') +
                          ('' if slam_ok else ' (SLAM not tracking)'), dt)
 
