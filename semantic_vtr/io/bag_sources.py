@@ -12,7 +12,8 @@ from numpy.typing import NDArray
 
 from semantic_vtr import conversions as cv
 from semantic_vtr.core.camera import PinholeCamera
-from semantic_vtr.core.geometry import wrap_angle, yaw_from_quat
+from semantic_vtr.core.geometry import yaw_from_quat
+from semantic_vtr.core.odometry import odometry_at
 from semantic_vtr.errors import BagError, ConversionError
 from semantic_vtr.io.bag import BagReader, deserialize
 
@@ -67,18 +68,21 @@ class BagStreams:
                 self.camera = cv.camera_info_to_camera(deserialize(first))
             except ConversionError as err:
                 raise BagError(f'{path}: unusable camera_info: {err}') from err
+        self._odom_stamps = np.zeros(0, np.int64)
         self.odom = self._odometry()
         self.metadata = self.reader.info.metadata.get('semantic_vtr', {})
 
     def _odometry(self) -> NDArray[np.float64]:
         if self.odom_topic is None:
             return np.zeros((0, 4))
-        rows = []
+        rows, stamps = [], []
         for _, t, m in self.reader.read_all([self.odom_topic]):
             p, q = m.pose.pose.position, m.pose.pose.orientation
             rows.append((t, p.x, p.y, yaw_from_quat([q.x, q.y, q.z, q.w])))
+            stamps.append(t)
+        self._odom_stamps = np.array(stamps, dtype=np.int64)  # exact (float64 is not, in ns)
         o = np.array(rows, dtype=np.float64).reshape(-1, 4)
-        o[:, 3] = np.unwrap(o[:, 3])  # so that the heading interpolates across +-pi
+        o[:, 3] = np.unwrap(o[:, 3])  # a continuous heading, for plots and lengths
         return o
 
     def true_route(self) -> dict[str, list[float]] | None:
@@ -95,11 +99,7 @@ class BagStreams:
 
     def odom_at(self, stamp_ns: int) -> tuple[float, float, float] | None:
         """The wheel odometry's base ``(x, y, yaw)`` at a stamp, interpolated."""
-        o = self.odom
-        if len(o) < 2 or stamp_ns < o[0, 0] - 1e8 or stamp_ns > o[-1, 0] + 1e8:
-            return None
-        x, y, yaw = (float(np.interp(stamp_ns, o[:, 0], o[:, k])) for k in (1, 2, 3))
-        return x, y, float(wrap_angle(yaw))
+        return odometry_at(self._odom_stamps, self.odom[:, 1:], stamp_ns)
 
     def frames(self) -> Iterator[CameraFrame]:
         """Camera frames in time order (undecodable images are skipped with a log line)."""

@@ -2,8 +2,9 @@
 :class:`~semantic_vtr.core.engine.SlamStage`).
 
 Subscribes ``camera/camera_info`` (intrinsics; or the ``fx`` ... parameters), ``odom`` (the
-wheel odometry: metric scale, and over a long loss the dead-reckoned pose from which the map
-goes on) and ``camera/image_raw`` (any supported encoding) or ``camera/image_raw/compressed``.
+wheel odometry, interpolated at each image's stamp: metric scale, and over a long loss the
+dead-reckoned pose from which the map goes on) and ``camera/image_raw`` (any supported
+encoding) or ``camera/image_raw/compressed``.
 Per image it publishes ``slam/pose`` (PoseStamped of the camera optical frame in ``slam_map``,
 stamped with the image stamp) and ``slam/tracked_points`` (PointCloud2 x y z u v id: the map
 points matched in that image) while it has a pose; ``slam/tracking`` (std_msgs/Bool: TRACKING or
@@ -56,7 +57,6 @@ class SlamFrontendNode(Node):
         self.stage = SlamStage(self.config)
         if self.stage.camera is not None:
             self._log_camera()
-        self.odom: tuple[float, float, float] | None = None  # base x, y, yaw
         self.last: SlamStep | None = None
         self._scale_sent: float | None = None
         self.pub_pose = self.create_publisher(PoseStamped, 'slam/pose', reliable_qos())
@@ -109,9 +109,10 @@ class SlamFrontendNode(Node):
 
     def _on_odom(self, msg: Odometry) -> None:
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
-        odom = (p.x, p.y, yaw_from_quat([q.x, q.y, q.z, q.w]))
-        if all(math.isfinite(v) for v in odom):
-            self.odom = odom
+        if not self.stage.on_odometry(cv.stamp_to_ns(msg.header.stamp), p.x, p.y,
+                                      yaw_from_quat([q.x, q.y, q.z, q.w])):
+            self.get_logger().warning('odometry dropped: non-finite or out of order',
+                                      throttle_duration_sec=5.0)
 
     def _on_image(self, msg: Image | CompressedImage) -> None:
         stamp = cv.stamp_to_ns(msg.header.stamp)
@@ -128,7 +129,7 @@ class SlamFrontendNode(Node):
             self._status(DiagnosticStatus.WARN, state, f'image dropped: {why}',
                          msg.header.stamp)
             return
-        step = self.stage.process(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY), stamp, self.odom)
+        step = self.stage.process(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY), stamp)
         self.last = step
         self._publish(step, msg.header.frame_id)
 

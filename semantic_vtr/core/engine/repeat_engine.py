@@ -89,10 +89,12 @@ class RepeatEngine:
         """One camera frame (and the bumper presses since the last); None if SLAM refused
         it."""
         self.following.on_bumper(bumper)
+        if odom is not None:  # the sample at the frame's instant, as slam_frontend has it
+            self.slam.on_odometry(stamp_ns, *odom)
         h, w = image_bgr.shape[:2]
         if self.slam.refuse(stamp_ns, w, h) is not None:
             return None
-        step = self.slam.process(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY), stamp_ns, odom)
+        step = self.slam.process(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY), stamp_ns)
         self.last = step
         f = self.following
         f.on_tracking(step.tracking)

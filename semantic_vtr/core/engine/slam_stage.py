@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from semantic_vtr.core.camera import PinholeCamera
 from semantic_vtr.core.geometry import quat_from_matrix
+from semantic_vtr.core.odometry import OdometryHistory
 from semantic_vtr.core.params import group, param
 from semantic_vtr.core.slam import MonoSlam, SlamConfig, SlamFrame, SlamState, free_ahead_m
 from semantic_vtr.core.teach_map import Keyframe
@@ -89,6 +90,7 @@ class SlamStage:
         self.last_stamp = -1
         self.frames = 0  # processed
         self.dropped = 0  # refused
+        self.odometry = OdometryHistory()  # the wheel odometry, for each frame's instant
         camera = camera or self.config.fallback_camera()
         if camera is not None:
             self.set_camera(camera)
@@ -121,13 +123,21 @@ class SlamStage:
     def state(self) -> SlamState:
         return SlamState.INITIALISING if self.slam is None else self.slam.state
 
+    def on_odometry(self, stamp_ns: int, x: float, y: float, yaw: float) -> bool:
+        """A wheel-odometry sample of the base (False: non-finite or out of order, dropped)."""
+        return self.odometry.add(stamp_ns, x, y, yaw)
+
     def process(self, gray: NDArray[np.uint8], stamp_ns: int,
-                odom: tuple[float, float, float] | None) -> SlamStep:
-        """One frame (check :meth:`refuse` first); ``odom``: the base's wheel odometry pose
-        (x, y, yaw) at the frame's instant, or None."""
+                odom: tuple[float, float, float] | None = None) -> SlamStep:
+        """One frame (check :meth:`refuse` first) with the base's wheel odometry (x, y, yaw)
+        at its instant: ``odom`` where the caller has it from a whole recorded stream, else
+        interpolated in the samples given to :meth:`on_odometry` (None where they do not
+        reach: without odometry)."""
         assert self.slam is not None, 'no camera: check refuse() first'
         slam = self.slam
         old_map = slam.map_id
+        if odom is None:
+            odom = self.odometry.at(stamp_ns)
         out = slam.process(gray, stamp_ns, odom)
         self.last_stamp = stamp_ns
         self.frames += 1

@@ -354,8 +354,8 @@ class MonoSlam:
             else:
                 self.last_odom = (float(odom[0]), float(odom[1]))
                 self.last_base_odom = None
-        else:
-            self.last_base_odom = None
+        else:  # unknown at this instant: nothing of another instant's is used for it
+            self.last_odom = self.last_base_odom = None
         if self.state == SlamState.INITIALISING:
             out = self._initialise(gray, stamp_ns)
         elif self.state == SlamState.LOST:

@@ -1,0 +1,75 @@
+"""The wheel odometry at an instant: the base's ``(x, y, yaw)`` at a camera image's stamp,
+interpolated between the odometry samples around it (the heading the short way round).
+
+One rule for the SLAM node, which keeps a rolling :class:`OdometryHistory` of the ``odom``
+messages (an image is processed after its instant, when newer odometry has come in: at 0.3 s
+of latency and 0.6 rad/s the newest sample was 10 degrees off the image's), for the in-process
+engine (fed the same way) and for the offline bag reader (the whole stream).
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+from numpy.typing import NDArray
+
+from semantic_vtr.core.geometry import wrap_angle
+
+__all__ = ['MAX_GAP_NS', 'OdometryHistory', 'odometry_at']
+
+MAX_GAP_NS = 100_000_000  # a stamp this far beyond the samples: the odometry is unknown there
+
+
+def odometry_at(stamps_ns: NDArray[np.int64], poses: NDArray[np.float64], stamp_ns: int,
+                max_gap_ns: int = MAX_GAP_NS) -> tuple[float, float, float] | None:
+    """The base pose at ``stamp_ns`` from samples in time order (``stamps_ns (N,)``, ``poses
+    (N, 3)`` of x, y, yaw): a sample's own values at its stamp, linear between two (the yaw
+    by the wrapped difference), the nearest sample within ``max_gap_ns`` outside them (no
+    extrapolation), else None."""
+    n = len(stamps_ns)
+    if n == 0 or stamp_ns < stamps_ns[0] - max_gap_ns or stamp_ns > stamps_ns[-1] + max_gap_ns:
+        return None
+    i = int(np.searchsorted(stamps_ns, stamp_ns, side='left'))
+    if i < n and stamps_ns[i] == stamp_ns:
+        return float(poses[i, 0]), float(poses[i, 1]), float(poses[i, 2])
+    if i == 0 or i == n:
+        p = poses[0 if i == 0 else n - 1]
+        return float(p[0]), float(p[1]), float(p[2])
+    t0, t1 = float(stamps_ns[i - 1]), float(stamps_ns[i])
+    a, b = poses[i - 1], poses[i]
+    f = (stamp_ns - t0) / (t1 - t0)
+    return (float(a[0] + f * (b[0] - a[0])), float(a[1] + f * (b[1] - a[1])),
+            float(wrap_angle(a[2] + f * float(wrap_angle(b[2] - a[2])))))
+
+
+class OdometryHistory:
+    """The odometry samples of the last ``span_ns``, newest last, and the pose at a stamp."""
+
+    def __init__(self, span_ns: int = 3_000_000_000, max_gap_ns: int = MAX_GAP_NS) -> None:
+        self.span_ns, self.max_gap_ns = span_ns, max_gap_ns
+        self._samples: deque[tuple[int, float, float, float]] = deque()
+        self.dropped = 0  # non-finite or out of order
+
+    def add(self, stamp_ns: int, x: float, y: float, yaw: float) -> bool:
+        """One sample; False (dropped, counted) if non-finite or not newer than the last."""
+        if not all(math.isfinite(v) for v in (x, y, yaw)) or (
+                self._samples and stamp_ns <= self._samples[-1][0]):
+            self.dropped += 1
+            return False
+        self._samples.append((int(stamp_ns), float(x), float(y), float(yaw)))
+        while self._samples[0][0] < stamp_ns - self.span_ns:
+            self._samples.popleft()
+        return True
+
+    def clear(self) -> None:
+        self._samples.clear()
+
+    def at(self, stamp_ns: int) -> tuple[float, float, float] | None:
+        """The base pose at ``stamp_ns`` (:func:`odometry_at`), None where unknown."""
+        if not self._samples:
+            return None
+        rows = np.array(self._samples, dtype=np.float64)
+        stamps = np.fromiter((s[0] for s in self._samples), dtype=np.int64,
+                             count=len(self._samples))
+        return odometry_at(stamps, rows[:, 1:], stamp_ns, self.max_gap_ns)
