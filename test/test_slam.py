@@ -246,8 +246,8 @@ def test_odometry_scale_on_the_search_arc_is_measured_on_the_camera_path():
     assert slam.last_odom == pytest.approx((1.0, 2.1))
     slam.process(gray, 1, (1.0, 2.0))  # (x, y): the camera's position already
     assert slam.last_odom == pytest.approx((1.0, 2.0))
-    slam.process(gray, 2, (np.nan, 2.0, 0.0))  # not finite: ignored
-    assert slam.last_odom == pytest.approx((1.0, 2.0))
+    slam.process(gray, 2, (np.nan, 2.0, 0.0))  # not finite: unknown at this instant, and
+    assert slam.last_odom is None and slam.last_base_odom is None  # nothing older stands in
 
 
 def test_offline_cli_writes_tum(tmp_path, capsys):
