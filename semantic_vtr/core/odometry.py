@@ -48,28 +48,26 @@ class OdometryHistory:
 
     def __init__(self, span_ns: int = 3_000_000_000, max_gap_ns: int = MAX_GAP_NS) -> None:
         self.span_ns, self.max_gap_ns = span_ns, max_gap_ns
-        self._samples: deque[tuple[int, float, float, float]] = deque()
+        self._stamps: deque[int] = deque()
+        self._poses: deque[tuple[float, float, float]] = deque()
         self.dropped = 0  # non-finite or out of order
 
     def add(self, stamp_ns: int, x: float, y: float, yaw: float) -> bool:
         """One sample; False (dropped, counted) if non-finite or not newer than the last."""
         if not all(math.isfinite(v) for v in (x, y, yaw)) or (
-                self._samples and stamp_ns <= self._samples[-1][0]):
+                self._stamps and stamp_ns <= self._stamps[-1]):
             self.dropped += 1
             return False
-        self._samples.append((int(stamp_ns), float(x), float(y), float(yaw)))
-        while self._samples[0][0] < stamp_ns - self.span_ns:
-            self._samples.popleft()
+        self._stamps.append(int(stamp_ns))
+        self._poses.append((float(x), float(y), float(yaw)))
+        while self._stamps[0] < stamp_ns - self.span_ns:
+            self._stamps.popleft()
+            self._poses.popleft()
         return True
-
-    def clear(self) -> None:
-        self._samples.clear()
 
     def at(self, stamp_ns: int) -> tuple[float, float, float] | None:
         """The base pose at ``stamp_ns`` (:func:`odometry_at`), None where unknown."""
-        if not self._samples:
+        if not self._stamps:
             return None
-        rows = np.array(self._samples, dtype=np.float64)
-        stamps = np.fromiter((s[0] for s in self._samples), dtype=np.int64,
-                             count=len(self._samples))
-        return odometry_at(stamps, rows[:, 1:], stamp_ns, self.max_gap_ns)
+        return odometry_at(np.fromiter(self._stamps, dtype=np.int64, count=len(self._stamps)),
+                           np.array(self._poses, dtype=np.float64), stamp_ns, self.max_gap_ns)

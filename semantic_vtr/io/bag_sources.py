@@ -68,22 +68,24 @@ class BagStreams:
                 self.camera = cv.camera_info_to_camera(deserialize(first))
             except ConversionError as err:
                 raise BagError(f'{path}: unusable camera_info: {err}') from err
-        self._odom_stamps = np.zeros(0, np.int64)
-        self.odom = self._odometry()
+        self._odom_stamps, self.odom = self._odometry()
         self.metadata = self.reader.info.metadata.get('semantic_vtr', {})
 
-    def _odometry(self) -> NDArray[np.float64]:
+    def _odometry(self) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """The odometry's stamps [ns] (integers: float64 is not exact in ns) and base poses
+        ``(N, 3)`` of x, y, yaw."""
         if self.odom_topic is None:
-            return np.zeros((0, 4))
-        rows, stamps = [], []
+            return np.zeros(0, np.int64), np.zeros((0, 3))
+        stamps, rows = [], []
         for _, t, m in self.reader.read_all([self.odom_topic]):
             p, q = m.pose.pose.position, m.pose.pose.orientation
-            rows.append((t, p.x, p.y, yaw_from_quat([q.x, q.y, q.z, q.w])))
             stamps.append(t)
-        self._odom_stamps = np.array(stamps, dtype=np.int64)  # exact (float64 is not, in ns)
-        o = np.array(rows, dtype=np.float64).reshape(-1, 4)
-        o[:, 3] = np.unwrap(o[:, 3])  # a continuous heading, for plots and lengths
-        return o
+            rows.append((p.x, p.y, yaw_from_quat([q.x, q.y, q.z, q.w])))
+        poses = np.array(rows, dtype=np.float64).reshape(-1, 3)
+        # unwrapped, as the teach maps were built (odometry_at interpolates the heading by
+        # its wrapped difference either way; this keeps them bit for bit)
+        poses[:, 2] = np.unwrap(poses[:, 2])
+        return np.array(stamps, dtype=np.int64), poses
 
     def true_route(self) -> dict[str, list[float]] | None:
         """The first and last ground-truth base poses ``{'start': [x, y, yaw], 'end': ...}``
@@ -99,7 +101,7 @@ class BagStreams:
 
     def odom_at(self, stamp_ns: int) -> tuple[float, float, float] | None:
         """The wheel odometry's base ``(x, y, yaw)`` at a stamp, interpolated."""
-        return odometry_at(self._odom_stamps, self.odom[:, 1:], stamp_ns)
+        return odometry_at(self._odom_stamps, self.odom, stamp_ns)
 
     def frames(self) -> Iterator[CameraFrame]:
         """Camera frames in time order (undecodable images are skipped with a log line)."""

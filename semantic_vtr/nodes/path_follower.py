@@ -1,22 +1,22 @@
 """``path_follower``: drives the taught route with ``cmd_vel``, failing safe (a thin adapter
 around :class:`~semantic_vtr.core.engine.FollowingStage`).
 
-Subscribes ``vtr/teach_path`` (nav_msgs/Path of the teach keyframes), ``vtr/teach_scale``
-(metres per teach-map unit) and ``vtr/teach_objects`` (PoseArray: the pursuit passes these
-objects), all transient-local, from the relocalizer; ``vtr/pose`` (the camera pose in
-``teach_map``), ``vtr/relocalization`` (JSON: its state), ``slam/tracking`` (std_msgs/Bool: not
-tracking stops the robot, and after ``recovery_after_s`` it searches with the slow arc, as
-when the relocalisation is lost: SLAM needs motion to initialise again), ``slam/free_ahead`` (sensor_msgs/Range: the search keeps off walls
-and steers out of corners with it), ``slam/feature_balance`` (std_msgs/Float64: the side of the
-search's first turn), ``bumper`` (std_msgs/UInt8, the Kobuki's bumper bits as kobuki_ros's
-``sensors/core`` has them: 1 right, 2 centre, 4 left; a press makes the robot back off and turn
-away) and ``vtr/stop`` (std_msgs/Bool, an operator's stop). A ``control_hz`` timer on the node
-clock (sim time with ``use_sim_time``) publishes ``cmd_vel`` (geometry_msgs/Twist; remap to
+Subscribes ``vtr/teach_path`` (nav_msgs/Path of the teach keyframes), ``vtr/teach_scale`` (metres
+per teach-map unit) and ``vtr/teach_objects`` (PoseArray: the pursuit passes these objects), all
+transient-local, from the relocalizer; ``vtr/pose`` (the camera pose in ``teach_map``),
+``vtr/relocalization`` (JSON: its state), ``slam/tracking`` (std_msgs/Bool: not tracking stops the
+robot, and after ``recovery_after_s`` it searches with the slow arc, as when the relocalisation is
+lost: SLAM needs motion to initialise again), ``slam/free_ahead`` (sensor_msgs/Range: the search
+keeps off walls and steers out of corners with it), ``slam/feature_balance`` (std_msgs/Float64: the
+side of the search's first turn), ``bumper`` (std_msgs/UInt8, the Kobuki's bumper bits as
+kobuki_ros's ``sensors/core`` has them: 1 right, 2 centre, 4 left; a press makes the robot back off
+and turn away) and ``vtr/stop`` (std_msgs/Bool, an operator's stop). A ``control_hz`` timer on the
+node clock (sim time with ``use_sim_time``) publishes ``cmd_vel`` (geometry_msgs/Twist; remap to
 ``commands/velocity`` for kobuki_ros), ``vtr/goal`` (PoseStamped) and ``vtr/status``
 (DiagnosticArray with the state and the reason). Zero velocity whenever the pose is stale or
-stamped in the future, an input is NaN, or the stop is set; SLAM not tracking or the
-relocalisation not RELOCALISED stop it at once, then the bounded slow search. Speed and turn limits, tolerances and thresholds may be set while it
-runs (``ros2 param set``); the others are fixed at start-up.
+stamped in the future, an input is NaN, or the stop is set; SLAM not tracking or the relocalisation
+not RELOCALISED stop it at once, then the bounded slow search. Speed and turn limits, tolerances
+and thresholds may be set while it runs (``ros2 param set``); the others are fixed at start-up.
 """
 from __future__ import annotations
 
