@@ -19,7 +19,7 @@ from sensor_msgs.msg import CameraInfo, CompressedImage, Image, PointCloud2, Poi
 from std_msgs.msg import Header, String
 
 from semantic_vtr.core.camera import PinholeCamera
-from semantic_vtr.core.geometry import matrix_from_quat, quat_from_matrix
+from semantic_vtr.core.geometry import matrix_from_quat, quat_from_matrix, yaw_from_quat
 from semantic_vtr.core.schemas import DetectionArray, SemanticMapMessage
 from semantic_vtr.errors import ConversionError
 
@@ -30,7 +30,7 @@ __all__ = [
     'camera_info_to_camera', 'camera_to_camera_info',
     'tracked_points_to_cloud', 'cloud_to_tracked_points',
     'detections_to_msg', 'msg_to_detections', 'semantic_map_to_msg', 'msg_to_semantic_map',
-    'pose_to_matrix', 'matrix_to_pose', 'pose_stamped', 'keyframes_to_path',
+    'pose_to_matrix', 'planar_pose', 'matrix_to_pose', 'pose_stamped', 'keyframes_to_path',
     'points_to_pose_array', 'pose_array_to_points',
 ]
 
@@ -338,6 +338,13 @@ def pose_to_matrix(pose: Pose) -> NDArray[np.float64]:
         raise ConversionError(str(err)) from err
     T[:3, 3] = [p.x, p.y, p.z]
     return T
+
+
+def planar_pose(pose: Pose) -> tuple[float, float, float]:
+    """A ground robot's ``(x, y, yaw)`` from a pose (an odometry message's ``pose.pose``, a
+    ground-truth pose); not checked: a consumer drops non-finite values."""
+    p, q = pose.position, pose.orientation
+    return float(p.x), float(p.y), yaw_from_quat([q.x, q.y, q.z, q.w])
 
 
 def matrix_to_pose(T: NDArray[np.floating]) -> Pose:

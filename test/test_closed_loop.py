@@ -86,7 +86,8 @@ def test_the_node_graph_in_lockstep_is_the_in_process_engine(scenario, teach, tm
     from semantic_vtr.bringup.graph import GraphSpec
     from semantic_vtr.bringup.lockstep import LockstepGraph
     from semantic_vtr.core.engine import repeat_configs, RepeatEngine
-    from semantic_vtr.pipeline.repeat import node_configs
+    from semantic_vtr.core.follower import Command, FollowerState
+    from semantic_vtr.pipeline.repeat import closed_loop_frame, node_configs
     from semantic_vtr.sim.simulator import Simulator
     from semantic_vtr.testing import isolated_context
     frames = 110
@@ -96,15 +97,10 @@ def test_the_node_graph_in_lockstep_is_the_in_process_engine(scenario, teach, tm
     engine = RepeatEngine(teach.teach_map, make_detector(), sim.camera, repeat_configs(
         node_configs(), 'semantic_vtr', 'backward', scenario.camera.mount))
     in_process, tick = [], sim.time_ns
+    cmd = Command(0.0, 0.0, FollowerState.WAITING, '')
     try:
         for _ in range(frames):
-            frame = sim.advance_to_next_frame()
-            engine.on_frame(frame.stamp_ns, frame.image_bgr, frame.odometry.pose, frame.bumper)
-            while tick < sim.next_frame_ns:
-                sim.advance_until(tick)
-                cmd = engine.step(tick / 1e9)
-                sim.command(cmd.linear_mps, cmd.angular_rps)
-                tick += 50_000_000
+            _, cmd, tick = closed_loop_frame(sim, engine, tick, 50_000_000, cmd)
             in_process.append((sim.state.x, sim.state.y, sim.state.yaw, cmd.state.value))
     finally:
         sim.close()

@@ -141,6 +141,28 @@ def test_the_route_and_the_poses_are_of_the_base_behind_the_camera():
         stage.set_route(np.array([camera_at(0.0)]))  # one pose is no route
 
 
+def test_a_pose_is_carried_by_the_odometry_to_the_control_step():
+    """At real time a pose is of an image 0.1-0.5 s old: the step acts on where the odometry
+    says the base has gone since (here in a teach map of 2 m per unit, rotated 90 deg from the
+    odometry's frame), and on the pose as it came where the odometry does not reach."""
+    stage = following()
+    stage.set_teach_scale(2.0)
+    stage.on_pose(camera_at(1.0, 0.2), 5.0)
+    base = stage.pose
+    assert base is not None
+    stage.on_odometry(4_900_000_000, 3.0, 1.0, math.pi / 2)  # facing +y in the odometry
+    stage.on_odometry(5_000_000_000, 3.0, 1.0, math.pi / 2)
+    stage.on_odometry(5_300_000_000, 3.0, 1.4, math.pi / 2 + 0.3)  # 0.4 m on, 0.3 rad left
+    x, y, yaw = stage.pose_at(5.3)
+    assert (x, y, yaw) == pytest.approx((base[0] + 0.2, base[1], 0.3), abs=1e-9)
+    x, y, yaw = stage.pose_at(5.15)  # between two samples: half way
+    assert (x, y, yaw) == pytest.approx((base[0] + 0.1, base[1], 0.15), abs=1e-9)
+    assert stage.pose_at(5.6) == base  # the odometry has nothing that recent
+    assert stage.pose_at(5.0) == base  # nothing to carry
+    stage.on_pose(camera_at(1.0, 0.2), 4.0)  # older than any sample
+    assert stage.pose_at(5.3) == stage.pose
+
+
 def test_repeat_configs_pick_the_system_and_the_mount_everywhere():
     mount = CameraMount(forward_m=0.2, height_m=0.3, pitch_rad=math.radians(5))
     cfg = repeat_configs(RepeatConfigs(), 'paper', 'backward', mount)

@@ -3,12 +3,13 @@
 The nodes are the bringup's (:func:`~semantic_vtr.bringup.graph.build_graph`), each on its own
 executor, talking over topics; only who runs their callbacks changes: this thread, in the
 graph's order, upstream first. For each camera frame the simulator publishes the odometry
-since the last frame, then the frame (image, camera_info, bumper), and the graph settles --
+since the last tick, then the frame (image, camera_info, bumper), and the graph settles --
 every executor runs what is ready until none has anything left. Rclpy's intra-process delivery
 puts a message in its subscribers' queues before ``publish`` returns, so a settled graph has
 consumed the frame entirely (SLAM, detector, mapper, relocaliser, the follower's inputs). Then
-``/clock`` advances to each control tick until the next frame; the follower's timer fires on it,
-its ``cmd_vel`` reaches the simulator, which drives on with it to the next tick.
+the odometry since and ``/clock`` advance to each control tick until the next frame; the
+follower's timer fires on it, its ``cmd_vel`` reaches the simulator, which drives on with it to
+the next tick.
 
 Within one executor's wait, rclpy takes ready subscriptions in the order the node created them:
 each node creates what a frame's processing depends on first (the mapper SLAM's map id before
@@ -152,6 +153,8 @@ class LockstepGraph:
         self.settle()  # the frame consumed: SLAM, detector, mapper, relocaliser, follower
         while self.tick_ns and self._tick < sim.next_frame_ns:
             sim.advance_until(self._tick)
+            node.publish_odometry()
+            self.settle()  # the follower has it before its tick (it carries its pose with it)
             node.publish_clock(self._tick)
             self.settle()  # the follower's tick and its cmd_vel in the simulator
             self._tick += self.tick_ns

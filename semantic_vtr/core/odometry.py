@@ -1,6 +1,9 @@
 """The wheel odometry at an instant: the base's ``(x, y, yaw)`` at a camera image's stamp,
 interpolated between the odometry samples around it (the heading the short way round).
 
+:func:`carry` moves a pose by the odometry between two instants (the follower's pose from
+its image's instant to the control step's; the baselines' dead reckoning from a fix).
+
 One rule for the SLAM node, which keeps a rolling :class:`OdometryHistory` of the ``odom``
 messages (an image is processed after its instant, when newer odometry has come in: at 0.3 s
 of latency and 0.6 rad/s the newest sample was 10 degrees off the image's), for the in-process
@@ -16,7 +19,7 @@ from numpy.typing import NDArray
 
 from semantic_vtr.core.geometry import wrap_angle
 
-__all__ = ['MAX_GAP_NS', 'OdometryHistory', 'odometry_at']
+__all__ = ['MAX_GAP_NS', 'OdometryHistory', 'carry', 'odometry_at']
 
 MAX_GAP_NS = 100_000_000  # a stamp this far beyond the samples: the odometry is unknown there
 
@@ -41,6 +44,21 @@ def odometry_at(stamps_ns: NDArray[np.int64], poses: NDArray[np.float64], stamp_
     f = (stamp_ns - t0) / (t1 - t0)
     return (float(a[0] + f * (b[0] - a[0])), float(a[1] + f * (b[1] - a[1])),
             float(wrap_angle(a[2] + f * float(wrap_angle(b[2] - a[2])))))
+
+
+def carry(pose: tuple[float, float, float], odom_from: tuple[float, float, float],
+          odom_to: tuple[float, float, float], units_per_m: float
+          ) -> tuple[float, float, float]:
+    """``pose`` (a base's x, y, yaw in some map) moved as the odometry moved the base from
+    ``odom_from`` to ``odom_to`` (the motion in the base's frame at ``odom_from``, metres
+    scaled by ``units_per_m`` into the map's units)."""
+    (x0, y0, a0), (ox0, oy0, oa0) = pose, odom_from
+    dx, dy = odom_to[0] - ox0, odom_to[1] - oy0
+    c, s = math.cos(-oa0), math.sin(-oa0)
+    lx, ly = c * dx - s * dy, s * dx + c * dy
+    c, s = math.cos(a0), math.sin(a0)
+    return (x0 + units_per_m * (c * lx - s * ly), y0 + units_per_m * (s * lx + c * ly),
+            float(wrap_angle(a0 + odom_to[2] - oa0)))
 
 
 class OdometryHistory:

@@ -12,7 +12,6 @@ from numpy.typing import NDArray
 
 from semantic_vtr import conversions as cv
 from semantic_vtr.core.camera import PinholeCamera
-from semantic_vtr.core.geometry import yaw_from_quat
 from semantic_vtr.core.odometry import odometry_at
 from semantic_vtr.errors import BagError, ConversionError
 from semantic_vtr.io.bag import BagReader, deserialize
@@ -78,9 +77,8 @@ class BagStreams:
             return np.zeros(0, np.int64), np.zeros((0, 3))
         stamps, rows = [], []
         for _, t, m in self.reader.read_all([self.odom_topic]):
-            p, q = m.pose.pose.position, m.pose.pose.orientation
             stamps.append(t)
-            rows.append((p.x, p.y, yaw_from_quat([q.x, q.y, q.z, q.w])))
+            rows.append(cv.planar_pose(m.pose.pose))
         poses = np.array(rows, dtype=np.float64).reshape(-1, 3)
         # unwrapped, as the teach maps were built (odometry_at interpolates the heading by
         # its wrapped difference either way; this keeps them bit for bit)
@@ -94,9 +92,7 @@ class BagStreams:
             return None
         poses = []
         for _, _, m in self.reader.read_all([self.gt_topic]):
-            q = m.pose.orientation
-            poses.append([m.pose.position.x, m.pose.position.y,
-                          yaw_from_quat([q.x, q.y, q.z, q.w])])
+            poses.append(list(cv.planar_pose(m.pose)))
         return {'start': poses[0], 'end': poses[-1]} if poses else None
 
     def odom_at(self, stamp_ns: int) -> tuple[float, float, float] | None:
@@ -111,10 +107,7 @@ class BagStreams:
         for m in self.reader.messages(topics):
             msg = deserialize(m)
             if m.topic == self.gt_topic:
-                q = msg.pose.orientation
-                last_gt[cv.stamp_to_ns(msg.header.stamp)] = (
-                    msg.pose.position.x, msg.pose.position.y,
-                    yaw_from_quat([q.x, q.y, q.z, q.w]))
+                last_gt[cv.stamp_to_ns(msg.header.stamp)] = cv.planar_pose(msg.pose)
                 continue
             try:
                 img = cv.any_image_to_bgr(msg)

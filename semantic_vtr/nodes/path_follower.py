@@ -10,7 +10,9 @@ lost: SLAM needs motion to initialise again), ``slam/free_ahead`` (sensor_msgs/R
 keeps off walls and steers out of corners with it), ``slam/feature_balance`` (std_msgs/Float64: the
 side of the search's first turn), ``bumper`` (std_msgs/UInt8, the Kobuki's bumper bits as
 kobuki_ros's ``sensors/core`` has them: 1 right, 2 centre, 4 left; a press makes the robot back off
-and turn away) and ``vtr/stop`` (std_msgs/Bool, an operator's stop). A ``control_hz`` timer on the
+and turn away), ``odom`` (nav_msgs/Odometry: each control step carries the pose from its image's
+instant to its own by the wheel odometry since) and ``vtr/stop`` (std_msgs/Bool, an operator's
+stop). A ``control_hz`` timer on the
 node clock (sim time with ``use_sim_time``) publishes ``cmd_vel`` (geometry_msgs/Twist; remap to
 ``commands/velocity`` for kobuki_ros), ``vtr/goal`` (PoseStamped) and ``vtr/status``
 (DiagnosticArray with the state and the reason). Zero velocity whenever the pose is stale or
@@ -24,7 +26,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseArray, PoseStamped, Twist
-from nav_msgs.msg import Path
+from nav_msgs.msg import Odometry, Path
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import Range
@@ -64,6 +66,7 @@ class PathFollowerNode(Node):
         self.create_subscription(Range, 'slam/free_ahead', self._on_free_ahead, reliable_qos())
         self.create_subscription(Float64, 'slam/feature_balance', self._on_balance,
                                  reliable_qos())
+        self.create_subscription(Odometry, 'odom', self._on_odom, reliable_qos(50))
         self.create_subscription(UInt8, 'bumper', self._on_bumper, reliable_qos())
         self.create_subscription(Bool, 'vtr/stop', self._on_stop, reliable_qos())
         self.timer = self.create_timer(1.0 / self.config.control_hz, self.tick)
@@ -111,6 +114,12 @@ class PathFollowerNode(Node):
 
     def _on_balance(self, msg: Float64) -> None:
         self.stage.on_feature_balance(float(msg.data))
+
+    def _on_odom(self, msg: Odometry) -> None:
+        if not self.stage.on_odometry(cv.stamp_to_ns(msg.header.stamp),
+                                      *cv.planar_pose(msg.pose.pose)):
+            self.get_logger().warning('odometry dropped: non-finite or out of order',
+                                      throttle_duration_sec=5.0)
 
     def _on_bumper(self, msg: UInt8) -> None:
         self.stage.on_bumper(int(msg.data))  # held until the next control step

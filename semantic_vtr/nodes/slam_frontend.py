@@ -37,7 +37,6 @@ from std_msgs.msg import Bool, Float64, UInt32
 
 from semantic_vtr import conversions as cv
 from semantic_vtr.core.engine import SlamStage, SlamStageConfig, SlamStep
-from semantic_vtr.core.geometry import yaw_from_quat
 from semantic_vtr.errors import ConversionError
 from semantic_vtr.nodes.common import (declare_config, latched_qos, reliable_qos, run_node,
                                        sensor_qos)
@@ -108,9 +107,8 @@ class SlamFrontendNode(Node):
                          msg.header.stamp)
 
     def _on_odom(self, msg: Odometry) -> None:
-        p, q = msg.pose.pose.position, msg.pose.pose.orientation
-        if not self.stage.on_odometry(cv.stamp_to_ns(msg.header.stamp), p.x, p.y,
-                                      yaw_from_quat([q.x, q.y, q.z, q.w])):
+        if not self.stage.on_odometry(cv.stamp_to_ns(msg.header.stamp),
+                                      *cv.planar_pose(msg.pose.pose)):
             self.get_logger().warning('odometry dropped: non-finite or out of order',
                                       throttle_duration_sec=5.0)
 

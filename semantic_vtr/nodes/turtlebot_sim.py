@@ -1,13 +1,14 @@
 """``turtlebot_sim``: the simulated TurtleBot2 in its rendered room, on DDS.
 
 Subscribes ``cmd_vel`` (geometry_msgs/Twist). Publishes ``camera/image_raw`` (bgr8 Image) or
-``camera/image_raw/compressed`` (JPEG), ``camera/camera_info``, ``odom`` (nav_msgs/Odometry),
-``bumper`` (std_msgs/UInt8 at each frame: the bits pressed since the last one, 1 right, 2
-centre, 4 left, as a Kobuki's ``sensors/core``; the base cannot drive into walls, props or
-objects), ``ground_truth/pose`` (PoseStamped of base_link in ``world``),
-``ground_truth/detections`` (detection JSON from the segmentation pass) and ``/clock`` (sim
-time: run the graph with ``use_sim_time:=true``). ``real_time_factor`` paces the simulation; a
-machine that renders slower than that runs slower than real time instead of dropping frames.
+``camera/image_raw/compressed`` (JPEG), ``camera/camera_info``, ``odom`` (nav_msgs/Odometry, at
+the scenario's ``odom_rate_hz``), ``bumper`` (std_msgs/UInt8 at each frame: the bits pressed
+since the last one, 1 right, 2 centre, 4 left, as a Kobuki's ``sensors/core``; the base cannot
+drive into walls, props or objects), ``ground_truth/pose`` (PoseStamped of base_link in
+``world``), ``ground_truth/detections`` (detection JSON from the segmentation pass) and
+``/clock`` (sim time: run the graph with ``use_sim_time:=true``). ``real_time_factor`` paces the
+simulation; a machine that renders slower than that runs slower than real time instead of
+dropping frames.
 """
 from __future__ import annotations
 
@@ -197,6 +198,12 @@ class TurtlebotSim(Node):
     def _run(self, sim: Simulator) -> None:
         wall0 = time.monotonic()
         sim0 = sim.time_s
+
+        def pace() -> None:
+            if self.rtf > 0:
+                ahead = (sim.time_s - sim0) / self.rtf - (time.monotonic() - wall0)
+                if ahead > 0:
+                    self._stop.wait(ahead)
         try:
             while not self._stop.is_set():
                 with self._lock:
@@ -205,10 +212,14 @@ class TurtlebotSim(Node):
                 self.publish_odometry()
                 self.publish_clock(frame.stamp_ns)
                 self.publish_frame(frame)
-                if self.rtf > 0:
-                    ahead = (sim.time_s - sim0) / self.rtf - (time.monotonic() - wall0)
-                    if ahead > 0:
-                        self._stop.wait(ahead)
+                pace()
+                # the odometry between frames at its own rate, as a base's driver has it
+                while not self._stop.is_set() and \
+                        sim.time_ns + sim.odom_period_ns < sim.next_frame_ns:
+                    with self._lock:
+                        sim.advance_until(sim.time_ns + sim.odom_period_ns)
+                    self.publish_odometry()
+                    pace()
         except SemanticVtrError as err:
             self.get_logger().error(f'simulation stopped: {err}')
         except Exception as err:  # the context went away under the thread at shutdown

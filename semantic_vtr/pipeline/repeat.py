@@ -25,13 +25,14 @@ from semantic_vtr.core.follower import Command, FollowerState
 from semantic_vtr.core.geometry import wrap_angle
 from semantic_vtr.core.image_relocalization import ImageRelocalizer
 from semantic_vtr.core.mount import base_pose_from_camera, units_of
+from semantic_vtr.core.odometry import carry, OdometryHistory
 from semantic_vtr.core.params import node_config
 from semantic_vtr.core.teach_map import TeachMap
 from semantic_vtr.sim.scenario import Scenario
-from semantic_vtr.sim.simulator import Simulator
+from semantic_vtr.sim.simulator import SensorFrame, Simulator
 from semantic_vtr.sim.world import SimWorld
 
-__all__ = ['RepeatResult', 'SYSTEMS', 'run_repeat', 'node_configs',
+__all__ = ['RepeatResult', 'SYSTEMS', 'run_repeat', 'closed_loop_frame', 'node_configs',
            'OdometryLocaliser', 'ImageLocaliser']
 
 
@@ -88,13 +89,7 @@ class _OdometryDelta:
         self.fix, self.odom0, self.upm = fix, odom, units_per_m
 
     def pose(self, odom: tuple[float, float, float]) -> tuple[float, float, float]:
-        (x0, y0, a0), (ox0, oy0, oa0) = self.fix, self.odom0
-        dx, dy = odom[0] - ox0, odom[1] - oy0
-        c, s = math.cos(-oa0), math.sin(-oa0)
-        lx, ly = c * dx - s * dy, s * dx + c * dy  # in the robot frame at the fix
-        c, s = math.cos(a0), math.sin(a0)
-        return (x0 + self.upm * (c * lx - s * ly), y0 + self.upm * (s * lx + c * ly),
-                float(wrap_angle(a0 + odom[2] - oa0)))
+        return carry(self.fix, self.odom0, odom, self.upm)
 
 
 class _Baseline(Protocol):
@@ -161,16 +156,21 @@ class _BaselineDriver:
     def __init__(self, baseline: _Baseline, teach: TeachMap, config: FollowingStageConfig
                  ) -> None:
         self.baseline = baseline
+        self.odometry = OdometryHistory()
         self.following = FollowingStage(config)
         self.following.set_teach_scale(teach.metric_scale)
         self.following.set_route(keyframe_matrices(teach.keyframes))
         self.following.set_objects(np.array([o.position[:2] for o in teach.objects]))
 
-    def on_frame(self, stamp_ns: int, image_bgr: NDArray[np.uint8],
-                 odom: tuple[float, float, float], bumper: int) -> None:
+    def on_odometry(self, stamp_ns: int, x: float, y: float, yaw: float) -> None:
+        self.odometry.add(stamp_ns, x, y, yaw)
+        self.following.on_odometry(stamp_ns, x, y, yaw)
+
+    def on_frame(self, stamp_ns: int, image_bgr: NDArray[np.uint8], bumper: int = 0) -> None:
         f = self.following
         f.on_bumper(bumper)
-        pose = self.baseline.pose(image_bgr, stamp_ns, odom)
+        odom = self.odometry.at(stamp_ns)
+        pose = None if odom is None else self.baseline.pose(image_bgr, stamp_ns, odom)
         f.on_relocalization('RELOCALISED' if pose is not None else 'NOT_RELOCALISED')
         if pose is not None:
             f.pose, f.pose_stamp_s = pose, stamp_ns / 1e9
@@ -188,6 +188,41 @@ class _BaselineDriver:
 
 
 SYSTEMS = ('semantic_vtr', 'paper', 'odometry', 'orb_images')
+
+
+class Loop(Protocol):
+    """What :func:`closed_loop_frame` drives (:class:`RepeatEngine`, a baseline's driver)."""
+
+    def on_odometry(self, stamp_ns: int, x: float, y: float, yaw: float) -> Any: ...
+
+    def on_frame(self, stamp_ns: int, image_bgr: NDArray[np.uint8], bumper: int = 0
+                 ) -> Any: ...
+
+    def step(self, now_s: float) -> Command: ...
+
+
+def _hand_on_odometry(sim: Simulator, loop: Loop) -> None:
+    for sample in sim.pop_odometry():
+        loop.on_odometry(sample.stamp_ns, *sample.pose)
+
+
+def closed_loop_frame(sim: Simulator, loop: Loop, tick_ns: int, period_ns: int,
+                      cmd: Command) -> tuple[SensorFrame, Command, int]:
+    """One camera frame into ``loop``, then its control ticks (every ``period_ns`` from
+    ``tick_ns``) until the next frame, each command driving the simulator on; the odometry is
+    handed on as it is sampled, before the frame and before each tick -- the order of the DDS
+    graph in lockstep (``bringup/lockstep.py``). The frame, the last command and the next
+    tick."""
+    frame = sim.advance_to_next_frame()
+    _hand_on_odometry(sim, loop)
+    loop.on_frame(frame.stamp_ns, frame.image_bgr, frame.bumper)
+    while tick_ns < sim.next_frame_ns:
+        sim.advance_until(tick_ns)
+        _hand_on_odometry(sim, loop)
+        cmd = loop.step(tick_ns / 1e9)
+        sim.command(cmd.linear_mps, cmd.angular_rps)
+        tick_ns += period_ns
+    return frame, cmd, tick_ns
 
 
 def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
@@ -229,14 +264,8 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
     cmd = Command(0.0, 0.0, FollowerState.WAITING, '')
     tick = sim.time_ns
     while sim.time_s - t0 < max_time_s:
-        frame = sim.advance_to_next_frame()
         a = time.perf_counter()
-        loop.on_frame(frame.stamp_ns, frame.image_bgr, frame.odometry.pose, frame.bumper)
-        while tick < sim.next_frame_ns:  # the control ticks until the next frame
-            sim.advance_until(tick)
-            cmd = loop.step(tick / 1e9)
-            sim.command(cmd.linear_mps, cmd.angular_rps)
-            tick += tick_ns
+        frame, cmd, tick = closed_loop_frame(sim, loop, tick, tick_ns, cmd)
         frame_ms.append((time.perf_counter() - a) * 1e3)
         if loop.following.relocalised and reloc_t is None:
             reloc_t = frame.stamp_ns / 1e9 - t0

@@ -3,8 +3,12 @@ inputs the follower acts on -> a velocity command at each control step.
 
 The route and the poses arrive as *camera* poses in the teach map; the base sits the camera
 mount's ``forward_m`` behind each, in teach-map units once the teach map's metric scale is known
-(the route is rebuilt with it while the robot has not started to follow it). Every input keeps
-its newest value; bumper presses are held until the next step takes them. A step at a time no
+(the route is rebuilt with it while the robot has not started to follow it). A pose is of its
+image's instant, which at real time is 0.1-0.5 s behind the control step (SLAM and the
+relocaliser take that long): the step carries it to its own instant by the wheel odometry since
+(:meth:`FollowingStage.pose_at`), so that the robot does not turn past the route's heading by
+what it turned meanwhile. Every input keeps its newest value; bumper presses are held until the
+next step takes them. A step at a time no
 later than the last one returns the last command (a clock that did not move, as at a timer's
 first tick on simulated time).
 """
@@ -19,6 +23,7 @@ from numpy.typing import NDArray
 from semantic_vtr.core.follower import (Command, FollowerConfig, FollowerState, GoalFollower,
                                         TaughtPath)
 from semantic_vtr.core.mount import CameraMount
+from semantic_vtr.core.odometry import carry, OdometryHistory
 from semantic_vtr.core.params import group, param
 
 __all__ = ['FollowingStageConfig', 'FollowingStage', 'taught_path']
@@ -61,6 +66,7 @@ class FollowingStage:
         self.feature_balance: float | None = None
         self.stop = False
         self.bumper = 0  # bits pressed since the last step
+        self.odometry = OdometryHistory()
         self._last: tuple[float, Command] | None = None
 
     @property
@@ -127,6 +133,10 @@ class FollowingStage:
         self.feature_balance = balance if balance is not None and -1.0 <= balance <= 1.0 \
             else None
 
+    def on_odometry(self, stamp_ns: int, x: float, y: float, yaw: float) -> bool:
+        """A wheel-odometry sample of the base (False: non-finite or out of order, dropped)."""
+        return self.odometry.add(stamp_ns, x, y, yaw)
+
     def on_bumper(self, bits: int) -> None:
         self.bumper |= int(bits) & 7
 
@@ -134,6 +144,21 @@ class FollowingStage:
         self.stop = bool(stop)
 
     # ------------------------------------------------------------------ output
+    def pose_at(self, now_s: float) -> tuple[float, float, float] | None:
+        """The base pose carried from its stamp to ``now_s`` by the wheel odometry between the
+        two instants (the newest sample up to ``now_s``); the pose as it came where the
+        odometry does not reach both instants, the teach map has no metric scale, or the pose
+        is not finite or not older than ``now_s``."""
+        p, t, upm = self.pose, self.pose_stamp_s, self.metric_scale
+        if p is None or t is None or upm is None or not now_s > t or \
+                not all(math.isfinite(v) for v in p):
+            return p
+        a = self.odometry.at(int(round(t * 1e9)))
+        b = self.odometry.at(int(round(now_s * 1e9)))
+        if a is None or b is None:
+            return p
+        return carry(p, a, b, 1.0 / upm)
+
     def step(self, now_s: float) -> Command:
         """One control step at the node clock's ``now_s``."""
         if self._last is not None and now_s <= self._last[0]:
@@ -142,7 +167,8 @@ class FollowingStage:
             cmd = Command(0.0, 0.0, FollowerState.WAITING, 'no taught path yet')
         else:
             bumper, self.bumper = self.bumper, 0
-            cmd = self.follower.step(now_s, self.pose, self.pose_stamp_s, self.relocalised,
+            cmd = self.follower.step(now_s, self.pose_at(now_s), self.pose_stamp_s,
+                                     self.relocalised,
                                      self.tracking, self.stop, self.free_ahead_m,
                                      self.feature_balance, bumper)
         if not (math.isfinite(cmd.linear_mps) and math.isfinite(cmd.angular_rps)):

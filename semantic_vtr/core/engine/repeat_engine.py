@@ -1,9 +1,9 @@
-"""The repeat graph's stages driven synchronously: one camera frame at a time, then the control
-steps until the next frame, in the order the DDS graph runs them in lockstep (SLAM; the pose
-put in the teach map; the detector; the mapper; the relocaliser on a due live map; the
-follower's inputs; the follower at each control tick). The in-process closed loop
-(``pipeline/repeat.py``) is this engine and a simulator; the nodes wrap the same stages, with
-the same configs, loaded from the same ``config/<node>.yaml``."""
+"""The repeat graph's stages driven synchronously: the odometry as it is sampled, one camera
+frame at a time, then the control steps until the next frame, in the order the DDS graph runs
+them in lockstep (SLAM; the pose put in the teach map; the detector; the mapper; the
+relocaliser on a due live map; the follower's inputs; the follower at each control tick). The
+in-process closed loop (``pipeline/repeat.py``) is this engine and a simulator; the nodes wrap
+the same stages, with the same configs, loaded from the same ``config/<node>.yaml``."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
@@ -66,8 +66,8 @@ def keyframe_matrices(keyframes: tuple[Keyframe, ...]) -> NDArray[np.float64]:
 
 
 class RepeatEngine:
-    """A repeat against ``teach``: call :meth:`on_frame` for each camera frame and
-    :meth:`step` at each control tick."""
+    """A repeat against ``teach``: call :meth:`on_odometry` for each odometry sample,
+    :meth:`on_frame` for each camera frame and :meth:`step` at each control tick."""
 
     def __init__(self, teach: TeachMap, detector: Detector, camera: PinholeCamera,
                  configs: RepeatConfigs | None = None) -> None:
@@ -84,13 +84,17 @@ class RepeatEngine:
         self.result: RelocalizationResult | None = None
         self.last: SlamStep | None = None
 
-    def on_frame(self, stamp_ns: int, image_bgr: NDArray[np.uint8],
-                 odom: tuple[float, float, float] | None, bumper: int = 0) -> SlamStep | None:
-        """One camera frame (and the bumper presses since the last); None if SLAM refused
-        it."""
+    def on_odometry(self, stamp_ns: int, x: float, y: float, yaw: float) -> None:
+        """A wheel-odometry sample, for SLAM (at each image's instant) and the follower (its
+        pose carried to each control step), as both nodes subscribe ``odom``."""
+        self.slam.on_odometry(stamp_ns, x, y, yaw)
+        self.following.on_odometry(stamp_ns, x, y, yaw)
+
+    def on_frame(self, stamp_ns: int, image_bgr: NDArray[np.uint8], bumper: int = 0
+                 ) -> SlamStep | None:
+        """One camera frame (and the bumper presses since the last; the odometry up to its
+        instant given first); None if SLAM refused it."""
         self.following.on_bumper(bumper)
-        if odom is not None:  # the sample at the frame's instant, as slam_frontend has it
-            self.slam.on_odometry(stamp_ns, *odom)
         h, w = image_bgr.shape[:2]
         if self.slam.refuse(stamp_ns, w, h) is not None:
             return None
