@@ -154,6 +154,21 @@ def image_to_gray(msg: Image) -> NDArray[np.uint8]:
     return cv2.cvtColor(image_to_bgr(msg), cv2.COLOR_BGR2GRAY)
 
 
+def _claimed_size(head: bytes) -> tuple[int, int] | None:
+    """The (width, height) a PNG's or a baseline/progressive JPEG's header claims (read
+    before decoding: a small file may claim an image of gigabytes), None if not found."""
+    if head[:8] == b'\x89PNG\r\n\x1a\n' and len(head) >= 24:
+        return int.from_bytes(head[16:20], 'big'), int.from_bytes(head[20:24], 'big')
+    i = 2 if head[:2] == b'\xff\xd8' else len(head)
+    while i + 9 <= len(head) and head[i] == 0xFF:
+        marker, length = head[i + 1], int.from_bytes(head[i + 2:i + 4], 'big')
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):  # a start of frame
+            return int.from_bytes(head[i + 7:i + 9], 'big'), \
+                int.from_bytes(head[i + 5:i + 7], 'big')
+        i += 2 + length
+    return None
+
+
 def compressed_to_numpy(msg: CompressedImage) -> NDArray[Any]:
     """``sensor_msgs/CompressedImage`` (jpeg/png) -> BGR ``(H, W, 3)``, gray or 16-bit array."""
     fmt = (msg.format or '').lower()
@@ -162,6 +177,9 @@ def compressed_to_numpy(msg: CompressedImage) -> NDArray[Any]:
     buf = np.frombuffer(msg.data, dtype=np.uint8)
     if buf.size == 0:
         raise ConversionError('compressed image has no data')
+    claimed = _claimed_size(bytes(msg.data[:65536]))
+    if claimed is not None and claimed[0] * claimed[1] > _MAX_IMAGE_PIXELS:
+        raise ConversionError(f'compressed image claims {claimed[0]}x{claimed[1]} px: too large')
     img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
     if img is None:
         raise ConversionError(f'cannot decode compressed image ({buf.size} B, format '

@@ -9,9 +9,11 @@ from numpy.typing import NDArray
 
 from semantic_vtr.errors import ConversionError
 
-__all__ = ['PinholeCamera']
+__all__ = ['MAX_SIDE_PX', 'PinholeCamera']
 
 _DISTORTION_MODELS = ('plumb_bob', 'rational_polynomial', 'equidistant', 'none', '')
+_DISTORTION_COUNTS = (0, 4, 5, 8, 12, 14)  # what OpenCV's undistortion takes
+MAX_SIDE_PX = 16384  # a camera wider or taller than this is a bad camera_info
 
 
 @dataclass(frozen=True)
@@ -47,6 +49,9 @@ class PinholeCamera:
         """Raise :class:`ConversionError` when the model cannot be used."""
         if int(self.width) <= 0 or int(self.height) <= 0:
             raise ConversionError(f'camera size must be positive, got {self.width}x{self.height}')
+        if max(int(self.width), int(self.height)) > MAX_SIDE_PX:
+            raise ConversionError(f'camera size {self.width}x{self.height} beyond '
+                                  f'{MAX_SIDE_PX} px a side')
         for name in ('fx', 'fy', 'cx', 'cy'):
             value = float(getattr(self, name))
             if not math.isfinite(value):
@@ -57,6 +62,9 @@ class PinholeCamera:
             raise ConversionError(f'unsupported distortion model {self.distortion_model!r}')
         if not all(math.isfinite(float(d)) for d in self.distortion):
             raise ConversionError('camera distortion coefficients are not finite')
+        if len(self.distortion) not in _DISTORTION_COUNTS:
+            raise ConversionError(f'{len(self.distortion)} distortion coefficients: OpenCV '
+                                  f'takes {", ".join(map(str, _DISTORTION_COUNTS))}')
 
     @property
     def K(self) -> NDArray[np.float64]:  # noqa: N802 - the usual name of the matrix

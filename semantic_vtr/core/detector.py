@@ -119,7 +119,7 @@ def letterbox(image: NDArray[np.uint8], size: tuple[int, int], centre: bool,
     h, w = image.shape[:2]
     th, tw = size
     r = min(th / h, tw / w)
-    nh, nw = int(round(h * r)), int(round(w * r))
+    nh, nw = max(1, int(round(h * r))), max(1, int(round(w * r)))  # a 10000x2 strip too
     resized = cv2.resize(image, (nw, nh), interpolation=cv2.INTER_LINEAR) if (nh, nw) != (h, w) \
         else image
     out = np.full((th, tw, 3), pad_value, dtype=np.uint8)
@@ -302,7 +302,7 @@ class Detector:
             self._to_tensor(canvas, tensor, bgr=True, scale=1.0 / 255.0)
             return _Prepared(tensor, iw / w, ih / h, (0.0, 0.0))
         r = min(ih / h, iw / w)
-        nh, nw = int(round(h * r)), int(round(w * r))
+        nh, nw = max(1, int(round(h * r))), max(1, int(round(w * r)))  # a 10000x2 strip too
         centre = self.layout != 'yolox'
         dx = (iw - nw) // 2 if centre else 0
         dy = (ih - nh) // 2 if centre else 0

@@ -20,7 +20,8 @@ from semantic_vtr.errors import SchemaError
 __all__ = [
     'DETECTIONS_SCHEMA', 'DETECTIONS_VERSION', 'SEMANTIC_MAP_SCHEMA', 'SEMANTIC_MAP_VERSION',
     'BoundingBox', 'Detection', 'DetectionArray', 'MapObject', 'SemanticMapMessage',
-    'RelocalizationMessage', 'RELOCALIZATION_SCHEMA',
+    'RelocalizationMessage', 'RELOCALIZATION_SCHEMA', 'MAX_DOCUMENT_BYTES', 'MAX_DETECTIONS',
+    'MAX_OBJECTS',
 ]
 
 DETECTIONS_SCHEMA = 'semantic_vtr/detections'
@@ -29,11 +30,24 @@ SEMANTIC_MAP_SCHEMA = 'semantic_vtr/semantic_map'
 SEMANTIC_MAP_VERSION = 1
 
 
+# what a document may hold: far above any real one (a room's map has tens of objects, an
+# image tens of detections), far below what would exhaust memory in the relocaliser's pairings
+MAX_DOCUMENT_BYTES = 16 * 1024 * 1024
+MAX_DETECTIONS = 1000
+MAX_OBJECTS = 2000
+
+
 def _loads(text: str | bytes, what: str) -> dict[str, Any]:
+    """A JSON object from a message, or SchemaError (too large, not JSON, an integer beyond
+    Python's digit limit, nesting beyond the parser's depth)."""
+    if len(text) > MAX_DOCUMENT_BYTES:
+        raise SchemaError(f'{what}: {len(text)} bytes, more than {MAX_DOCUMENT_BYTES}')
     try:
         doc = json.loads(text)
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise SchemaError(f'{what}: not valid JSON ({err})') from err
+    except RecursionError:
+        raise SchemaError(f'{what}: nested too deeply') from None
+    except ValueError as err:  # JSONDecodeError, UnicodeDecodeError, the int digit limit
+        raise SchemaError(f'{what}: not valid JSON ({str(err)[:200]})') from None
     return as_dict(doc, what)
 
 
@@ -54,11 +68,10 @@ def _header_to_dict(stamp_ns: int, frame_id: str) -> dict[str, Any]:
 def _header_from_dict(value: Any, path: str) -> tuple[int, str]:
     hdr = as_dict(value, path)
     stamp = as_dict(require(hdr, 'stamp', path), f'{path}.stamp')
-    sec = as_int(require(stamp, 'sec', f'{path}.stamp'), f'{path}.stamp.sec')
+    sec = as_int(require(stamp, 'sec', f'{path}.stamp'), f'{path}.stamp.sec',
+                 min_value=-2 ** 31, max_value=2 ** 31 - 1)  # builtin_interfaces/Time
     nsec = as_int(require(stamp, 'nanosec', f'{path}.stamp'), f'{path}.stamp.nanosec',
-                  min_value=0)
-    if nsec >= 1_000_000_000:
-        raise SchemaError(f'{path}.stamp.nanosec: must be < 1e9, got {nsec}')
+                  min_value=0, max_value=999_999_999)
     frame_id = as_str(require(hdr, 'frame_id', path), f'{path}.frame_id')
     return sec * 1_000_000_000 + nsec, frame_id
 
@@ -151,7 +164,8 @@ class DetectionArray:
         _check_schema(doc, DETECTIONS_SCHEMA, DETECTIONS_VERSION)
         stamp_ns, frame_id = _header_from_dict(require(doc, 'header', ''), 'header')
         image = as_dict(require(doc, 'image', ''), 'image')
-        dets = as_list(require(doc, 'detections', ''), 'detections')
+        dets = as_list(require(doc, 'detections', ''), 'detections',
+                       max_length=MAX_DETECTIONS)
         return cls(stamp_ns=stamp_ns, frame_id=frame_id,
                    image_width=as_int(require(image, 'width', 'image'), 'image.width', min_value=1),
                    image_height=as_int(require(image, 'height', 'image'), 'image.height',
@@ -229,7 +243,7 @@ class SemanticMapMessage:
     def from_dict(cls, doc: dict[str, Any]) -> SemanticMapMessage:
         _check_schema(doc, SEMANTIC_MAP_SCHEMA, SEMANTIC_MAP_VERSION)
         stamp_ns, frame_id = _header_from_dict(require(doc, 'header', ''), 'header')
-        objs = as_list(require(doc, 'objects', ''), 'objects')
+        objs = as_list(require(doc, 'objects', ''), 'objects', max_length=MAX_OBJECTS)
         scale = doc.get('metric_scale')
         spacing = doc.get('keyframe_spacing')
         return cls(stamp_ns=stamp_ns, frame_id=frame_id,
@@ -239,11 +253,32 @@ class SemanticMapMessage:
                                                                     min_value=0.0),
                    keyframe_spacing=None if spacing is None else as_float(
                        spacing, 'keyframe_spacing', min_value=0.0),
-                   extras=as_dict(doc.get('extras', {}), 'extras'))
+                   extras=_map_extras(doc.get('extras', {})))
 
     @classmethod
     def from_json(cls, text: str | bytes) -> SemanticMapMessage:
         return cls.from_dict(_loads(text, 'semantic_map'))
+
+
+# the extras the repeat reads, and their types (others pass through unread)
+_MAP_EXTRAS = {'slam_map_id': lambda v, p: as_int(v, p, min_value=0),
+               'scale_source': lambda v, p: None if v is None else as_str(v, p),
+               'scene_depth': lambda v, p: as_float(v, p, min_value=0.0)}
+
+
+def _map_extras(value: Any) -> dict[str, Any]:
+    extras = dict(as_dict(value, 'extras'))
+    for key, check in _MAP_EXTRAS.items():
+        if key in extras:
+            extras[key] = check(extras[key], f'extras.{key}')
+    return extras
+
+
+def _match(value: Any, path: str) -> tuple[int, int]:
+    pair = as_list(value, path)
+    if len(pair) != 2:
+        raise SchemaError(f'{path}: expected [repeat id, teach id], got {len(pair)} items')
+    return as_int(pair[0], f'{path}[0]', min_value=0), as_int(pair[1], f'{path}[1]', min_value=0)
 
 
 RELOCALIZATION_SCHEMA = 'semantic_vtr/relocalization'
@@ -307,8 +342,8 @@ class RelocalizationMessage:
             inliers=as_int(doc.get('inliers', 0), 'inliers', min_value=0),
             confidence=as_float(doc.get('confidence', 0.0), 'confidence', min_value=0.0,
                                 max_value=1.0),
-            matches=tuple((as_int(m[0], f'matches[{i}][0]'), as_int(m[1], f'matches[{i}][1]'))
-                          for i, m in enumerate(as_list(doc.get('matches', []), 'matches'))),
+            matches=tuple(_match(m, f'matches[{i}]') for i, m in enumerate(
+                as_list(doc.get('matches', []), 'matches', max_length=MAX_OBJECTS))),
             residual_rms=None if opt is None else as_float(opt, 'residual_rms'),
             yaw_std_rad=None if ystd is None else as_float(ystd, 'yaw_std_rad'),
             frame_id=frame_id,

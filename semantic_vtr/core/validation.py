@@ -6,7 +6,10 @@ from typing import Any
 
 from semantic_vtr.errors import SchemaError
 
-__all__ = ['require', 'as_float', 'as_int', 'as_str', 'as_bool', 'as_vector', 'as_list', 'as_dict']
+__all__ = ['INT64_MAX', 'require', 'as_float', 'as_int', 'as_str', 'as_bool', 'as_vector',
+           'as_list', 'as_dict']
+
+INT64_MAX = 2 ** 63 - 1
 
 
 def require(data: Any, key: str, path: str, error: type[SchemaError] = SchemaError) -> Any:
@@ -28,9 +31,12 @@ def as_dict(value: Any, path: str, error: type[SchemaError] = SchemaError) -> di
     return value
 
 
-def as_list(value: Any, path: str, error: type[SchemaError] = SchemaError) -> list[Any]:
+def as_list(value: Any, path: str, error: type[SchemaError] = SchemaError, *,
+            max_length: int | None = None) -> list[Any]:
     if not isinstance(value, list):
         raise error(f'{path}: expected a list, got {type(value).__name__}')
+    if max_length is not None and len(value) > max_length:
+        raise error(f'{path}: more than {max_length} items ({len(value)})')
     return value
 
 
@@ -39,7 +45,10 @@ def as_float(value: Any, path: str, error: type[SchemaError] = SchemaError, *,
              max_value: float | None = None) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise error(f'{path}: expected a number, got {type(value).__name__}')
-    out = float(value)
+    try:
+        out = float(value)
+    except OverflowError:  # an integer beyond any float
+        raise error(f'{path}: out of range ({_size_of(value)})') from None
     if finite and not math.isfinite(out):
         raise error(f'{path}: must be finite, got {out}')
     if min_value is not None and out < min_value:
@@ -50,20 +59,34 @@ def as_float(value: Any, path: str, error: type[SchemaError] = SchemaError, *,
 
 
 def as_int(value: Any, path: str, error: type[SchemaError] = SchemaError, *,
-           min_value: int | None = None) -> int:
+           min_value: int | None = None, max_value: int = INT64_MAX) -> int:
+    """An integer within ``[min_value (default the int64 minimum), max_value]``."""
     if isinstance(value, bool) or not isinstance(value, int):
         raise error(f'{path}: expected an integer, got {type(value).__name__}')
-    if min_value is not None and value < min_value:
-        raise error(f'{path}: must be >= {min_value}, got {value}')
+    low = -INT64_MAX - 1 if min_value is None else min_value
+    if not low <= value <= max_value:
+        shown = value if abs(value) < 10 ** 30 else _size_of(value)
+        raise error(f'{path}: must be in [{low}, {max_value}], got {shown}')
     return int(value)
 
 
+def _size_of(value: int | float) -> str:
+    return f'an integer of {len(str(abs(value)))} digits' if isinstance(value, int) \
+        else repr(value)
+
+
 def as_str(value: Any, path: str, error: type[SchemaError] = SchemaError, *,
-           non_empty: bool = False) -> str:
+           non_empty: bool = False, max_length: int = 4096) -> str:
     if not isinstance(value, str):
         raise error(f'{path}: expected a string, got {type(value).__name__}')
     if non_empty and not value:
         raise error(f'{path}: must not be empty')
+    if len(value) > max_length:
+        raise error(f'{path}: longer than {max_length} characters ({len(value)})')
+    try:
+        value.encode('utf-8')
+    except UnicodeEncodeError as err:  # a lone surrogate from a JSON escape
+        raise error(f'{path}: not valid Unicode text (character {err.start})') from None
     return value
 
 

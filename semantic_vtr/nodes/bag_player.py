@@ -20,12 +20,12 @@ from semantic_vtr.conversions import ns_to_stamp
 from semantic_vtr.errors import BagError
 from semantic_vtr.io.bag import BagReader, msg_class
 from semantic_vtr.io.playback import PlaybackConfig, PlaybackSchedule
-from semantic_vtr.nodes.common import declare_config, reliable_qos, run_node
+from semantic_vtr.nodes.common import declare_config, GuardedCallbacks, reliable_qos, run_node
 
 __all__ = ['BagPlayer', 'main']
 
 
-class BagPlayer(Node):
+class BagPlayer(GuardedCallbacks, Node):
     """Publishes a bag's messages with their original timing (scaled by ``rate``)."""
 
     def __init__(self, **kwargs: Any) -> None:

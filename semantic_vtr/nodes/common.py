@@ -1,8 +1,9 @@
-"""Shared node plumbing: parameter declaration with descriptors, QoS profiles, an executor
-thread per node, ``main()``."""
+"""Shared node plumbing: callbacks that one message cannot kill, parameter declaration with
+descriptors, QoS profiles, an executor thread per node, ``main()``."""
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
+import math
 import os
 import threading
 import time
@@ -19,10 +20,84 @@ from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
 
-__all__ = ['declare_config', 'sensor_qos', 'reliable_qos', 'latched_qos',
+__all__ = ['GuardedCallbacks', 'declare_config', 'sensor_qos', 'reliable_qos', 'latched_qos',
            'NodeThreads', 'run_node']
 
 C = TypeVar('C')
+
+_LOG_EVERY_S = 2.0  # a callback that keeps failing is logged at most this often
+_LOG_CHARS = 300  # of an error's text
+
+
+def loggable(text: str, limit: int = _LOG_CHARS) -> str:
+    """``text`` cut to ``limit`` characters, with what does not encode as UTF-8 (lone
+    surrogates from a message) escaped: a log line cannot fail on it."""
+    cut = text if len(text) <= limit else text[:limit] + f'... ({len(text)} chars)'
+    return cut.encode('utf-8', 'backslashreplace').decode('utf-8')
+
+
+class _Guard:
+    """A (message-only, or timer) callback whose exceptions are caught: the message it could
+    not handle is dropped
+    (counted, and logged at most every ``_LOG_EVERY_S`` naming the topic and the error), then
+    ``on_error``."""
+
+    def __init__(self, node: Node, what: str, callback: Callable[..., Any],
+                 on_error: Callable[[], None]) -> None:
+        self.node, self.what, self.callback, self.on_error = node, what, callback, on_error
+        self.calls = 0
+        self.failed = 0
+        self._logged_at = -math.inf
+        self._unlogged = 0
+
+    def __call__(self, *args: Any) -> Any:
+        self.calls += 1
+        try:
+            return self.callback(*args)
+        except Exception as err:  # noqa: BLE001 (the node outlives any one message)
+            self.failed += 1
+            self._unlogged += 1
+            now = time.monotonic()
+            if now - self._logged_at >= _LOG_EVERY_S:
+                more = f' ({self._unlogged} since the last report)' if self._unlogged > 1 else ''
+                self.node.get_logger().error(loggable(
+                    f'{self.what}: dropped{more}: {type(err).__name__}: {err}'))
+                self._logged_at, self._unlogged = now, 0
+            self.on_error()
+            return None
+
+
+class GuardedCallbacks:
+    """Mixed into a node class before ``Node`` (or ``LifecycleNode``): every subscription
+    callback and timer it creates is wrapped so that an exception drops that message (or that
+    tick) with a throttled error line naming the topic, instead of ending the executor's spin
+    and with it the node -- a malformed or latched bad message cannot kill or crash-loop it.
+    The messages' own checks (``conversions``, ``core/schemas``) say what is wrong; this is the
+    net under them. :meth:`on_callback_error` is the node's fail-safe after such a drop (the
+    follower publishes a zero velocity)."""
+
+    def create_subscription(self, msg_type: Any, topic: str, callback: Callable[..., Any],
+                            *args: Any, **kwargs: Any) -> Any:
+        what = f'{topic} ({getattr(msg_type, "__name__", msg_type)})'
+        guard = _Guard(self, what, callback, self.on_callback_error)  # type: ignore[arg-type]
+        return super().create_subscription(  # type: ignore[misc]
+            msg_type, topic, guard, *args, **kwargs)
+
+    def create_timer(self, timer_period_sec: float, callback: Callable[..., Any],
+                     *args: Any, **kwargs: Any) -> Any:
+        what = f'timer {getattr(callback, "__name__", "")}'
+        guard = _Guard(self, what, callback, self.on_callback_error)  # type: ignore[arg-type]
+        return super().create_timer(  # type: ignore[misc]
+            timer_period_sec, guard, *args, **kwargs)
+
+    def callback_failures(self) -> int:
+        """Messages and ticks dropped on an exception so far."""
+        subs = [getattr(s, 'callback', None) for s in getattr(self, 'subscriptions', [])]
+        timers = [getattr(t, 'callback', None) for t in getattr(self, 'timers', [])]
+        return sum(c.failed for c in subs + timers if isinstance(c, _Guard))
+
+    def on_callback_error(self) -> None:
+        """After a dropped message or tick (default: nothing more)."""
 
 
 def declare_config(node: Node, cls: type[C], on_change: Callable[[C], None] | None = None

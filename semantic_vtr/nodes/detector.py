@@ -23,12 +23,13 @@ from semantic_vtr import conversions as cv
 from semantic_vtr.core.detector import Detector, draw_detections
 from semantic_vtr.core.engine import DetectionStageConfig
 from semantic_vtr.errors import ConfigError, ConversionError, ModelError, SchemaError
-from semantic_vtr.nodes.common import declare_config, reliable_qos, run_node, sensor_qos
+from semantic_vtr.nodes.common import (declare_config, GuardedCallbacks, reliable_qos, run_node,
+                                       sensor_qos)
 
 __all__ = ['DetectorNode', 'main']
 
 
-class DetectorNode(LifecycleNode):
+class DetectorNode(GuardedCallbacks, LifecycleNode):
     """Thin wrapper: message -> BGR array -> :class:`Detector` -> detection JSON."""
 
     def __init__(self, **kwargs: Any) -> None:
@@ -108,14 +109,16 @@ class DetectorNode(LifecycleNode):
             image = cv.any_image_to_bgr(msg)
             result = self.detector.detect(image, cv.stamp_to_ns(msg.header.stamp),
                                           msg.header.frame_id)
+            out = cv.detections_to_msg(result)
+            debug = None if self._pub_image is None else cv.numpy_to_image(
+                draw_detections(image, result), 'bgr8', result.stamp_ns, result.frame_id)
         except (ConversionError, ModelError, SchemaError) as err:
             self.dropped += 1
             self.get_logger().error(f'dropped an image: {err}', throttle_duration_sec=2.0)
             return
-        self._pub.publish(cv.detections_to_msg(result))
-        if self._pub_image is not None:
-            self._pub_image.publish(cv.numpy_to_image(draw_detections(image, result), 'bgr8',
-                                                      result.stamp_ns, result.frame_id))
+        self._pub.publish(out)
+        if debug is not None:
+            self._pub_image.publish(debug)
         self.processed += 1
 
 

@@ -1,5 +1,5 @@
-"""``path_follower``: drives the taught route with ``cmd_vel``, failing safe (a thin adapter
-around :class:`~semantic_vtr.core.engine.FollowingStage`).
+"""``path_follower``: drives the taught route with ``cmd_vel``, failing safe (a thin adapter around
+:class:`~semantic_vtr.core.engine.FollowingStage`).
 
 Subscribes ``vtr/teach_path`` (nav_msgs/Path of the teach keyframes), ``vtr/teach_scale`` (metres
 per teach-map unit) and ``vtr/teach_objects`` (PoseArray: the pursuit passes these objects), all
@@ -12,13 +12,13 @@ side of the search's first turn), ``bumper`` (std_msgs/UInt8, the Kobuki's bumpe
 kobuki_ros's ``sensors/core`` has them: 1 right, 2 centre, 4 left; a press makes the robot back off
 and turn away), ``odom`` (nav_msgs/Odometry: each control step carries the pose from its image's
 instant to its own by the wheel odometry since) and ``vtr/stop`` (std_msgs/Bool, an operator's
-stop). A ``control_hz`` timer on the
-node clock (sim time with ``use_sim_time``) publishes ``cmd_vel`` (geometry_msgs/Twist; remap to
-``commands/velocity`` for kobuki_ros), ``vtr/goal`` (PoseStamped) and ``vtr/status``
-(DiagnosticArray with the state and the reason). Zero velocity whenever the pose is stale or
-stamped in the future, an input is NaN, or the stop is set; SLAM not tracking or the relocalisation
-not RELOCALISED stop it at once, then the bounded slow search. Speed and turn limits, tolerances
-and thresholds may be set while it runs (``ros2 param set``); the others are fixed at start-up.
+stop). A ``control_hz`` timer on the node clock (sim time with ``use_sim_time``) publishes
+``cmd_vel`` (geometry_msgs/Twist; remap to ``commands/velocity`` for kobuki_ros), ``vtr/goal``
+(PoseStamped) and ``vtr/status`` (DiagnosticArray with the state and the reason). Zero velocity
+whenever the pose is stale or stamped in the future, an input is NaN or cannot be read (until the
+next good pose), or the stop is set; SLAM not tracking or the relocalisation not RELOCALISED stop
+it at once, then the bounded slow search. Speed and turn limits, tolerances and thresholds may be
+set while it runs (``ros2 param set``); the others are fixed at start-up.
 """
 from __future__ import annotations
 
@@ -37,7 +37,8 @@ from semantic_vtr.core.engine import FollowingStage, FollowingStageConfig
 from semantic_vtr.core.follower import FollowerState
 from semantic_vtr.core.schemas import RelocalizationMessage
 from semantic_vtr.errors import ConversionError, SchemaError
-from semantic_vtr.nodes.common import declare_config, latched_qos, reliable_qos, run_node
+from semantic_vtr.nodes.common import (declare_config, GuardedCallbacks, latched_qos,
+                                       reliable_qos, run_node)
 
 __all__ = ['PathFollowerNode', 'main']
 
@@ -45,7 +46,7 @@ _OK_STATES = (FollowerState.DRIVING.value, FollowerState.ALIGNING.value,
               FollowerState.ARRIVED.value)
 
 
-class PathFollowerNode(Node):
+class PathFollowerNode(GuardedCallbacks, Node):
     """Thin adapter around :class:`~semantic_vtr.core.engine.FollowingStage`."""
 
     def __init__(self, **kwargs: Any) -> None:
@@ -126,6 +127,12 @@ class PathFollowerNode(Node):
 
     def _on_stop(self, msg: Bool) -> None:
         self.stage.on_stop(bool(msg.data))
+
+    def on_callback_error(self) -> None:
+        """An input it could not take, or a failed tick: no pose to act on until the next
+        one, and the robot stopped now."""
+        self.stage.on_pose(None, self.get_clock().now().nanoseconds / 1e9)
+        self.pub_cmd.publish(Twist())
 
     def tick(self) -> None:
         now = self.get_clock().now()

@@ -28,12 +28,13 @@ from semantic_vtr.core.engine import LocalizationStage, LocalizationStageConfig
 from semantic_vtr.core.relocalization import RelocalizationResult, RelocState
 from semantic_vtr.core.teach_map import TeachMap
 from semantic_vtr.errors import ConfigError, ConversionError, SchemaError
-from semantic_vtr.nodes.common import declare_config, latched_qos, reliable_qos, run_node
+from semantic_vtr.nodes.common import (declare_config, GuardedCallbacks, latched_qos,
+                                       reliable_qos, run_node)
 
 __all__ = ['RelocalizerNode', 'main']
 
 
-class RelocalizerNode(Node):
+class RelocalizerNode(GuardedCallbacks, Node):
     """Thin adapter around :class:`~semantic_vtr.core.engine.LocalizationStage`."""
 
     def __init__(self, **kwargs: Any) -> None:

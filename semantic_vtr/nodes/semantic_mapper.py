@@ -28,13 +28,13 @@ from semantic_vtr.core.mapper import StampSync
 from semantic_vtr.core.schemas import SemanticMapMessage
 from semantic_vtr.core.teach_map import Keyframe, TeachMap
 from semantic_vtr.errors import ConversionError, MapFormatError, SchemaError
-from semantic_vtr.nodes.common import (declare_config, latched_qos, reliable_qos, run_node,
-                                       sensor_qos)
+from semantic_vtr.nodes.common import (declare_config, GuardedCallbacks, latched_qos,
+                                       reliable_qos, run_node, sensor_qos)
 
 __all__ = ['SemanticMapperNode', 'main']
 
 
-class SemanticMapperNode(Node):
+class SemanticMapperNode(GuardedCallbacks, Node):
     """Thin adapter around :class:`~semantic_vtr.core.engine.MappingStage`."""
 
     def __init__(self, **kwargs: Any) -> None:

@@ -38,8 +38,8 @@ from std_msgs.msg import Bool, Float64, UInt32
 from semantic_vtr import conversions as cv
 from semantic_vtr.core.engine import SlamStage, SlamStageConfig, SlamStep
 from semantic_vtr.errors import ConversionError
-from semantic_vtr.nodes.common import (declare_config, latched_qos, reliable_qos, run_node,
-                                       sensor_qos)
+from semantic_vtr.nodes.common import (declare_config, GuardedCallbacks, latched_qos,
+                                       reliable_qos, run_node, sensor_qos)
 
 __all__ = ['SlamFrontendNode', 'main']
 
@@ -47,7 +47,7 @@ FREE_AHEAD_FOV_RAD = math.radians(30.0)  # the corridor free_ahead_m looks along
 FREE_AHEAD_MAX_M = 20.0
 
 
-class SlamFrontendNode(Node):
+class SlamFrontendNode(GuardedCallbacks, Node):
     """Thin adapter around :class:`~semantic_vtr.core.engine.SlamStage`."""
 
     def __init__(self, **kwargs: Any) -> None:

@@ -28,7 +28,8 @@ from std_msgs.msg import String, UInt8
 from semantic_vtr import conversions as cv
 from semantic_vtr.errors import ConfigError, SemanticVtrError
 from semantic_vtr.io.sim_recorder import odometry_msg, plan_runs, true_pose_msg
-from semantic_vtr.nodes.common import declare_config, reliable_qos, run_node, sensor_qos
+from semantic_vtr.nodes.common import (declare_config, GuardedCallbacks, reliable_qos, run_node,
+                                       sensor_qos)
 from semantic_vtr.sim.detections import ground_truth_detections
 from semantic_vtr.sim.operator import WaypointOperator
 from semantic_vtr.sim.scenario import load_scenario, resolve_scenario
@@ -38,7 +39,7 @@ from semantic_vtr.sim.world import SimWorld
 __all__ = ['TurtlebotSim', 'main']
 
 
-class TurtlebotSim(Node):
+class TurtlebotSim(GuardedCallbacks, Node):
     """Runs :class:`~semantic_vtr.sim.simulator.Simulator` and publishes its sensors."""
 
     def __init__(self, world: SimWorld | None = None, start_thread: bool = True,
@@ -113,11 +114,16 @@ class TurtlebotSim(Node):
     def _on_cmd_vel(self, msg: Twist) -> None:
         if self._operator is not None:
             return  # the scripted operator drives
+        v, w = float(msg.linear.x), float(msg.angular.z)
+        if not (math.isfinite(v) and math.isfinite(w)):  # the base stops, as a Kobuki's would
+            self.get_logger().warning(f'non-finite cmd_vel ({v}, {w}): stopping',
+                                      throttle_duration_sec=2.0)
+            v, w = 0.0, 0.0
         with self._lock:
             if self.sim is None:
-                self._pending_cmd = (float(msg.linear.x), float(msg.angular.z))
+                self._pending_cmd = (v, w)
             else:
-                self.sim.command(float(msg.linear.x), float(msg.angular.z))
+                self.sim.command(v, w)
 
     def start_thread(self) -> None:
         """Start the timing thread (it builds the simulator and runs it)."""

@@ -26,7 +26,10 @@ from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.core.odometry import carry, OdometryHistory
 from semantic_vtr.core.params import group, param
 
-__all__ = ['FollowingStageConfig', 'FollowingStage', 'taught_path']
+__all__ = ['FollowingStageConfig', 'FollowingStage', 'taught_path', 'MAX_COORDINATE']
+
+# a pose further than this from the teach map's origin (its units) is no place on any route
+MAX_COORDINATE = 1e6
 
 
 @dataclass(frozen=True)
@@ -112,8 +115,10 @@ class FollowingStage:
 
     # ------------------------------------------------------------------ inputs
     def on_pose(self, T_teach_cam: NDArray[np.float64] | None, stamp_s: float) -> None:
-        """The camera pose in the teach map (None or non-finite: the follower stops)."""
-        if T_teach_cam is None or not np.isfinite(T_teach_cam).all():
+        """The camera pose in the teach map (None, non-finite or beyond ``MAX_COORDINATE``:
+        the follower stops)."""
+        if T_teach_cam is None or not np.isfinite(T_teach_cam).all() or \
+                np.abs(T_teach_cam[:3, 3]).max() > MAX_COORDINATE:
             self.pose = (math.nan, math.nan, math.nan)
         else:
             self.pose = self.config.mount.base_pose(T_teach_cam, self.metric_scale)
