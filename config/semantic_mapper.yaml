@@ -4,6 +4,7 @@ semantic_mapper:
   ros__parameters:
     mode: repeat                # teach: write map_path on ~/save_map and on shutdown
     map_path: teach_map.json
+    checkpoint_s: 5.0           # teach: map_path also written (marked incomplete) this often
     lifting: robust             # robust | paper (the published upper-middle rule, unique labels)
     fusion: robust              # robust | paper (association by label and distance only)
     unique_labels_only: false

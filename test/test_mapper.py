@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import replace
+import json
 from pathlib import Path
 
 import cv2
@@ -265,15 +266,15 @@ def test_lifting_against_real_depth(shared_dir):
     assert checked >= 10
 
 
-def feed_node(node, rng, stamp0, after_frame=lambda: None):
+def feed_node(node, rng, stamp0, after_frame=lambda: None, step_ns=1, frames=8):
     """Camera info, then eight frames of a chair and a tv through the node's callbacks."""
     node._on_info(cv.camera_to_camera_info(CAM))
     objects = [('chair', np.array([3.0, -1.0, 0.4])), ('tv', np.array([3.5, 0.5, 0.8]))]
-    for k in range(8):
-        T = camera_at(0.1 * k, 0.0, 0.0)
+    for k in range(frames):
+        T = camera_at(0.1 * (k % 8), 0.0, 0.0)
         xyz, uv = observe(T, np.vstack([cube(c, 0.35, 25, rng) for _, c in objects]))
         dets = tuple(box_of(T, corners(c, 0.4), lbl) for lbl, c in objects)
-        stamp = stamp0 + k
+        stamp = stamp0 + k * step_ns
         node._on_detections(cv.detections_to_msg(DetectionArray(stamp, 'cam', 640, 360, dets)))
         node._on_pose(cv.pose_stamped(T, stamp, 'slam_map'))
         node._on_points(cv.tracked_points_to_cloud(xyz, uv, np.arange(len(xyz)), stamp))
@@ -303,6 +304,64 @@ def test_node_teach_mode_saves_atomically(ros_context, tmp_path):
     finally:
         node.destroy_node()  # teach mode: saves on shutdown too
     assert TeachMap.load(target).objects
+
+
+_KILLED_TEACH = """
+import os, signal, sys
+import numpy as np
+from rclpy.parameter import Parameter
+sys.path.insert(0, {test_dir!r})
+from semantic_vtr.testing import isolated_context
+from semantic_vtr.nodes.semantic_mapper import SemanticMapperNode
+from test_mapper import feed_node
+with isolated_context() as ctx:
+    node = SemanticMapperNode(context=ctx, parameter_overrides=[
+        Parameter('mode', value='teach'), Parameter('map_path', value={path!r}),
+        Parameter('checkpoint_s', value=1.0)])
+    feed_node(node, np.random.default_rng(4), 1_000_000_000, step_ns=300_000_000, frames=12)
+    os.kill(os.getpid(), signal.SIGKILL)  # no shutdown, no save: what is on disk is all
+"""
+
+
+def test_a_killed_teach_run_leaves_its_last_checkpoint(tmp_path):
+    """SIGKILL during a teach run: the map up to the last checkpoint (every ``checkpoint_s``
+    of image stamps) is on disk, valid and marked incomplete; the next teach run says so."""
+    import subprocess
+    import sys
+    target = tmp_path / 'route.json'
+    code = _KILLED_TEACH.format(test_dir=str(Path(__file__).parent), path=str(target))
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == -9, proc.stderr[-2000:]
+    left = TeachMap.load(target)  # 12 frames 0.3 s apart: checkpoints at 1.2 and 2.4 s
+    assert left.metadata['complete'] is False
+    assert sorted(o.label for o in left.objects) == ['chair', 'tv']
+
+
+def test_the_next_teach_run_says_what_it_finds(ros_context, tmp_path):
+    from semantic_vtr.nodes.semantic_mapper import SemanticMapperNode
+    target = tmp_path / 'route.json'
+    params = [Parameter('mode', value='teach'), Parameter('map_path', value=str(target)),
+              Parameter('checkpoint_s', value=1.0)]
+    node = SemanticMapperNode(context=ros_context, parameter_overrides=params)
+    reports = []
+    try:
+        feed_node(node, np.random.default_rng(4), 1_000_000_000, step_ns=300_000_000,
+                  frames=12)
+        assert TeachMap.load(target).metadata['complete'] is False  # a checkpoint
+    finally:
+        node.destroy_node()  # the end of the run: complete
+    assert TeachMap.load(target).metadata['complete'] is True
+    doc = json.loads(target.read_text())
+    doc['metadata']['complete'] = False  # as a killed run leaves it
+    target.write_text(json.dumps(doc))
+    node = SemanticMapperNode(context=ros_context, parameter_overrides=params)
+    node.get_logger().warning = reports.append  # what it said at start-up is past; ask again
+    try:
+        node._report_existing()
+    finally:
+        node.destroy_node()
+    assert reports and 'did not finish' in reports[0] and '2 objects' in reports[0]
 
 
 def test_node_drops_its_objects_when_slam_starts_a_new_map(ros_context):

@@ -209,8 +209,10 @@ class TeachMap:
             raise MapFormatError(f'{p}: cannot read map file: {err}') from err
         try:
             doc = json.loads(text)
-        except json.JSONDecodeError as err:
-            raise MapFormatError(f'{p}: not valid JSON ({err})') from err
+        except RecursionError:
+            raise MapFormatError(f'{p}: nested too deeply') from None
+        except ValueError as err:  # JSONDecodeError, the integer digit limit
+            raise MapFormatError(f'{p}: not valid JSON ({str(err)[:200]})') from None
         try:
             return cls.from_dict(doc)
         except MapFormatError as err:

@@ -7,10 +7,13 @@ Subscribes ``slam/map_id`` (a new one: the SLAM map was started anew, the object
 buffer. Publishes ``semantic_map`` (JSON, transient-local) and ``semantic_map/markers``
 (visualization_msgs/MarkerArray: a sphere and a label per object) every ``publish_hz``-th of a
 second of image stamps. In teach mode (``mode: teach``) the teach map is written atomically to
-``map_path`` on the ``~/save_map`` service (std_srvs/Trigger) and on shutdown.
+``map_path`` on the ``~/save_map`` service (std_srvs/Trigger) and on shutdown, and every
+``checkpoint_s`` of image stamps while mapping (``metadata.complete: false``: a killed run leaves
+the map up to its last checkpoint; the next teach run says what it finds there).
 """
 from __future__ import annotations
 
+import os
 from typing import Any
 
 from geometry_msgs.msg import PoseStamped
@@ -64,6 +67,8 @@ class SemanticMapperNode(GuardedCallbacks, Node):
         self.create_subscription(String, 'detections', self._on_detections, reliable_qos(30),
                                  callback_group=group)
         self.create_service(Trigger, '~/save_map', self._on_save, callback_group=group)
+        if self.config.mode == 'teach':
+            self._report_existing()
 
     @property
     def core(self) -> Any:
@@ -136,6 +141,8 @@ class SemanticMapperNode(GuardedCallbacks, Node):
                                  parts['detections'])  # type: ignore[arg-type]
         if live is not None:
             self.publish(live)
+        if self.stage.checkpoint_due(stamp):
+            self._checkpoint()
 
     # ------------------------------------------------------------------ outputs
     def publish(self, live: SemanticMapMessage | None = None) -> None:
@@ -162,13 +169,40 @@ class SemanticMapperNode(GuardedCallbacks, Node):
                 arr.markers.append(m)
         self.pub_markers.publish(arr)
 
-    def teach_map(self) -> TeachMap:
-        return self.stage.teach_map({'sync_expired': dict(self.sync.expired)})
+    def teach_map(self, complete: bool = True) -> TeachMap:
+        """The teach map so far (``complete``: False for a checkpoint of a run going on)."""
+        return self.stage.teach_map({'sync_expired': dict(self.sync.expired),
+                                     'complete': complete})
 
-    def save(self) -> str:
-        m = self.teach_map()
+    def save(self, complete: bool = True) -> str:
+        m = self.teach_map(complete)
         path = m.save(self.config.map_path)
         return f'wrote {path}: {len(m.objects)} objects, {len(m.keyframes)} keyframes'
+
+    def _checkpoint(self) -> None:
+        try:
+            self.get_logger().debug(self.save(complete=False))
+        except MapFormatError as err:  # (a map of no keyframes yet, a full disk: the next)
+            self.get_logger().warning(f'teach-map checkpoint not written: {err}',
+                                      throttle_duration_sec=30.0)
+
+    def _report_existing(self) -> None:
+        """Teach mode: say what ``map_path`` holds before this run replaces it."""
+        path = self.config.map_path
+        if not os.path.exists(path):
+            return
+        try:
+            old = TeachMap.load(path)
+        except MapFormatError as err:
+            self.get_logger().warning(f'{path} holds no readable teach map ({err}): replaced')
+            return
+        what = f'{len(old.objects)} objects, {len(old.keyframes)} keyframes'
+        if old.metadata.get('complete') is False:
+            self.get_logger().warning(
+                f'{path} holds the checkpoint of a teach run that did not finish ({what}): '
+                'this run replaces it at its first checkpoint; copy it away to keep it')
+        else:
+            self.get_logger().info(f'{path} holds a teach map ({what}): this run replaces it')
 
     def _on_save(self, request: Trigger.Request, response: Trigger.Response
                  ) -> Trigger.Response:

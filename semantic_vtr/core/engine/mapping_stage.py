@@ -1,7 +1,7 @@
 """The mapping stage: SLAM poses and tracked points + detections of the same frame -> the live
 semantic map, published on a cadence of image stamps (every ``publish_hz``-th of a second of
 camera time, so that the relocaliser runs as often whatever the machine's load); in teach mode
-also the teach-map file.
+also the teach-map file, and its checkpoints on a cadence of image stamps too.
 
 A new SLAM map (another frame) drops the objects, the synchronisation and the metric scale; the
 live map says which SLAM map it is in (``extras.slam_map_id``) and where its metric scale came
@@ -41,6 +41,10 @@ class MappingStageConfig:
         'The live map (and so the relocalisation) this often, in camera time.', 'Hz',
         (0.1, 100.0), live=True))
     map_frame_id: str = field(default='slam_map', metadata=param('Frame of the map.'))
+    checkpoint_s: float = field(default=5.0, metadata=param(
+        'Teach mode: the teach map so far is also written (atomically, marked incomplete) '
+        'this often in camera time, so that a killed run loses at most that much (0: only on '
+        '~/save_map and at shutdown).', 's', (0.0, 3600.0)))
 
     @property
     def publish_period_ns(self) -> int:
@@ -58,6 +62,7 @@ class MappingStage:
         self.keyframes: tuple[Keyframe, ...] = ()
         self.metric_scale: float | None = None  # SLAM's metres per unit (wheel odometry)
         self.slam_map_id = 0
+        self._last_checkpoint_ns: int | None = None
         self.detector_model = ''
         self.detector_classes: set[str] = set()
         self._last_publish_ns: int | None = None
@@ -108,6 +113,21 @@ class MappingStage:
             return None
         self._last_publish_ns = stamp_ns
         return self.live_map(stamp_ns)
+
+    def checkpoint_due(self, stamp_ns: int) -> bool:
+        """Teach mode: whether the teach map so far is to be written at this image stamp
+        (``checkpoint_s`` of camera time after the first frame mapped, then after the last
+        checkpoint)."""
+        period = int(round(self.config.checkpoint_s * 1e9))
+        if self.config.mode != 'teach' or period <= 0 or self.mapper is None:
+            return False
+        if self._last_checkpoint_ns is None or stamp_ns < self._last_checkpoint_ns:
+            self._last_checkpoint_ns = stamp_ns  # the clock starts (or restarted: a new bag)
+            return False
+        if stamp_ns - self._last_checkpoint_ns < period:
+            return False
+        self._last_checkpoint_ns = stamp_ns
+        return True
 
     def live_scale(self) -> tuple[float | None, str | None]:
         """The live map's metres per unit and where they came from (None, None: unknown)."""
