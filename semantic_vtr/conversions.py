@@ -20,6 +20,7 @@ from std_msgs.msg import Header, String
 
 from semantic_vtr.core.camera import PinholeCamera
 from semantic_vtr.core.geometry import matrix_from_quat, quat_from_matrix, yaw_from_quat
+from semantic_vtr.core.image_header import claimed_size, HEADER_BYTES, MAX_IMAGE_PIXELS
 from semantic_vtr.core.schemas import DetectionArray, SemanticMapMessage
 from semantic_vtr.errors import ConversionError
 
@@ -48,7 +49,6 @@ IMAGE_ENCODINGS: dict[str, tuple[np.dtype[Any], int]] = {
     '32FC1': (np.dtype(np.float32), 1),
 }
 
-_MAX_IMAGE_PIXELS = 8192 * 8192
 
 
 # ------------------------------------------------------------------------------------ time
@@ -82,7 +82,7 @@ def image_to_numpy(msg: Image) -> NDArray[Any]:
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
     if h <= 0 or w <= 0:
         raise ConversionError(f'empty image {w}x{h}')
-    if h * w > _MAX_IMAGE_PIXELS:
+    if h * w > MAX_IMAGE_PIXELS:
         raise ConversionError(f'image too large {w}x{h}')
     row_bytes = w * channels * dtype.itemsize
     if step < row_bytes:
@@ -154,21 +154,6 @@ def image_to_gray(msg: Image) -> NDArray[np.uint8]:
     return cv2.cvtColor(image_to_bgr(msg), cv2.COLOR_BGR2GRAY)
 
 
-def _claimed_size(head: bytes) -> tuple[int, int] | None:
-    """The (width, height) a PNG's or a baseline/progressive JPEG's header claims (read
-    before decoding: a small file may claim an image of gigabytes), None if not found."""
-    if head[:8] == b'\x89PNG\r\n\x1a\n' and len(head) >= 24:
-        return int.from_bytes(head[16:20], 'big'), int.from_bytes(head[20:24], 'big')
-    i = 2 if head[:2] == b'\xff\xd8' else len(head)
-    while i + 9 <= len(head) and head[i] == 0xFF:
-        marker, length = head[i + 1], int.from_bytes(head[i + 2:i + 4], 'big')
-        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):  # a start of frame
-            return int.from_bytes(head[i + 7:i + 9], 'big'), \
-                int.from_bytes(head[i + 5:i + 7], 'big')
-        i += 2 + length
-    return None
-
-
 def compressed_to_numpy(msg: CompressedImage) -> NDArray[Any]:
     """``sensor_msgs/CompressedImage`` (jpeg/png) -> BGR ``(H, W, 3)``, gray or 16-bit array."""
     fmt = (msg.format or '').lower()
@@ -177,8 +162,8 @@ def compressed_to_numpy(msg: CompressedImage) -> NDArray[Any]:
     buf = np.frombuffer(msg.data, dtype=np.uint8)
     if buf.size == 0:
         raise ConversionError('compressed image has no data')
-    claimed = _claimed_size(bytes(msg.data[:65536]))
-    if claimed is not None and claimed[0] * claimed[1] > _MAX_IMAGE_PIXELS:
+    claimed = claimed_size(bytes(msg.data[:HEADER_BYTES]))
+    if claimed is not None and claimed[0] * claimed[1] > MAX_IMAGE_PIXELS:
         raise ConversionError(f'compressed image claims {claimed[0]}x{claimed[1]} px: too large')
     img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
     if img is None:

@@ -5,6 +5,8 @@ import argparse
 import json
 import sys
 
+from semantic_vtr.cli.argtypes import non_negative_float, positive_float
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest='bag_command', metavar='ACTION')
@@ -15,8 +17,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     play = sub.add_parser('play', help='publish a bag on DDS with its original timing')
     play.add_argument('bag')
     play.add_argument('--topics', nargs='*', default=[], help='topics to play (default all)')
-    play.add_argument('--rate', type=float, default=1.0)
-    play.add_argument('--start-offset', type=float, default=0.0, help='[s]')
+    play.add_argument('--rate', type=positive_float, default=1.0)
+    play.add_argument('--start-offset', type=non_negative_float, default=0.0, help='[s]')
     play.add_argument('--loop', action='store_true')
     play.add_argument('--no-clock', action='store_true', help='do not publish /clock')
     play.set_defaults(func=_play)

@@ -9,6 +9,8 @@ import json
 import sys
 from typing import Any, Callable
 
+from semantic_vtr.cli.argtypes import positive_float
+
 BENCHES: dict[str, str] = {
     'sim': 'render rates and the real detector recall on rendered views',
     'detector': 'detector latency (both models, 1/2 threads) and agreement with reference boxes',
@@ -34,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='repeat: through the DDS node graph (the bringup\'s nodes over '
                              'topics) instead of the stages in one process; with --lockstep '
                              '(the default) or --rtf')
-    parser.add_argument('--rtf', type=float, default=None, metavar='FACTOR',
+    parser.add_argument('--rtf', type=positive_float, default=None, metavar='FACTOR',
                         help='repeat --graph: free running at this fraction of real time (1.0: '
                              'real time, the 10 Hz camera), with per-node frames, latency and '
                              'CPU, and the graph\'s peak RSS')

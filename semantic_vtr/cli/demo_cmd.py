@@ -24,6 +24,8 @@ import sys
 import time
 from typing import Any
 
+from semantic_vtr.cli.argtypes import positive_float
+
 DEFAULT_STARTS = ['fwd01', 'fwd04', 'fwd08', 'bwd01', 'bwd03', 'moved_fwd01']
 DEFAULT_CLOSED_LOOP = ['fwd04', 'bwd01']
 
@@ -31,12 +33,12 @@ DEFAULT_CLOSED_LOOP = ['fwd04', 'bwd01']
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--scenario', default='lab')
     parser.add_argument('--out', default='out/demo', help='output directory')
-    parser.add_argument('--rate', type=float, default=4.0, help='DDS replay rate factor')
+    parser.add_argument('--rate', type=positive_float, default=4.0, help='DDS replay rate factor')
     parser.add_argument('--starts', nargs='*', default=DEFAULT_STARTS,
                         help='repeat starts to relocalise')
     parser.add_argument('--closed-loop', nargs='*', default=DEFAULT_CLOSED_LOOP,
                         help='starts repeated closed loop in the simulator')
-    parser.add_argument('--max-repeat-s', type=float, default=120.0,
+    parser.add_argument('--max-repeat-s', type=positive_float, default=120.0,
                         help='simulated time limit of one closed-loop repeat')
     parser.add_argument('--systems', nargs='*', default=None,
                         help='closed-loop systems side by side (default: all four)')

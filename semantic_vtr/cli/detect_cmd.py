@@ -5,19 +5,47 @@ import argparse
 import json
 from pathlib import Path
 import sys
+from typing import Any
+
+from semantic_vtr.cli.argtypes import fraction, positive_int
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('images', nargs='+', help='image files (png, jpg, ...)')
     parser.add_argument('--model', default=None, help='ONNX model (default: YOLOX-Nano)')
     parser.add_argument('--layout', default='auto')
-    parser.add_argument('--score', type=float, default=0.3, help='score threshold')
-    parser.add_argument('--threads', type=int, default=1)
+    parser.add_argument('--score', type=fraction, default=0.3, help='score threshold')
+    parser.add_argument('--threads', type=positive_int, default=1)
     parser.add_argument('--all-classes', action='store_true',
                         help='keep every class (default: the indoor class filter)')
     parser.add_argument('--json', action='store_true', help='print JSON (one document a line)')
     parser.add_argument('--draw', metavar='DIR', help='write images with boxes into DIR')
     parser.set_defaults(func=run)
+
+
+def read_image(path: str) -> tuple[Any, str]:
+    """An image file as 8-bit BGR, gray or BGRA, or (None, why not): unreadable, not an
+    image, claiming more pixels than are decoded, or of a pixel type not handled."""
+    import cv2
+    import numpy as np
+
+    from semantic_vtr.core.image_header import claimed_size, HEADER_BYTES, MAX_IMAGE_PIXELS
+    try:
+        with open(path, 'rb') as f:
+            head = f.read(HEADER_BYTES)
+    except OSError as err:
+        return None, f'cannot read: {err.strerror or err}'
+    size = claimed_size(head)
+    if size is not None and size[0] * size[1] > MAX_IMAGE_PIXELS:
+        return None, f'the file claims {size[0]}x{size[1]} px, more than {MAX_IMAGE_PIXELS}'
+    img = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+    if img is None or img.size == 0:
+        return None, 'cannot decode it as an image'
+    if img.dtype == np.uint16:
+        img = (img >> 8).astype(np.uint8)
+    if img.dtype != np.uint8 or (img.ndim == 3 and img.shape[2] not in (3, 4)):
+        return None, f'unsupported pixels ({img.dtype}, shape {img.shape})'
+    return img, ''
 
 
 def run(args: argparse.Namespace) -> int:
@@ -35,13 +63,11 @@ def run(args: argparse.Namespace) -> int:
                                   class_filter=filt))
     status = 0
     for path in args.images:
-        img = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+        img, why = read_image(path)
         if img is None:
-            sys.stderr.write(f'semantic-vtr detect: error: cannot read image {path}\n')
+            sys.stderr.write(f'semantic-vtr detect: error: {path}: {why}\n')
             status = 1
             continue
-        if img.dtype != 'uint8':
-            img = (img / 256).astype('uint8')
         try:
             res = det.detect(img, frame_id=Path(path).name)
         except ModelError as err:
@@ -65,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
         if args.draw:
             out = Path(args.draw)
             out.mkdir(parents=True, exist_ok=True)
-            cv2.imwrite(str(out / Path(path).name), draw_detections(img if img.ndim == 3 else
-                                                                    cv2.cvtColor(img, cv2.COLOR_GRAY2BGR), res))
+            bgr = img if img.ndim == 3 and img.shape[2] == 3 else cv2.cvtColor(
+                img, cv2.COLOR_GRAY2BGR if img.ndim == 2 else cv2.COLOR_BGRA2BGR)
+            cv2.imwrite(str(out / Path(path).name), draw_detections(bgr, res))
     return status

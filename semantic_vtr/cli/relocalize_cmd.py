@@ -1,5 +1,11 @@
-"""``semantic-vtr relocalize TEACH_MAP REPEAT_MAP [--method paper|robust] [--json]``.
+"""``semantic-vtr relocalize TEACH_MAP REPEAT_MAP [--method paper|robust] [--json]``: the
+relocalizer node's stage (:class:`~semantic_vtr.core.engine.LocalizationStage`) on two map
+files, with its parameters from ``config/relocalizer.yaml`` (or ``--params-file``) and the
+options given: the same estimator, scale prior and view check as on the robot.
 
+The repeat map is a teach-map file (a repeat run's map: its metric scale from odometry sets the
+scale prior, its keyframes the view check) or a ``semantic_map`` JSON document as the mapper
+publishes it (its ``extras.scale_source`` says where its scale came from).
 Exit code 0 when relocalised, 3 when not (the reason is printed), 1 on bad input.
 """
 from __future__ import annotations
@@ -9,8 +15,9 @@ import json
 import math
 from pathlib import Path
 import sys
+from typing import Any
 
-from semantic_vtr.core.relocalization import ObjectSet
+from semantic_vtr.cli.argtypes import fraction, positive_int
 
 EXIT_NOT_RELOCALISED = 3
 
@@ -18,43 +25,55 @@ EXIT_NOT_RELOCALISED = 3
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('teach_map', help='teach-map file')
     parser.add_argument('repeat_map', help='repeat map: a teach-map file or a semantic_map JSON')
-    parser.add_argument('--method', choices=('robust', 'paper'), default='robust')
-    parser.add_argument('--inlier-threshold', type=float, default=0.08,
-                        help='inlier distance as a fraction of the teach map size (robust)')
-    parser.add_argument('--min-inliers', type=int, default=3)
+    parser.add_argument('--method', choices=('robust', 'paper'),
+                        help="the relocalizer's method (default: its parameter file's)")
+    parser.add_argument('--inlier-threshold', type=fraction, metavar='FRACTION',
+                        help="inlier distance as a fraction of the teach map's size (robust; "
+                             "default: the parameter file's)")
+    parser.add_argument('--min-inliers', type=positive_int,
+                        help="objects that must agree (default: the parameter file's)")
+    parser.add_argument('--params-file', help='relocalizer parameters (default: '
+                                              'config/relocalizer.yaml)')
     parser.add_argument('--json', action='store_true')
     parser.set_defaults(func=run)
 
 
-def load_objects(path: str) -> ObjectSet:
-    """Objects of a teach-map file or of a ``semantic_map`` JSON document."""
+def load_repeat(path: str) -> tuple[Any, Any]:
+    """The repeat map as the relocalizer receives it (a ``SemanticMapMessage``) and the
+    repeat run's keyframe camera poses ``(K, 4, 4)`` (None when the file has none)."""
+    from semantic_vtr.core.engine.repeat_engine import keyframe_matrices
     from semantic_vtr.core.schemas import SemanticMapMessage
     from semantic_vtr.core.teach_map import TeachMap
     from semantic_vtr.errors import MapFormatError, SchemaError
-    text = Path(path).read_text() if Path(path).is_file() else None
-    if text is None:
+    p = Path(path)
+    if not p.is_file():
         raise MapFormatError(f'{path}: no such map file')
     try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as err:
-        raise MapFormatError(f'{path}: not valid JSON ({err})') from err
-    if isinstance(doc, dict) and doc.get('schema') == 'semantic_vtr/semantic_map':
-        try:
-            return ObjectSet.from_objects(SemanticMapMessage.from_dict(doc).objects)
-        except SchemaError as err:
-            raise MapFormatError(f'{path}: {err}') from err
-    return ObjectSet.from_objects(TeachMap.load(path).objects)
+        doc = SemanticMapMessage.from_json(p.read_bytes())
+        return doc, None
+    except SchemaError as err:
+        if 'semantic_vtr/semantic_map' in p.read_bytes()[:4096].decode('utf-8', 'replace'):
+            raise MapFormatError(f'{path}: {err}') from err  # it is one, but a bad one
+    m = TeachMap.load(path)
+    live = SemanticMapMessage(0, 'slam_map', m.objects, m.metric_scale, extras={
+        'scale_source': 'odometry' if m.metric_scale else None})
+    return live, keyframe_matrices(m.keyframes) if m.keyframes else None
 
 
 def run(args: argparse.Namespace) -> int:
-    from semantic_vtr.core.relocalization import (relocalize_paper, relocalize_robust,
-                                                  RobustConfig)
-    teach, repeat = load_objects(args.teach_map), load_objects(args.repeat_map)
-    if args.method == 'paper':
-        result = relocalize_paper(teach, repeat)
-    else:
-        result = relocalize_robust(teach, repeat, RobustConfig(
-            inlier_threshold_rel=args.inlier_threshold, min_inliers=args.min_inliers))
+    from semantic_vtr.core.engine import LocalizationStage, LocalizationStageConfig
+    from semantic_vtr.core.params import node_config
+    from semantic_vtr.core.teach_map import TeachMap
+    overrides = {k: v for k, v in (('method', args.method),
+                                   ('inlier_threshold_rel', args.inlier_threshold),
+                                   ('min_inliers', args.min_inliers)) if v is not None}
+    config = node_config(LocalizationStageConfig, 'relocalizer', overrides, args.params_file)
+    stage = LocalizationStage(TeachMap.load(args.teach_map), config)
+    live, keyframes = load_repeat(args.repeat_map)
+    stage.set_keyframes(keyframes)
+    result = stage.on_map(live)
+    if stage.warning:
+        sys.stderr.write(f'warning: {stage.warning}\n')
     if args.json:
         sys.stdout.write(json.dumps(result.to_dict(), indent=1) + '\n')
     else:

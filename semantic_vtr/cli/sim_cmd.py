@@ -7,6 +7,8 @@ import math
 from pathlib import Path
 import sys
 
+from semantic_vtr.cli.argtypes import finite_float
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest='sim_command', metavar='ACTION')
@@ -28,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     plot.set_defaults(func=_plot)
     render = sub.add_parser('render', help='render the robot camera at a pose')
     render.add_argument('scenario')
-    render.add_argument('--pose', nargs=3, type=float, metavar=('X', 'Y', 'YAW_DEG'),
+    render.add_argument('--pose', nargs=3, type=finite_float, metavar=('X', 'Y', 'YAW_DEG'),
                         default=(0.0, 0.0, 0.0))
     render.add_argument('--out', required=True, help='PNG path')
     render.add_argument('--boxes', action='store_true', help='draw ground-truth boxes')

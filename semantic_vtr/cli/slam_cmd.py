@@ -6,12 +6,15 @@ from collections import Counter
 import json
 import sys
 
+from semantic_vtr.cli.argtypes import finite_float
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--bag', required=True)
     parser.add_argument('--out', required=True, help='TUM trajectory file (slam_map frame)')
     parser.add_argument('--keyframes', default=None, help='also write the keyframes (TUM)')
-    parser.add_argument('--pitch-deg', type=float, default=0.0, help='camera pitch (down +)')
+    parser.add_argument('--pitch-deg', type=finite_float, default=0.0,
+                        help='camera pitch (down +)')
     parser.add_argument('--json', action='store_true')
     parser.set_defaults(func=run)
 

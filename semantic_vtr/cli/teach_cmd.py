@@ -12,6 +12,8 @@ from collections import Counter
 import json
 import sys
 
+from semantic_vtr.cli.argtypes import positive_float
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--bag', help='a teach bag (camera, camera_info, odom): offline; '
@@ -32,12 +34,13 @@ def add_live_arguments(parser: argparse.ArgumentParser) -> None:
     live = parser.add_argument_group('live graph (DDS)')
     live.add_argument('--sim', action='store_true', help='run on the simulated TurtleBot2')
     live.add_argument('--scenario', default='lab', help='simulator scenario')
-    live.add_argument('--rtf', type=float, default=0.5,
+    live.add_argument('--rtf', type=positive_float, default=0.5,
                       help='simulator speed relative to the wall clock')
     live.add_argument('--lockstep', action='store_true',
                       help='with --sim: the simulator steps a frame when the graph has answered '
                            'the last (results independent of the machine; --rtf is ignored)')
-    live.add_argument('--timeout', type=float, default=None, help='stop after this many s')
+    live.add_argument('--timeout', type=positive_float, default=None,
+                      help='stop after this many s')
     live.add_argument('--cmd-vel', default='cmd_vel',
                       help='velocity topic (kobuki_ros: commands/velocity)')
     live.add_argument('--remap', nargs='*', default=[], metavar='FROM:=TO',

@@ -132,5 +132,5 @@ class PinholeCamera:
             dist = tuple(float(d) for d in data.get('distortion', ()) or ())  # type: ignore[union-attr]
             return cls(int(data['width']), int(data['height']), fx, fy, cx, cy,  # type: ignore[call-overload]
                        str(data.get('distortion_model', 'plumb_bob')), dist)
-        except (KeyError, TypeError, ValueError, IndexError) as err:
+        except (KeyError, TypeError, ValueError, IndexError, OverflowError) as err:
             raise ConversionError(f'invalid camera description: {err!r}') from err

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from semantic_vtr.core.camera import PinholeCamera
 from semantic_vtr.core.geometry import matrix_from_quat
-from semantic_vtr.core.schemas import MapObject
+from semantic_vtr.core.schemas import MapObject, MAX_OBJECTS
 from semantic_vtr.core.validation import (as_dict, as_float, as_int, as_list, as_str, as_vector,
                                            require)
 from semantic_vtr.errors import ConversionError, MapFormatError
@@ -31,6 +31,7 @@ LOG = logging.getLogger(__name__)
 
 MAP_FORMAT = 'semantic_vtr.teach_map'
 MAP_VERSION = 1
+MAX_KEYFRAMES = 100_000  # hours of driving; more is a broken file
 
 # Migrations from version N to N+1 (dict -> dict). Empty while only version 1 exists; a new
 # version adds an entry here so that maps written by an older release keep loading.
@@ -174,10 +175,11 @@ class TeachMap:
             except ConversionError as err:
                 raise E(f'camera: {err}') from err
         det = as_dict(doc.get('detector', {}), 'detector', E)
-        classes = as_list(det.get('classes', []), 'detector.classes', E)
+        classes = as_list(det.get('classes', []), 'detector.classes', E, max_length=1000)
         scale = doc.get('metric_scale')
-        objects = as_list(require(doc, 'objects', '', E), 'objects', E)
-        keyframes = as_list(require(doc, 'keyframes', '', E), 'keyframes', E)
+        objects = as_list(require(doc, 'objects', '', E), 'objects', E, max_length=MAX_OBJECTS)
+        keyframes = as_list(require(doc, 'keyframes', '', E), 'keyframes', E,
+                            max_length=MAX_KEYFRAMES)
         objs = tuple(MapObject.from_dict(o, f'objects[{i}]', E) for i, o in enumerate(objects))
         ids = [o.id for o in objs]
         if len(set(ids)) != len(ids):

@@ -22,6 +22,7 @@ from semantic_vtr.core.relocalization import (ObjectSet, RelocalizationResult, R
                                               RobustConfig, SCALE_SOURCES, with_scale_prior)
 from semantic_vtr.core.schemas import SemanticMapMessage
 from semantic_vtr.core.teach_map import TeachMap
+from semantic_vtr.errors import MapFormatError
 
 __all__ = ['LocalizationStageConfig', 'LocalizationStage']
 
@@ -43,7 +44,12 @@ class LocalizationStage:
     """:class:`~semantic_vtr.core.relocalization.Relocalizer` with the graph's rules."""
 
     def __init__(self, teach: TeachMap, config: LocalizationStageConfig | None = None) -> None:
+        """MapFormatError for a teach map whose vertical is not its z axis (the 4-DoF model
+        rotates about z; such a map would be matched about the wrong axis)."""
         self.config = config or LocalizationStageConfig()
+        if not np.allclose(teach.up_axis, (0.0, 0.0, 1.0), atol=1e-6):
+            raise MapFormatError(f'teach map up_axis {list(teach.up_axis)}: only [0, 0, 1] '
+                                 '(z up, REP-103) is supported')
         self.teach = teach
         # the view check (negative evidence) needs the camera and the teach map's scale
         self.relocalizer = Relocalizer(ObjectSet.from_objects(teach.objects),

@@ -1,0 +1,196 @@
+"""The command line on a corpus of bad inputs (generated here, none committed): every one ends
+with one line naming the problem and exit 1 (or a usage error, 2), no traceback, and never the
+command line's last-resort 'internal error' (a bug: the input got past every check)."""
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+from typing import Any, Iterator
+
+import cv2
+import numpy as np
+import pytest
+
+from semantic_vtr.cli.main import main as cli_main
+from semantic_vtr.core.camera import PinholeCamera
+from semantic_vtr.core.detector import default_model_path
+from semantic_vtr.core.geometry import quat_from_matrix
+from semantic_vtr.core.schemas import MapObject
+from semantic_vtr.core.teach_map import Keyframe, TeachMap
+
+LOOK_X = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+# the values that a hand edit, a bug or an attacker puts where a field belongs
+ODD: tuple[Any, ...] = (None, True, -1, 10 ** 4000, 1e308, 'x', '\ud800', [], [5], [[1]], {},
+                        {'a': 1}, [None] * 3)
+
+
+def _valid_map() -> TeachMap:
+    rng = np.random.default_rng(7)
+    labels = ['chair', 'tv', 'plant', 'chair', 'bottle', 'couch', 'tv', 'clock']
+    objs = tuple(MapObject(i, lbl, 0, (float(rng.uniform(-4, 4)), float(rng.uniform(-3, 3)),
+                                       float(rng.uniform(0, 1))), observations=3, spread=0.02)
+                 for i, lbl in enumerate(labels))
+    q = tuple(float(v) for v in quat_from_matrix(LOOK_X))
+    kfs = tuple(Keyframe(k, (0.3 * k, 0.0, 0.45), q) for k in range(10))  # type: ignore[arg-type]
+    return TeachMap(objects=objs, keyframes=kfs, metric_scale=1.1,
+                    camera=PinholeCamera(640, 360, 264.5, 264.5, 319.5, 179.5))
+
+
+def _mutations(doc: dict[str, Any]) -> Iterator[tuple[str, Any]]:
+    """Each field (top level, the first object's, keyframe's and the camera's) set to each odd
+    value; then whole-document damage."""
+    places: list[tuple[str, Any, str]] = [('', doc, k) for k in doc]
+    for key in ('objects', 'keyframes'):
+        if doc.get(key):
+            places += [(f'{key}[0].', doc[key][0], k) for k in doc[key][0]]
+    if isinstance(doc.get('camera'), dict):
+        places += [('camera.', doc['camera'], k) for k in doc['camera']]
+    for prefix, container, key in places:
+        for value in ODD:
+            original = container[key]
+            container[key] = value
+            yield f'{prefix}{key}={_short(value)}', copy.deepcopy(doc)
+            container[key] = original
+        original = container.pop(key)
+        yield f'{prefix}{key} missing', copy.deepcopy(doc)
+        container[key] = original
+    yield 'up_axis x', dict(doc, up_axis=[1.0, 0.0, 0.0])
+    yield 'objects[0].position 1e308', _with(doc, 'objects', 0, 'position', [1e308] * 3)
+    yield 'duplicate object ids', dict(doc, objects=[doc['objects'][0]] * 2)
+    yield '20000 objects', dict(doc, objects=[dict(doc['objects'][0], id=i)
+                                              for i in range(20_000)])
+
+
+def _with(doc: dict[str, Any], key: str, i: int, field: str, value: Any) -> dict[str, Any]:
+    out = copy.deepcopy(doc)
+    out[key][i][field] = value
+    return out
+
+
+def _short(v: Any) -> str:
+    return f'<{len(str(v))} digits>' if isinstance(v, int) and abs(v) > 10 ** 20 else repr(v)
+
+
+def _raw_files() -> Iterator[tuple[str, bytes]]:
+    yield 'empty file', b''
+    yield 'not UTF-8', b'\xff\xfe{"format": 1}\xc3\x28'
+    yield 'truncated', b'{"format": "semantic_vtr/teach_map", "objects": [{"id": 1'
+    yield '5000-digit integer', b'{"version": ' + b'9' * 5000 + b'}'
+    yield 'deep nesting', b'[' * 100_000 + b']' * 100_000
+    yield 'a list', b'[1, 2, 3]'
+    yield 'NaN literal', b'{"metric_scale": NaN}'
+
+
+def _cases(tmp_path: Path) -> Iterator[tuple[str, Path]]:
+    base = json.loads(_valid_map().to_json())
+    for i, (name, doc) in enumerate(_mutations(base)):
+        p = tmp_path / f'm{i}.json'
+        p.write_text(json.dumps(doc, allow_nan=True))
+        yield name, p
+    for i, (name, data) in enumerate(_raw_files()):
+        p = tmp_path / f'raw{i}.json'
+        p.write_bytes(data)
+        yield name, p
+    yield 'a directory', tmp_path
+    yield 'missing file', tmp_path / 'nope.json'
+
+
+def _run(argv: list[str], capsys: Any) -> tuple[int, str]:
+    try:
+        rc = cli_main(argv)
+    except SystemExit as exc:  # argparse's usage errors
+        rc = int(exc.code or 0)
+    return rc, capsys.readouterr().err
+
+
+def _check(name: str, argv: list[str], rc: int, err: str, problems: list[str]) -> None:
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    if 'Traceback' in err or 'internal error' in err:
+        problems.append(f'{name}: {argv[:2]}: {lines[-1] if lines else err}')
+    elif rc == 1 and not (lines and lines[-1].startswith('semantic-vtr ')):
+        problems.append(f'{name}: {argv[:2]}: exit 1 without a one-line reason: {lines[-3:]}')
+
+
+def test_bad_map_files_give_one_line_and_exit_1(tmp_path, capsys):
+    good = tmp_path / 'good.json'
+    _valid_map().save(good)
+    refused, problems, accepted = 0, [], []
+    corpus = tmp_path / 'corpus'
+    corpus.mkdir()
+    for name, path in _cases(corpus):
+        for argv in (['map', 'validate', str(path)], ['map', 'show', '--json', str(path)],
+                     ['relocalize', str(good), str(path)], ['relocalize', str(path), str(good)]):
+            rc, err = _run(argv, capsys)
+            _check(name, argv, rc, err, problems)
+            refused += rc == 1
+            if rc == 0 and argv[1] == 'validate':
+                accepted.append(name)
+    assert not problems, f'{len(problems)} bad outcomes: {problems[:8]}'
+    assert refused >= 300, refused
+    # what a validating reader may take: the free-form or optional fields, and values the
+    # format allows (no objects, no keyframes, any label, any finite position or spread, any
+    # unit vertical: the relocaliser refuses what it cannot use)
+    free = ('metadata', 'created', 'detector', 'frame_id', 'camera', 'metric_scale',
+            'objects=[]', 'keyframes=[]', "objects[0].label='x'", 'objects[0].spread=1e+308',
+            'up_axis x', 'objects[0].position 1e308')
+    wrong = [a for a in accepted if not a.startswith(free) and 'missing' not in a]
+    assert not wrong, f'accepted as valid: {wrong}'
+
+
+def test_a_plot_of_absurd_positions_does_not_fail_badly(tmp_path, capsys):
+    doc = json.loads(_valid_map().to_json())
+    path = tmp_path / 'far.json'
+    path.write_text(json.dumps(_with(doc, 'objects', 0, 'position', [1e308, -1e308, 0.0])))
+    rc, err = _run(['map', 'show', str(path), '--plot', str(tmp_path / 'p.png')], capsys)
+    problems: list[str] = []
+    _check('1e308 positions', ['map', 'show'], rc, err, problems)
+    assert not problems and rc in (0, 1), (rc, err)
+
+
+def _image_files(tmp_path: Path) -> Iterator[Path]:
+    def write(name: str, data: bytes) -> Path:
+        p = tmp_path / name
+        p.write_bytes(data)
+        return p
+    ok, strip = cv2.imencode('.png', np.zeros((2, 10000, 3), np.uint8))
+    ok, tall = cv2.imencode('.png', np.zeros((10000, 2, 3), np.uint8))
+    ok, one = cv2.imencode('.png', np.zeros((1, 1, 3), np.uint8))
+    ok, deep = cv2.imencode('.png', np.zeros((48, 64), np.uint16))
+    png = b'\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR' + (60000).to_bytes(4, 'big') * 2 + \
+        b'\x08\x02\x00\x00\x00' + bytes(64)
+    yield write('strip.png', strip.tobytes())
+    yield write('tall.png', tall.tobytes())
+    yield write('one.png', one.tobytes())
+    yield write('deep.png', deep.tobytes())
+    yield write('claims_huge.png', png)
+    yield write('empty.png', b'')
+    yield write('garbage.jpg', bytes(range(256)) * 8)
+    yield write('text.jpg', b'hello')
+    yield tmp_path / 'missing.png'
+    yield tmp_path
+
+
+def test_detect_on_bad_images_never_fails_badly(tmp_path, capsys):
+    model = default_model_path()
+    if not model.is_file():
+        pytest.skip(f'no detector model at {model}')
+    problems: list[str] = []
+    for path in _image_files(tmp_path):
+        rc, err = _run(['detect', str(path), '--model', str(model)], capsys)
+        _check(path.name, ['detect', str(path)], rc, err, problems)
+        assert rc in (0, 1)
+    assert not problems, problems
+
+
+def test_bad_arguments_are_usage_errors(tmp_path, capsys):
+    problems: list[str] = []
+    for argv in (['repeat', '--map', 'x.json', '--sim', '--rtf', '-1'],
+                 ['repeat', '--map', 'x.json', '--sim', '--rtf', 'nan'],
+                 ['bench', 'repeat', '--graph', '--rtf', '-1'],
+                 ['relocalize', 'a.json', 'b.json', '--inlier-threshold', 'nan'],
+                 ['relocalize', 'a.json', 'b.json', '--min-inliers', '-3']):
+        rc, err = _run(argv, capsys)
+        _check(' '.join(argv), argv, rc, err, problems)
+        assert rc in (1, 2), (argv, rc, err)
+    assert not problems, problems
