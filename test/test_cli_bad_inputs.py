@@ -194,3 +194,49 @@ def test_bad_arguments_are_usage_errors(tmp_path, capsys):
         _check(' '.join(argv), argv, rc, err, problems)
         assert rc in (1, 2), (argv, rc, err)
     assert not problems, problems
+
+
+def _bag(path: Path, images: list[Any], width: int = 64, height: int = 48) -> Path:
+    """A bag of ``images`` (CompressedImage messages or arrays) and a camera_info of
+    ``width`` x ``height``."""
+    from semantic_vtr import conversions as cv
+    from semantic_vtr.io.bag import BagWriter
+    with BagWriter(path) as bag:
+        for i, img in enumerate(images):
+            t = 1_000_000_000 + i * 100_000_000
+            msg = img if not isinstance(img, np.ndarray) else \
+                cv.numpy_to_compressed(img, 'jpeg', t, 'camera')
+            msg.header = cv.make_header(t, 'camera')
+            bag.write('/camera/image_raw/compressed', t, msg)
+            bag.write('/camera/camera_info', t, cv.camera_to_camera_info(
+                PinholeCamera(width, height, 50.0, 50.0, width / 2, height / 2), t, 'camera'))
+    return path
+
+
+def test_bags_slam_and_teach_cannot_use_are_one_line_and_exit_1(tmp_path, capsys):
+    """Every image undecodable, images of another size than the camera_info, one frame:
+    one line saying why, exit 1 (not an error per frame and NaN figures)."""
+    from sensor_msgs.msg import CompressedImage
+    rng = np.random.default_rng(2)
+    junk = [CompressedImage(format='jpeg', data=bytes(rng.integers(0, 255, 300, np.uint8)))
+            for _ in range(30)]
+    frames = [rng.integers(0, 255, (48, 64, 3), np.uint8) for _ in range(30)]
+    bags = {'undecodable': (_bag(tmp_path / 'junk.mcap', junk), 'could be decoded'),
+            'size mismatch': (_bag(tmp_path / 'size.mcap', frames, 128, 96),
+                              'does not match camera_info'),
+            'one frame': (_bag(tmp_path / 'one.mcap', frames[:1]), 'tracked none')}
+    problems: list[str] = []
+    model = default_model_path()
+    for name, (bag, why) in bags.items():
+        runs = [['slam', '--bag', str(bag), '--out', str(tmp_path / 'o.tum')]]
+        if model.is_file():
+            runs.append(['teach', '--bag', str(bag), '--out', str(tmp_path / 'o.json'),
+                         '--model', str(model)])
+        for argv in runs:
+            rc, err = _run(argv, capsys)
+            _check(name, argv, rc, err, problems)
+            lines = [ln for ln in err.splitlines() if ln.strip()]
+            assert rc == 1 and len(lines) <= 3, (name, argv[0], rc, lines[-5:])
+            if argv[0] == 'slam' or name != 'one frame':
+                assert why in lines[-1], (name, argv[0], lines[-1])
+    assert not problems, problems

@@ -7,6 +7,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from semantic_vtr.core.geometry import quat_from_matrix, umeyama_alignment
+from semantic_vtr.core.teach_map import atomic_write_text
 
 __all__ = ['ate_sim3', 'write_tum', 'path_length']
 
@@ -34,7 +35,8 @@ def ate_sim3(estimate: NDArray[np.floating], truth: NDArray[np.floating]
 
 
 def write_tum(path: str | Path, stamps_ns: list[int], poses: list[NDArray[np.float64]]) -> Path:
-    """``timestamp tx ty tz qx qy qz qw`` per line (TUM RGB-D format)."""
+    """``timestamp tx ty tz qx qy qz qw`` per line (TUM RGB-D format), written atomically
+    (MapFormatError when it cannot be)."""
     lines = []
     for t, T in zip(stamps_ns, poses):
         q = quat_from_matrix(T[:3, :3])
@@ -42,5 +44,4 @@ def write_tum(path: str | Path, stamps_ns: list[int], poses: list[NDArray[np.flo
                      f'{q[0]:.7f} {q[1]:.7f} {q[2]:.7f} {q[3]:.7f}')
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text('\n'.join(lines) + '\n')
-    return p
+    return atomic_write_text(p, '\n'.join(lines) + '\n')  # a full disk keeps an older file

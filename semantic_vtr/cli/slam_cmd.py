@@ -28,15 +28,20 @@ def run(args: argparse.Namespace) -> int:
     from semantic_vtr.core.mount import CameraMount
     from semantic_vtr.core.slam import SlamConfig
     from semantic_vtr.io.offline_slam import run_slam
+    from semantic_vtr.errors import BagError
     res = run_slam(args.bag, SlamConfig(mount=CameraMount(pitch_rad=math.radians(
         args.pitch_deg))))
+    if not res.frames:
+        raise BagError(f'{args.bag}: no frame to run SLAM on: {res.why_nothing()}')
     idx = res.tracked()
     write_tum(args.out, [res.frames[i].stamp_ns for i in idx],
               [res.frames[i].T_map_cam for i in idx])  # type: ignore[misc]
     if args.keyframes and res.slam is not None:
         kfs = res.slam.keyframe_poses_map
         write_tum(args.keyframes, [t for t, _ in kfs], [T for _, T in kfs])
-    summary = {'bag': args.bag, 'frames': len(res.frames), 'tracked_frames': len(idx),
+    summary = {'bag': args.bag, 'images': res.images, 'undecodable_images': res.undecodable,
+               'refused_images': sum(res.refused.values()),
+               'frames': len(res.frames), 'tracked_frames': len(idx),
                'states': dict(Counter(f.state.value for f in res.frames)),
                'keyframes': len(res.slam.keyframes) if res.slam else 0,
                'median_latency_ms': round(float(np.median([f.latency_ms for f in res.frames])),
@@ -54,4 +59,9 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.write(json.dumps(summary, indent=1) + '\n')
     else:
         sys.stdout.write('\n'.join(f'{k}: {v}' for k, v in summary.items()) + '\n')
-    return 0 if idx else 1
+    if not idx:
+        sys.stderr.write(f'semantic-vtr slam: error: {args.bag}: SLAM tracked none of its '
+                         f'{len(res.frames)} frames (it needs motion with parallax to '
+                         'initialise)\n')
+        return 1
+    return 0

@@ -48,12 +48,23 @@ def add_live_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def remappings(items: list[str]) -> dict[str, str]:
+    """``FROM:=TO`` items as a dict; ConfigError naming a malformed one or a bad topic name."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_topic_name import validate_topic_name
+
     from semantic_vtr.errors import ConfigError
     out = {}
     for item in items:
         src, sep, dst = item.partition(':=')
         if not sep or not src or not dst:
             raise ConfigError(f'a remapping is FROM:=TO, got {item!r}')
+        for name in (src, dst):
+            try:
+                validate_topic_name(name)
+            except InvalidTopicNameException as err:
+                why = str(err).splitlines()[0].removeprefix('Invalid topic name: ')
+                raise ConfigError(f'remapping {item!r}: {name!r} is no topic name ({why})') \
+                    from None
         out[src] = dst
     return out
 
@@ -83,10 +94,15 @@ def run(args: argparse.Namespace) -> int:
         return run_live(args, {'mode': 'teach', 'map_path': args.out,
                                'sim_start': 'teach' if args.sim else None})
     from semantic_vtr.core.mapper import MapperConfig
+    from semantic_vtr.errors import BagError
+    from semantic_vtr.io.offline_slam import why_no_frames
     from semantic_vtr.io.offline_teach import teach_from_bag
     run_ = teach_from_bag(args.bag, args.model, MapperConfig(lifting=args.lifting,
                                                             fusion=args.lifting),
                           detections=args.detections)
+    if run_.frames == sum(run_.refused.values()):  # nothing reached SLAM
+        raise BagError(f'{args.bag}: no frame to teach on: '
+                       f'{why_no_frames(run_.frames, run_.undecodable, run_.refused)}')
     m = run_.teach_map
     path = m.save(args.out)
     summary = {'map': str(path), 'objects': len(m.objects),
@@ -105,4 +121,9 @@ def run(args: argparse.Namespace) -> int:
             sys.stdout.write(f'  {o.id:3d} {o.label:<14} ({o.position[0]: .3f}, '
                              f'{o.position[1]: .3f}, {o.position[2]: .3f})  obs '
                              f'{o.observations}\n')
-    return 0 if m.objects else 1
+    if not m.objects:
+        sys.stderr.write(f'semantic-vtr teach: error: {args.bag}: no object was mapped '
+                         f'({run_.tracked} of {run_.frames} frames tracked by SLAM): a repeat '
+                         'could not relocalise on this map\n')
+        return 1
+    return 0

@@ -50,6 +50,8 @@ class BagStreams:
     GT_TOPICS = ('/ground_truth/pose', 'ground_truth/pose')
 
     def __init__(self, path: str | Path, camera: PinholeCamera | None = None) -> None:
+        self.path = str(path)
+        self.undecodable = 0  # images frames() skipped
         self.reader = BagReader(path)
         self.image_topic = find_topic(self.reader, self.IMAGE_TOPICS)
         if self.image_topic is None:
@@ -100,7 +102,8 @@ class BagStreams:
         return odometry_at(self._odom_stamps, self.odom, stamp_ns)
 
     def frames(self) -> Iterator[CameraFrame]:
-        """Camera frames in time order (undecodable images are skipped with a log line)."""
+        """Camera frames in time order (undecodable images are skipped and counted in
+        :attr:`undecodable`: the first and the count logged)."""
         topics = [self.image_topic] + ([self.gt_topic] if self.gt_topic else [])
         last_gt: dict[int, tuple[float, float, float]] = {}
         pending: list[tuple[int, NDArray[np.uint8]]] = []
@@ -112,7 +115,9 @@ class BagStreams:
             try:
                 img = cv.any_image_to_bgr(msg)
             except ConversionError as err:
-                LOG.error('skipping an image at %d: %s', m.log_time_ns, err)
+                self.undecodable += 1
+                if self.undecodable == 1:  # the first says why; the count comes at the end
+                    LOG.error('skipping an image at %d: %s', m.log_time_ns, err)
                 continue
             pending.append((cv.stamp_to_ns(msg.header.stamp), img))
             # ground truth arrives with the same stamp; emit frames whose gt is known or late
@@ -121,3 +126,5 @@ class BagStreams:
                 yield CameraFrame(t, im, self.odom_at(t), last_gt.pop(t, None))
         for t, im in pending:
             yield CameraFrame(t, im, self.odom_at(t), last_gt.pop(t, None))
+        if self.undecodable > 1:
+            LOG.error('%d images of %s could not be decoded', self.undecodable, self.path)

@@ -1,6 +1,7 @@
 """Teach offline on a bag: SLAM + detector + mapper in one process, no DDS, deterministic."""
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field, replace
 import logging
 from pathlib import Path
@@ -37,6 +38,8 @@ class TeachRun:
     mapping_ms: list[float] = field(default_factory=list)
     frames: int = 0
     tracked: int = 0
+    undecodable: int = 0  # images of the bag that could not be decoded
+    refused: Counter[str] = field(default_factory=Counter)  # SLAM's reasons, images refused
     image_keyframes: list[Any] = field(default_factory=list)  # KeyframeFeatures (baseline)
 
 
@@ -81,7 +84,9 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
             break
         run.frames += 1
         gray = cv2.cvtColor(fr.image_bgr, cv2.COLOR_BGR2GRAY)
-        if slam.refuse(fr.stamp_ns, gray.shape[1], gray.shape[0]) is not None:
+        why = slam.refuse(fr.stamp_ns, gray.shape[1], gray.shape[0])
+        if why is not None:
+            run.refused[why] += 1
             continue
         step = slam.process(gray, fr.stamp_ns, fr.odom)
         if mapping.new_map(step.map_id):  # a new SLAM map: the objects so far are elsewhere
@@ -108,6 +113,7 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
         mapping.update(fr.stamp_ns, pose_as_sent(out.T_map_cam), out.points_xyz, out.points_uv,
                        dets)
         run.mapping_ms.append((time.perf_counter() - t0) * 1e3)
+    run.undecodable = streams.undecodable
     meta: dict[str, Any] = {'bag': str(bag), 'frames': run.frames, 'tracked_frames': run.tracked,
                             'lifting': run.mapper.cfg.lifting, 'mapper_stats': run.mapper.stats}
     meta.update({f'bag_{k}': v for k, v in streams.metadata.items()})
