@@ -240,3 +240,83 @@ def test_bags_slam_and_teach_cannot_use_are_one_line_and_exit_1(tmp_path, capsys
             if argv[0] == 'slam' or name != 'one frame':
                 assert why in lines[-1], (name, argv[0], lines[-1])
     assert not problems, problems
+
+
+def _onnx_model(path: Path, in_type: int, shape: list[int]) -> Path:
+    """A model whose output is a constant of a YOLOX-like shape, its input of this type."""
+    from onnx import helper, save, TensorProto
+    out = [1, 3549, 85]
+    graph = helper.make_graph(
+        [helper.make_node('ConstantOfShape', ['s'], ['y'],
+                          value=helper.make_tensor('v', TensorProto.FLOAT, [1], [0.0]))],
+        'g', [helper.make_tensor_value_info('x', in_type, shape)],
+        [helper.make_tensor_value_info('y', TensorProto.FLOAT, out)],
+        initializer=[helper.make_tensor('s', TensorProto.INT64, [3], out)])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid('', 13)])
+    model.ir_version = 8
+    save(model, str(path))
+    return path
+
+
+def test_detect_with_models_it_cannot_use(tmp_path, capsys):
+    from onnx import TensorProto
+    ok, png = cv2.imencode('.png', np.zeros((48, 64, 3), np.uint8))
+    image = tmp_path / 'i.png'
+    image.write_bytes(png.tobytes())
+    models = {'uint8 input': _onnx_model(tmp_path / 'u8.onnx', TensorProto.UINT8, [1, 3, 64, 64]),
+              'float16 input': _onnx_model(tmp_path / 'f16.onnx', TensorProto.FLOAT16,
+                                           [1, 3, 64, 64]),
+              'batch of 2': _onnx_model(tmp_path / 'b2.onnx', TensorProto.FLOAT, [2, 3, 64, 64]),
+              'not a model': tmp_path / 'i.png', 'missing': tmp_path / 'none.onnx'}
+    problems: list[str] = []
+    for name, model in models.items():
+        rc, err = _run(['detect', str(image), '--model', str(model)], capsys)
+        _check(name, ['detect', '--model'], rc, err, problems)
+        assert rc == 1, (name, rc, err)
+    rc, err = _run(['detect', str(image), '--model', str(_onnx_model(
+        tmp_path / 'fine.onnx', TensorProto.FLOAT, [1, 3, 64, 64]))], capsys)
+    assert rc == 0, err  # the same model with a float input is used
+    assert not problems, problems
+
+
+def _scenario_mutations(doc: dict[str, Any]) -> Iterator[tuple[str, Any]]:
+    """Each top-level key and each key one level down (the room, camera, robot, teach,
+    the first object and the first repeat start) set to each odd value, or missing."""
+    places: list[tuple[str, Any, Any]] = [('', doc, k) for k in doc]
+    for key, value in doc.items():
+        if isinstance(value, dict):
+            places += [(f'{key}.', value, k) for k in value]
+        elif isinstance(value, list) and value and isinstance(value[0], dict):
+            places += [(f'{key}[0].', value[0], k) for k in value[0]]
+    for prefix, container, key in places:
+        for value in ODD[:9] + (float('nan'), -1e9):
+            original = container[key]
+            container[key] = value
+            yield f'{prefix}{key}={_short(value)}', copy.deepcopy(doc)
+            container[key] = original
+
+
+def test_bad_scenarios_give_one_line_and_exit_1(tmp_path, capsys):
+    import yaml
+    from semantic_vtr.share import config_path
+    doc = yaml.safe_load(config_path('scenario_lab.yaml').read_text())
+    problems: list[str] = []
+    refused = 0
+    for i, (name, bad) in enumerate(_scenario_mutations(doc)):
+        path = tmp_path / f's{i}.yaml'
+        try:
+            path.write_text(yaml.safe_dump(bad))
+        except UnicodeEncodeError:  # (a lone surrogate YAML cannot hold)
+            continue
+        rc, err = _run(['sim', 'check', str(path)], capsys)
+        _check(name, ['sim', 'check'], rc, err, problems)
+        refused += rc == 1
+    for name, text in (('empty', ''), ('a list', '[1, 2]'), ('not YAML', 'a: [1, 2'),
+                       ('tabs', 'a:\n\t- 1'), ('deep', '[' * 10000 + ']' * 10000)):
+        path = tmp_path / 'raw.yaml'
+        path.write_text(text)
+        rc, err = _run(['sim', 'check', str(path)], capsys)
+        _check(name, ['sim', 'check'], rc, err, problems)
+        assert rc == 1, (name, err)
+    assert not problems, f'{len(problems)} bad outcomes: {problems[:8]}'
+    assert refused >= 200, refused

@@ -1,4 +1,4 @@
-"""``semantic-vtr sim assets|record|plot|render``: the simulated world."""
+"""``semantic-vtr sim assets|check|record|plot|render``: the simulated world."""
 from __future__ import annotations
 
 import argparse
@@ -15,6 +15,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     assets = sub.add_parser('assets', help='convert the furniture models and textures (cached)')
     assets.add_argument('--scenario', default=None, help='only the models of this scenario')
     assets.set_defaults(func=_assets)
+    check = sub.add_parser('check', help='validate a scenario: its room, objects, teach route '
+                                         'and repeat starts')
+    check.add_argument('scenario', help='scenario YAML or name')
+    check.set_defaults(func=_check)
     rec = sub.add_parser('record', help='record the teach drive and repeat starts as MCAP bags')
     rec.add_argument('scenario', help='scenario YAML (e.g. config/scenario_lab.yaml) or name')
     rec.add_argument('--out', required=True, help='output directory')
@@ -48,6 +52,18 @@ def _assets(args: argparse.Namespace) -> int:
         keys = sorted({o.model for o in load_scenario(resolve_scenario(args.scenario)).objects})
     models = ensure_assets(specs, default_cache_dir(), keys)
     sys.stdout.write(f'{len(models)} furniture models ready in {default_cache_dir()}/assets\n')
+    return 0
+
+
+def _check(args: argparse.Namespace) -> int:
+    from semantic_vtr.io.sim_recorder import plan_runs
+    from semantic_vtr.sim.scenario import load_scenario, resolve_scenario
+    scenario = load_scenario(resolve_scenario(args.scenario))
+    runs = plan_runs(scenario)
+    kinds = {k: sum(r.kind == k for r in runs) for k in sorted({r.kind for r in runs})}
+    sys.stdout.write(f'{args.scenario}: valid scenario {scenario.name!r}: '
+                     f'{len(scenario.objects)} objects, '
+                     + ', '.join(f'{n} {k}' for k, n in kinds.items()) + ' runs\n')
     return 0
 
 

@@ -214,9 +214,18 @@ class Detector:
         if len(inputs) != 1:
             raise ModelError(f'{path}: expected one input, found {len(inputs)}')
         shape = inputs[0].shape
-        if len(shape) != 4 or shape[1] != 3 or not all(isinstance(s, int) for s in shape[2:]):
+        one_image = len(shape) == 4 and (shape[0] == 1 or not isinstance(shape[0], int))
+        if not one_image or shape[1] != 3 or not all(isinstance(s, int) and 0 < s <= 4096
+                                                     for s in shape[2:]):
             raise ModelError(f'{path}: input {inputs[0].name!r} has shape {shape}; expected a '
                              f'fixed [1, 3, H, W] (export with a static image size)')
+        if inputs[0].type != 'tensor(float)':
+            raise ModelError(f'{path}: input {inputs[0].name!r} is a {inputs[0].type}; '
+                             'expected tensor(float) (a float32 image)')
+        if not outputs or outputs[0].type != 'tensor(float)':
+            raise ModelError(f'{path}: output is a '
+                             f'{outputs[0].type if outputs else "nothing"}; expected '
+                             'tensor(float)')
         self.input_name = inputs[0].name
         self.input_hw = (int(shape[2]), int(shape[3]))
         self.output_name = outputs[0].name

@@ -5,6 +5,7 @@ New rooms are data, not code. Angles in the YAML are in degrees (``*_deg``), len
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field, replace
 import math
 from pathlib import Path
@@ -183,56 +184,92 @@ def load_scenario(path: str | Path) -> Scenario:
     p = Path(path)
     try:
         doc = yaml.safe_load(p.read_text())
-    except (OSError, yaml.YAMLError) as err:
-        raise ConfigError(f'{p}: cannot read scenario: {err}') from err
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, RecursionError) as err:
+        why = 'nested too deeply' if isinstance(err, RecursionError) else \
+            ' '.join(str(err).split())[:300]
+        raise ConfigError(f'{p}: cannot read scenario: {why}') from None
     try:
-        room = doc['room']
-        sx, sy = (float(v) for v in room['size'])
-        objects = []
-        names = set()
-        for o in doc['objects']:
-            name = str(o['name'])
-            if name in names:
-                raise ConfigError(f'duplicate object name {name!r}')
-            names.add(name)
-            x, y = float(o['x']), float(o['y'])
-            if not (abs(x) < sx / 2 and abs(y) < sy / 2):
-                raise ConfigError(f'object {name!r} at ({x}, {y}) is outside the room')
-            objects.append(ObjectPlacement(name, str(o['model']), x, y,
-                                           math.radians(float(o.get('yaw_deg', 0.0))),
-                                           float(o.get('z', 0.0))))
-        props = tuple(Prop(float(p['x']), float(p['y']),
-                           tuple(float(v) for v in p['size']),  # type: ignore[arg-type]
-                           math.radians(float(p.get('yaw_deg', 0.0))), float(p.get('z', 0.0)),
-                           tuple(float(v) for v in p.get('rgba', (0.45, 0.33, 0.22, 1.0))))
-                      for p in doc.get('props', []) or [])
-        teach = doc['teach']
-        waypoints = tuple((float(a), float(b)) for a, b in teach['waypoints'])
-        if len(waypoints) < 2:
-            raise ConfigError('teach.waypoints needs at least two points')
-        cam_doc = dict(doc.get('camera', {}) or {})
-        pitch_deg = float(cam_doc.pop('pitch_deg', 0.0))
-        cam = CameraConfig(**cam_doc, pitch_rad=math.radians(pitch_deg))
-        robot = RobotConfig(**doc.get('robot', {}))
-        repeat = doc.get('repeat', {})
-        moved = {str(k): (float(v[0]), float(v[1]), math.radians(float(v[2])))
-                 for k, v in (doc.get('moved_objects') or {}).items()}
-        unknown = set(moved) - names
-        if unknown:
-            raise ConfigError(f'moved_objects names unknown objects {sorted(unknown)}')
-        return Scenario(
-            name=str(doc.get('name', p.stem)), room_size=(sx, sy),
-            wall_height=_f(room, 'wall_height', 2.8), texture_seed=int(room.get('texture_seed', 1)),
-            objects=tuple(objects), teach_waypoints=waypoints,
-            teach_start_yaw_rad=math.radians(float(teach.get('start_yaw_deg', 0.0))),
-            forward_starts=tuple(_start(f'fwd{i + 1:02d}', v)
-                                 for i, v in enumerate(repeat.get('forward', []))),
-            backward_starts=tuple(_start(f'bwd{i + 1:02d}', v)
-                                  for i, v in enumerate(repeat.get('backward', []))),
-            moved_objects=moved, props=props, camera=cam, robot=robot,
-            teach_speed_mps=float(teach.get('speed_mps', 0.3)), seed=int(doc.get('seed', 0)),
-            path=p)
+        scenario = _scenario(doc, p)
+        _check_finite(scenario, 'scenario')
+        return scenario
     except ConfigError as err:
         raise ConfigError(f'{p}: {err}') from err
-    except (KeyError, TypeError, ValueError) as err:
-        raise ConfigError(f'{p}: invalid scenario ({type(err).__name__}: {err})') from err
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError) as err:
+        what = f'missing {err}' if isinstance(err, KeyError) else ' '.join(str(err).split())
+        raise ConfigError(f'{p}: invalid scenario ({type(err).__name__}: {what[:300]})') \
+            from None
+
+
+def _section(doc: Any, key: str, kind: type, default: Any) -> Any:
+    value = doc.get(key, default)
+    value = default if value is None else value
+    if not isinstance(value, kind):
+        raise ConfigError(f'{key}: expected a {"mapping" if kind is dict else "list"}, got '
+                          f'{type(value).__name__}')
+    return value
+
+
+def _check_finite(value: Any, path: str) -> None:
+    """ConfigError naming the first NaN or infinite number in the scenario's fields."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(f'{path}: must be finite, got {value}')
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        for f in dataclasses.fields(value):
+            _check_finite(getattr(value, f.name), f'{path}.{f.name}')
+    elif isinstance(value, (tuple, list)):
+        for i, v in enumerate(value):
+            _check_finite(v, f'{path}[{i}]')
+    elif isinstance(value, dict):
+        for k, v in value.items():
+            _check_finite(v, f'{path}.{k}')
+
+
+def _scenario(doc: Any, p: Path) -> Scenario:
+    if not isinstance(doc, dict):
+        raise ConfigError(f'expected a mapping of scenario keys, got {type(doc).__name__}')
+    room = doc['room']
+    sx, sy = (float(v) for v in room['size'])
+    objects = []
+    names = set()
+    for o in doc['objects']:
+        name = str(o['name'])
+        if name in names:
+            raise ConfigError(f'duplicate object name {name!r}')
+        names.add(name)
+        x, y = float(o['x']), float(o['y'])
+        if not (abs(x) < sx / 2 and abs(y) < sy / 2):
+            raise ConfigError(f'object {name!r} at ({x}, {y}) is outside the room')
+        objects.append(ObjectPlacement(name, str(o['model']), x, y,
+                                       math.radians(float(o.get('yaw_deg', 0.0))),
+                                       float(o.get('z', 0.0))))
+    props = tuple(Prop(float(p['x']), float(p['y']),
+                       tuple(float(v) for v in p['size']),  # type: ignore[arg-type]
+                       math.radians(float(p.get('yaw_deg', 0.0))), float(p.get('z', 0.0)),
+                       tuple(float(v) for v in p.get('rgba', (0.45, 0.33, 0.22, 1.0))))
+                  for p in doc.get('props', []) or [])
+    teach = doc['teach']
+    waypoints = tuple((float(a), float(b)) for a, b in teach['waypoints'])
+    if len(waypoints) < 2:
+        raise ConfigError('teach.waypoints needs at least two points')
+    cam_doc = dict(doc.get('camera', {}) or {})
+    pitch_deg = float(cam_doc.pop('pitch_deg', 0.0))
+    cam = CameraConfig(**cam_doc, pitch_rad=math.radians(pitch_deg))
+    robot = RobotConfig(**_section(doc, 'robot', dict, {}))
+    repeat = _section(doc, 'repeat', dict, {})
+    moved = {str(k): (float(v[0]), float(v[1]), math.radians(float(v[2])))
+             for k, v in _section(doc, 'moved_objects', dict, {}).items()}
+    unknown = set(moved) - names
+    if unknown:
+        raise ConfigError(f'moved_objects names unknown objects {sorted(unknown)}')
+    return Scenario(
+        name=str(doc.get('name', p.stem)), room_size=(sx, sy),
+        wall_height=_f(room, 'wall_height', 2.8), texture_seed=int(room.get('texture_seed', 1)),
+        objects=tuple(objects), teach_waypoints=waypoints,
+        teach_start_yaw_rad=math.radians(float(teach.get('start_yaw_deg', 0.0))),
+        forward_starts=tuple(_start(f'fwd{i + 1:02d}', v)
+                             for i, v in enumerate(repeat.get('forward', []))),
+        backward_starts=tuple(_start(f'bwd{i + 1:02d}', v)
+                              for i, v in enumerate(repeat.get('backward', []))),
+        moved_objects=moved, props=props, camera=cam, robot=robot,
+        teach_speed_mps=float(teach.get('speed_mps', 0.3)), seed=int(doc.get('seed', 0)),
+        path=p)
