@@ -238,3 +238,32 @@ def test_objects_touch_by_their_low_footprint_and_no_protocol_start_is_inside_on
         fp = Footprints.of_scenario(lab.with_moved_objects() if run.moved else lab, low)
         name, d = fp.nearest(run.start[0], run.start[1])
         assert d > lab.robot.radius_m + 0.04, (run.name, name, d)  # 4 cm clear at least
+
+
+@pytest.mark.parametrize('corner_deg', [30, 90, 120, 150])
+def test_the_teach_operator_takes_corners_up_to_150_degrees(corner_deg):
+    """A zig-zag of six corners driven by the operator's commands (unicycle kinematics):
+    at sharp corners the look-ahead point used to fall on the robot, which then turned in place
+    until the time limit (120 deg: stuck 2.6 m into a 14 m route)."""
+    from semantic_vtr.sim.operator import WaypointOperator
+    pts, heading = [(0.0, 0.0)], 0.0
+    for k in range(7):
+        x, y = pts[-1]
+        pts.append((x + 2.0 * math.cos(heading), y + 2.0 * math.sin(heading)))
+        heading += math.radians(corner_deg) * (1 if k % 2 == 0 else -1)
+    op = WaypointOperator(np.array(pts))
+    x, y, yaw, t, dt = 0.0, 0.0, 0.0, 0.0, 0.05
+    while t < 120.0 and not op.done:
+        v, w = op.command(x, y, yaw)
+        x, y, yaw, t = x + v * dt * math.cos(yaw), y + v * dt * math.sin(yaw), yaw + w * dt, t + dt
+    assert op.done, f'stuck at ({x:.2f}, {y:.2f}) after {t:.0f} s'
+    assert t < 60.0 and math.hypot(x - pts[-1][0], y - pts[-1][1]) < 0.1
+
+
+def test_a_teach_drive_that_does_not_finish_is_an_error_and_leaves_no_bag(short, tmp_path):
+    from semantic_vtr.io.sim_recorder import plan_runs, record_run
+    teach = plan_runs(short, ['teach'])[0]
+    out = tmp_path / 'teach.mcap'
+    with pytest.raises(ConfigError, match='did not reach the end of its route'):
+        record_run(short, teach, out, max_duration_s=2.0)
+    assert not out.exists()

@@ -32,6 +32,7 @@ from rclpy.subscription import Subscription
 from semantic_vtr.bringup.graph import (build_graph, GraphSpec, REPEAT_ORDER, run_over,
                                         summary_of, teach_summary)
 from semantic_vtr.bringup.observer import GraphObserver
+from semantic_vtr.io.sim_recorder import teach_time_limit_s
 
 __all__ = ['LockstepGraph', 'run_lockstep']
 
@@ -181,6 +182,9 @@ def run_lockstep(spec: GraphSpec, timeout_s: float | None = None,
     graph = LockstepGraph(spec, context)
     t0 = time.monotonic()
     sim0 = graph.sim.time_s
+    operator = graph.sim_node.teach_operator
+    if spec.mode == 'teach' and operator is not None:  # a long route takes longer
+        max_sim_s = max(max_sim_s, teach_time_limit_s(operator))
     reason, last_state = 'timeout', ''
     try:
         graph.settle()  # the latched teach path, scale and objects

@@ -85,6 +85,11 @@ def run_live(args: argparse.Namespace, spec_kwargs: dict[str, object]) -> int:
         rclpy.try_shutdown()
     sys.stdout.write(json.dumps(summary, indent=1) + '\n')
     if spec.mode == 'teach':
+        if spec.sim_start is not None and summary.get('ended') != 'teach route done':
+            sys.stderr.write(f"semantic-vtr teach: error: the scripted teach drive did not "
+                             f"finish its route ({summary.get('ended')}): {args.out} holds "
+                             'only what was driven\n')
+            return 1
         return 0 if summary.get('objects') and 'map' in summary else 1
     return 0 if summary.get('follower_state') == 'ARRIVED' else 1
 

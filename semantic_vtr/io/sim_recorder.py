@@ -19,6 +19,7 @@ import numpy as np
 
 from semantic_vtr import conversions as cv
 from semantic_vtr.core.geometry import quat_from_yaw
+from semantic_vtr.errors import ConfigError
 from semantic_vtr.io.bag import BagWriter
 from semantic_vtr.sim.detections import ground_truth_detections
 from semantic_vtr.sim.operator import InitialMotion, WaypointOperator
@@ -26,8 +27,9 @@ from semantic_vtr.sim.scenario import Scenario
 from semantic_vtr.sim.simulator import OdometrySample, SensorFrame, Simulator
 from semantic_vtr.sim.world import SimWorld
 
-__all__ = ['RunSpec', 'plan_runs', 'record_run', 'odometry_msg', 'true_pose_msg',
-           'TOPIC_IMAGE', 'TOPIC_CAMERA_INFO', 'TOPIC_ODOM', 'TOPIC_GT_POSE', 'TOPIC_GT_DETS']
+__all__ = ['RunSpec', 'plan_runs', 'record_run', 'teach_time_limit_s', 'odometry_msg',
+           'true_pose_msg', 'TOPIC_IMAGE', 'TOPIC_CAMERA_INFO', 'TOPIC_ODOM', 'TOPIC_GT_POSE',
+           'TOPIC_GT_DETS']
 
 LOG = logging.getLogger(__name__)
 
@@ -109,9 +111,18 @@ def _write_frame(bag: BagWriter, sim: Simulator, frame: SensorFrame, jpeg_qualit
     bag.write(TOPIC_GT_DETS, t, cv.detections_to_msg(dets))
 
 
+def teach_time_limit_s(operator: WaypointOperator) -> float:
+    """How long the scripted teach drive may take: three times the route at the operator's
+    speed, and a minute for the turns (at least two minutes)."""
+    return max(120.0, 60.0 + 3.0 * operator.route_length_m / operator.speed_mps)
+
+
 def record_run(scenario: Scenario, run: RunSpec, out: Path, seed: int | None = None,
-               world: SimWorld | None = None, max_duration_s: float = 120.0) -> dict[str, object]:
-    """Simulate one run and write it to ``out`` (an ``.mcap`` path). Returns a summary."""
+               world: SimWorld | None = None, max_duration_s: float | None = None
+               ) -> dict[str, object]:
+    """Simulate one run and write it to ``out`` (an ``.mcap`` path). Returns a summary.
+    ConfigError (and no bag) when the scripted teach drive does not reach the route's end
+    within ``max_duration_s`` (default :func:`teach_time_limit_s`)."""
     seed = scenario.seed if seed is None else seed
     sc = scenario.with_moved_objects() if run.moved else scenario
     # a given world is reused (the renderer), the objects put where this run wants them
@@ -127,8 +138,9 @@ def record_run(scenario: Scenario, run: RunSpec, out: Path, seed: int | None = N
             'start_yaw_deg': f'{math.degrees(run.start[2]):.3f}'})
         if run.kind == 'teach':
             op = WaypointOperator(np.array(scenario.teach_waypoints), scenario.teach_speed_mps)
+            limit_s = max_duration_s or teach_time_limit_s(op)
             settle = 0
-            while sim.time_s < max_duration_s:
+            while sim.time_s < limit_s:
                 s = sim.state
                 v, w = op.command(s.x, s.y, s.yaw)
                 sim.command(v, w)
@@ -139,6 +151,12 @@ def record_run(scenario: Scenario, run: RunSpec, out: Path, seed: int | None = N
                     settle += 1
                     if settle >= int(scenario.camera.rate_hz):  # one second at rest
                         break
+            if not op.done:  # the bag is removed: a teach run that is not the route
+                raise ConfigError(
+                    f'{scenario.name}: the scripted teach drive did not reach the end of its '
+                    f'route in {limit_s:.0f} s of simulated time ({sim.distance_m:.1f} m driven '
+                    f'of {op.route_length_m:.1f} m, stuck near ({sim.state.x:.2f}, '
+                    f'{sim.state.y:.2f})): a corner it cannot take or something in the way')
         else:
             motion = InitialMotion()
             t0 = sim.time_s

@@ -111,6 +111,11 @@ class TurtlebotSim(GuardedCallbacks, Node):
         run = plan_runs(sc, [start])[0]
         return run.start, run.moved
 
+    @property
+    def teach_operator(self) -> WaypointOperator | None:
+        """The scripted teach operator (None: cmd_vel drives)."""
+        return self._operator
+
     def _on_cmd_vel(self, msg: Twist) -> None:
         if self._operator is not None:
             return  # the scripted operator drives
