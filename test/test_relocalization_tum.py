@@ -2,28 +2,18 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
-import sys
 
 import numpy as np
 import pytest
 
+from semantic_vtr.bench.tum_maps import teach_and_repeat
 from semantic_vtr.core.geometry import wrap_angle
 from semantic_vtr.core.relocalization import ObjectSet, relocalize_robust, Similarity4
-
-sys.path.insert(0, str(Path(__file__).parent))
-import tum_objects  # noqa: E402
 
 
 @pytest.fixture(scope='module')
 def maps(shared_dir):
-    boxes, gt = tum_objects.load(shared_dir / 'data' / 'tum_fr3_long_office_household')
-    t0, t1 = min(boxes), max(boxes)
-    span = t1 - t0
-    rng = np.random.default_rng(0)
-    teach = tum_objects.object_map(boxes, gt, t0, t0 + 0.45 * span, rng)
-    repeat = tum_objects.object_map(boxes, gt, t0 + 0.55 * span, t1, rng)
-    return teach, repeat
+    return teach_and_repeat(shared_dir / 'data' / 'tum_fr3_long_office_household')
 
 
 @pytest.mark.parametrize('scale, yaw, offset', [(0.5, 2.5, (3.0, -1.0, 0.2)),
@@ -44,3 +34,17 @@ def test_robust_relocalises_the_second_half_of_the_loop(maps, scale, yaw, offset
     probe = rep_pos.mean(axis=0)[None]
     err = np.linalg.norm(res.transform.apply(probe)[0, :2] - truth.apply(probe)[0, :2])
     assert err < 0.1  # metres: the desks are about 2 m across
+
+
+def test_the_real_data_sweep_is_never_confidently_wrong(shared_dir):
+    """bench reloc's real-data cells, fewer trials: the robust method refuses rather than
+    answer wrong (the issue's target: no confident-wrong answer in any cell), and gets the
+    full map right whatever frames the two maps are in."""
+    from semantic_vtr.bench.reloc_bench import real_data
+    out = real_data(8, 1, str(shared_dir / 'data' / 'tum_fr3_long_office_household'))
+    cells = out['cells']
+    wrong = {name: c['robust']['confident_wrong_rate'] for name, c in cells.items()
+             if c['robust']['confident_wrong_rate'] > 0}
+    assert not wrong, wrong
+    assert cells['full map']['robust']['success_rate'] == 1.0
+    assert cells['2 spurious']['robust']['success_rate'] >= 0.75

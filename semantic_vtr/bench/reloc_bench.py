@@ -1,19 +1,27 @@
 """``semantic-vtr bench reloc``: success rates of both relocalisation methods on synthetic maps
-(side by side, same cases), and the time per call versus object count."""
+and on object maps from real detections (the TUM office loop: :mod:`semantic_vtr.bench.tum_maps`),
+side by side on the same cases, and the time per call versus object count.
+
+Each cell reports the success rate (yaw within 3 deg, position within 0.1 of the room's size,
+scale within 5 %), the refusals (NOT_RELOCALISED / AMBIGUOUS) and the confident-wrong rate (an
+accepted answer more than 10 deg or 0.1 of the room off, or 20 % in scale: the failure that
+drives a robot to the wrong place), with the confidences of the right and of the wrong answers.
+"""
 from __future__ import annotations
 
 from collections import Counter
+from pathlib import Path
 import statistics
 import time
 from typing import Any, Callable
 
 import numpy as np
 
-from semantic_vtr.bench.synthetic_maps import evaluate, make_case
+from semantic_vtr.bench.synthetic_maps import Case, evaluate, make_case
 from semantic_vtr.core.relocalization import (ObjectSet, relocalize_paper, relocalize_robust,
                                               RelocalizationResult)
 
-__all__ = ['SWEEPS', 'run']
+__all__ = ['SWEEPS', 'REAL_CELLS', 'real_data', 'run']
 
 METHODS: dict[str, Callable[[ObjectSet, ObjectSet], RelocalizationResult]] = {
     'paper': relocalize_paper, 'robust': relocalize_robust}
@@ -30,31 +38,76 @@ SWEEPS: dict[str, tuple[str, list[Any]]] = {
 }
 
 
+def _cell(cases: list[Case]) -> dict[str, Any]:
+    """Both methods on the same cases: rates, states, and the confidences of the accepted
+    answers that were right and that were grossly wrong."""
+    out = {}
+    for name, fn in METHODS.items():
+        stats: Counter[str] = Counter()
+        right, wrong = [], []
+        for case in cases:
+            res = fn(case.teach, case.repeat)
+            ev = evaluate(case, res)
+            stats['success'] += int(ev['success'])
+            stats[res.state.value] += 1
+            # a confident answer that is grossly wrong is the dangerous failure
+            stats['confident_wrong'] += int(bool(ev['gross_error']))
+            stats['inaccurate'] += int(res.ok and not ev['success'] and not ev['gross_error'])
+            if res.ok:
+                (wrong if ev['gross_error'] else right).append(float(res.confidence))
+        n = max(1, len(cases))
+        out[name] = {'success_rate': round(stats['success'] / n, 3),
+                     'confident_wrong_rate': round(stats['confident_wrong'] / n, 3),
+                     'relocalised_but_inaccurate_rate': round(stats['inaccurate'] / n, 3),
+                     'refused_rate': round((n - stats['RELOCALISED']) / n, 3),
+                     'states': {k: c for k, c in stats.items() if k.isupper()},
+                     'confidence_right': _spread(right), 'confidence_wrong': _spread(wrong)}
+    return out
+
+
+def _spread(values: list[float]) -> dict[str, float] | None:
+    return None if not values else {'min': round(min(values), 3),
+                                    'median': round(statistics.median(values), 3),
+                                    'max': round(max(values), 3)}
+
+
 def _sweep(key: str, values: list[Any], trials: int, seed: int) -> dict[str, Any]:
     rows = []
     for v in values:
         rng = np.random.default_rng(seed)
-        stats = {m: Counter() for m in METHODS}
-        for _ in range(trials):
-            case = make_case(rng, **{key: v})
-            for name, fn in METHODS.items():
-                res = fn(case.teach, case.repeat)
-                ev = evaluate(case, res)
-                stats[name]['success'] += int(ev['success'])
-                stats[name][res.state.value] += 1
-                # a confident answer that is grossly wrong is the dangerous failure
-                stats[name]['confident_wrong'] += int(bool(ev['gross_error']))
-                stats[name]['inaccurate'] += int(res.ok and not ev['success'] and
-                                                 not ev['gross_error'])
-        rows.append({'value': v, **{m: {'success_rate': round(stats[m]['success'] / trials, 3),
-                                        'confident_wrong_rate': round(
-                                            stats[m]['confident_wrong'] / trials, 3),
-                                        'relocalised_but_inaccurate_rate': round(
-                                            stats[m]['inaccurate'] / trials, 3),
-                                        'states': {k: c for k, c in stats[m].items()
-                                                   if k.isupper()}}
-                                    for m in METHODS}})
+        rows.append({'value': v, **_cell([make_case(rng, **{key: v}) for _ in range(trials)])})
     return {'parameter': key, 'trials': trials, 'rows': rows}
+
+
+# the real-data cells: name -> make_real_case keywords (the objects seen: the nearest to a
+# random one of the repeat map, a partial view; moved 0.5-1.5 m; spurious objects anywhere)
+REAL_CELLS: dict[str, dict[str, Any]] = {
+    'full map': {},
+    '12 objects seen': {'n_seen': 12}, '8 objects seen': {'n_seen': 8},
+    '6 objects seen': {'n_seen': 6}, '4 objects seen': {'n_seen': 4},
+    '2 spurious': {'spurious': 2}, '4 spurious': {'spurious': 4},
+    '30 % moved': {'moved_fraction': 0.3}, '60 % moved': {'moved_fraction': 0.6},
+    '8 seen, 30 % moved, 2 spurious': {'n_seen': 8, 'moved_fraction': 0.3, 'spurious': 2},
+    '6 seen, 30 % moved, 2 spurious': {'n_seen': 6, 'moved_fraction': 0.3, 'spurious': 2},
+    '8 seen, 60 % moved': {'n_seen': 8, 'moved_fraction': 0.6},
+}
+
+
+def real_data(trials: int, seed: int, tum_dir: str | None = None) -> dict[str, Any]:
+    """The cells of :data:`REAL_CELLS` on the TUM office maps (``skipped`` with the reason
+    when the shared data are not there)."""
+    from semantic_vtr.bench.tum_maps import default_tum_dir, make_real_case, teach_and_repeat
+    path = default_tum_dir() if tum_dir is None else Path(tum_dir)
+    if not path.is_dir():
+        return {'skipped': f'no TUM data at {path} (set SEMANTIC_VTR_TUM)'}
+    teach, repeat = teach_and_repeat(path)
+    cells = {}
+    for name, kw in REAL_CELLS.items():
+        rng = np.random.default_rng(seed)
+        cells[name] = {'trials': trials, **_cell(
+            [make_real_case(rng, teach, repeat, **kw) for _ in range(trials)])}
+    return {'data': str(path), 'teach_objects': len(teach[0]),
+            'repeat_objects': len(repeat[0]), 'labels': sorted(set(teach[0])), 'cells': cells}
 
 
 def _timing(counts: list[int], repeats: int, seed: int) -> list[dict[str, Any]]:
@@ -75,7 +128,7 @@ def _timing(counts: list[int], repeats: int, seed: int) -> list[dict[str, Any]]:
     return out
 
 
-def run(trials: int = 50, seed: int = 0) -> dict[str, Any]:
+def run(trials: int = 50, seed: int = 0, tum_dir: str | None = None) -> dict[str, Any]:
     return {
         'criteria': 'success: yaw error < 3 deg, robot position error < 0.1 x room size (8 m), '
                     'scale error < 5 %',
@@ -83,5 +136,6 @@ def run(trials: int = 50, seed: int = 0) -> dict[str, Any]:
                      'room_m': [8, 6]},
         'sweeps': {name: _sweep(key, values, trials, seed)
                    for name, (key, values) in SWEEPS.items()},
+        'real_data': real_data(trials, seed, tum_dir),
         'time_per_call': _timing([10, 20, 30, 40], 20, seed),
     }

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from semantic_vtr.core.geometry import wrap_angle
 from semantic_vtr.core.relocalization import ObjectSet, RelocalizationResult, Similarity4
 
-__all__ = ['LABELS', 'Case', 'make_room', 'make_case', 'evaluate']
+__all__ = ['LABELS', 'Case', 'make_room', 'make_case', 'evaluate', 'random_similarity']
 
 LABELS = ('chair', 'tv', 'potted plant', 'bottle', 'couch', 'clock', 'laptop', 'teddy bear',
           'vase', 'cup', 'suitcase', 'umbrella', 'microwave', 'refrigerator', 'book', 'bed')
@@ -52,7 +52,8 @@ def make_room(rng: np.random.Generator, n_objects: int, repeated_share: float,
     return out, pos
 
 
-def _random_similarity(rng: np.random.Generator, yaw: float, log_scale: float) -> Similarity4:
+def random_similarity(rng: np.random.Generator, yaw: float, log_scale: float) -> Similarity4:
+    """A SLAM frame's arbitrary scale ``exp(log_scale)``, heading ``yaw`` and origin."""
     s = float(math.exp(log_scale))
     t = rng.uniform(-3.0, 3.0, 3) * np.array([1.0, 1.0, 0.2])
     return Similarity4(s, float(wrap_angle(yaw)), (float(t[0]), float(t[1]), float(t[2])))
@@ -64,7 +65,7 @@ def make_case(rng: np.random.Generator, n_objects: int = 20, heading_deg: float 
               false_positives: int = 0, room: tuple[float, float] = (8.0, 6.0)) -> Case:
     labels, world = make_room(rng, n_objects, repeated_share, room)
     # teach frame: metres -> teach units (monocular SLAM: arbitrary scale, yaw, origin)
-    w2t = _random_similarity(rng, rng.uniform(-math.pi, math.pi), rng.uniform(-1.0, 1.0))
+    w2t = random_similarity(rng, rng.uniform(-math.pi, math.pi), rng.uniform(-1.0, 1.0))
     teach_pos = w2t.apply(world)
     # the repeat run: moved objects, noise, partial view, false positives
     rep_world = world.copy()
@@ -91,7 +92,7 @@ def make_case(rng: np.random.Generator, n_objects: int = 20, heading_deg: float 
     # repeat frame: its own scale and a heading offset to the teach frame
     yaw_r = rng.uniform(-math.pi, math.pi) if heading_deg is None else \
         w2t.yaw_rad + math.radians(heading_deg) * rng.choice([-1.0, 1.0])
-    w2r = _random_similarity(rng, yaw_r, rng.uniform(-1.6, 1.6))
+    w2r = random_similarity(rng, yaw_r, rng.uniform(-1.6, 1.6))
     rep_pos = w2r.apply(rep_world)
     truth = w2t.compose(w2r.inverse())
     perm = rng.permutation(len(rep_pos))  # object order carries no information

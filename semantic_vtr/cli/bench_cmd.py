@@ -14,7 +14,8 @@ from semantic_vtr.cli.argtypes import positive_float
 BENCHES: dict[str, str] = {
     'sim': 'render rates and the real detector recall on rendered views',
     'detector': 'detector latency (both models, 1/2 threads) and agreement with reference boxes',
-    'reloc': 'relocalisation success (paper vs robust) on synthetic maps, and time per call',
+    'reloc': 'relocalisation success (paper vs robust) on synthetic maps and on maps from real '
+             'detections (TUM), and time per call',
     'slam': 'SLAM front-end: ATE, tracked ratio, latency on the bags; TUM real-image checks',
     'mapping': 'teach map vs the scenario ground truth, both lifting methods',
     'repeat': 'closed-loop repeats of four systems in the simulator (--full: the whole '
