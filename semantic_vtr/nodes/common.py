@@ -38,9 +38,8 @@ def loggable(text: str, limit: int = _LOG_CHARS) -> str:
 
 class _Guard:
     """A (message-only, or timer) callback whose exceptions are caught: the message it could
-    not handle is dropped
-    (counted, and logged at most every ``_LOG_EVERY_S`` naming the topic and the error), then
-    ``on_error``."""
+    not handle is dropped (counted in ``failed``, and logged at most every ``_LOG_EVERY_S``
+    naming the topic and the error), then ``on_error``; ``calls`` counts every call."""
 
     def __init__(self, node: Node, what: str, callback: Callable[..., Any],
                  on_error: Callable[[], None]) -> None:
@@ -89,12 +88,6 @@ class GuardedCallbacks:
         guard = _Guard(self, what, callback, self.on_callback_error)  # type: ignore[arg-type]
         return super().create_timer(  # type: ignore[misc]
             timer_period_sec, guard, *args, **kwargs)
-
-    def callback_failures(self) -> int:
-        """Messages and ticks dropped on an exception so far."""
-        subs = [getattr(s, 'callback', None) for s in getattr(self, 'subscriptions', [])]
-        timers = [getattr(t, 'callback', None) for t in getattr(self, 'timers', [])]
-        return sum(c.failed for c in subs + timers if isinstance(c, _Guard))
 
     def on_callback_error(self) -> None:
         """After a dropped message or tick (default: nothing more)."""
