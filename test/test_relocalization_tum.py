@@ -38,13 +38,18 @@ def test_robust_relocalises_the_second_half_of_the_loop(maps, scale, yaw, offset
 
 def test_the_real_data_sweep_is_never_confidently_wrong(shared_dir):
     """bench reloc's real-data cells, fewer trials: the robust method refuses rather than
-    answer wrong (the issue's target: no confident-wrong answer in any cell), and gets the
-    full map right whatever frames the two maps are in."""
-    from semantic_vtr.bench.reloc_bench import real_data
-    out = real_data(8, 1, str(shared_dir / 'data' / 'tum_fr3_long_office_household'))
+    answer wrong (the issue's target: no confident-wrong answer in any cell), gets the full
+    map right whatever frames the two maps are in, and its confidence is high only when its
+    best hypothesis is right."""
+    from semantic_vtr.bench.reloc_bench import calibration, real_data
+    pairs: list[tuple[float, bool]] = []
+    out = real_data(8, 1, str(shared_dir / 'data' / 'tum_fr3_long_office_household'), pairs)
     cells = out['cells']
     wrong = {name: c['robust']['confident_wrong_rate'] for name, c in cells.items()
              if c['robust']['confident_wrong_rate'] > 0}
     assert not wrong, wrong
     assert cells['full map']['robust']['success_rate'] == 1.0
     assert cells['2 spurious']['robust']['success_rate'] >= 0.75
+    # the confidence: a best hypothesis (accepted or not) at 0.5 or more was never wrong
+    high = [row for row in calibration(pairs) if row['confidence'][0] >= 0.5 and row['cases']]
+    assert high and all(row['right'] == 1.0 for row in high), calibration(pairs)

@@ -5,7 +5,9 @@ side by side on the same cases, and the time per call versus object count.
 Each cell reports the success rate (yaw within 3 deg, position within 0.1 of the room's size,
 scale within 5 %), the refusals (NOT_RELOCALISED / AMBIGUOUS) and the confident-wrong rate (an
 accepted answer more than 10 deg or 0.1 of the room off, or 20 % in scale: the failure that
-drives a robot to the wrong place), with the confidences of the right and of the wrong answers.
+drives a robot to the wrong place), with the confidences of the right and of the wrong answers;
+over all cases, the share of the robust method's best hypotheses (accepted or not) that were
+right per bin of its confidence.
 """
 from __future__ import annotations
 
@@ -19,9 +21,9 @@ import numpy as np
 
 from semantic_vtr.bench.synthetic_maps import Case, evaluate, make_case
 from semantic_vtr.core.relocalization import (ObjectSet, relocalize_paper, relocalize_robust,
-                                              RelocalizationResult)
+                                              RelocalizationResult, RelocState)
 
-__all__ = ['SWEEPS', 'REAL_CELLS', 'real_data', 'run']
+__all__ = ['SWEEPS', 'REAL_CELLS', 'calibration', 'real_data', 'run']
 
 METHODS: dict[str, Callable[[ObjectSet, ObjectSet], RelocalizationResult]] = {
     'paper': relocalize_paper, 'robust': relocalize_robust}
@@ -38,9 +40,35 @@ SWEEPS: dict[str, tuple[str, list[Any]]] = {
 }
 
 
-def _cell(cases: list[Case]) -> dict[str, Any]:
+CONFIDENCE_BINS = (0.0, 0.01, 0.1, 0.5, 0.9, 0.99, 1.0)
+
+
+def _best_right(case: Case, res: RelocalizationResult) -> bool | None:
+    """Whether the best hypothesis (accepted or not) is right: not grossly wrong (within 10
+    deg, 0.1 of the room, 20 % in scale); None without one."""
+    if res.transform is None:
+        return None
+    ok = RelocalizationResult(RelocState.RELOCALISED, '', transform=res.transform)
+    return not evaluate(case, ok)['gross_error']
+
+
+def calibration(pairs: list[tuple[float, bool]]) -> list[dict[str, Any]]:
+    """Per bin of the robust method's confidence: cases, and the share whose best hypothesis
+    was right (what the confidence should say)."""
+    conf = np.array([p[0] for p in pairs])
+    right = np.array([p[1] for p in pairs], dtype=bool)
+    rows = []
+    for lo, hi in zip(CONFIDENCE_BINS[:-1], CONFIDENCE_BINS[1:]):
+        m = (conf >= lo) & ((conf < hi) if hi < 1.0 else (conf <= hi))
+        rows.append({'confidence': [lo, hi], 'cases': int(m.sum()),
+                     'right': round(float(right[m].mean()), 3) if m.any() else None})
+    return rows
+
+
+def _cell(cases: list[Case], pairs: list[tuple[float, bool]]) -> dict[str, Any]:
     """Both methods on the same cases: rates, states, and the confidences of the accepted
-    answers that were right and that were grossly wrong."""
+    answers that were right and that were grossly wrong; ``pairs`` gets the robust method's
+    (confidence, best hypothesis right) of each case."""
     out = {}
     for name, fn in METHODS.items():
         stats: Counter[str] = Counter()
@@ -48,6 +76,9 @@ def _cell(cases: list[Case]) -> dict[str, Any]:
         for case in cases:
             res = fn(case.teach, case.repeat)
             ev = evaluate(case, res)
+            best = _best_right(case, res)
+            if name == 'robust' and best is not None:
+                pairs.append((float(res.confidence), best))
             stats['success'] += int(ev['success'])
             stats[res.state.value] += 1
             # a confident answer that is grossly wrong is the dangerous failure
@@ -71,11 +102,13 @@ def _spread(values: list[float]) -> dict[str, float] | None:
                                     'max': round(max(values), 3)}
 
 
-def _sweep(key: str, values: list[Any], trials: int, seed: int) -> dict[str, Any]:
+def _sweep(key: str, values: list[Any], trials: int, seed: int,
+           pairs: list[tuple[float, bool]]) -> dict[str, Any]:
     rows = []
     for v in values:
         rng = np.random.default_rng(seed)
-        rows.append({'value': v, **_cell([make_case(rng, **{key: v}) for _ in range(trials)])})
+        rows.append({'value': v, **_cell([make_case(rng, **{key: v}) for _ in range(trials)],
+                                         pairs)})
     return {'parameter': key, 'trials': trials, 'rows': rows}
 
 
@@ -93,7 +126,8 @@ REAL_CELLS: dict[str, dict[str, Any]] = {
 }
 
 
-def real_data(trials: int, seed: int, tum_dir: str | None = None) -> dict[str, Any]:
+def real_data(trials: int, seed: int, tum_dir: str | None = None,
+              pairs: list[tuple[float, bool]] | None = None) -> dict[str, Any]:
     """The cells of :data:`REAL_CELLS` on the TUM office maps (``skipped`` with the reason
     when the shared data are not there)."""
     from semantic_vtr.bench.tum_maps import default_tum_dir, make_real_case, teach_and_repeat
@@ -105,7 +139,8 @@ def real_data(trials: int, seed: int, tum_dir: str | None = None) -> dict[str, A
     for name, kw in REAL_CELLS.items():
         rng = np.random.default_rng(seed)
         cells[name] = {'trials': trials, **_cell(
-            [make_real_case(rng, teach, repeat, **kw) for _ in range(trials)])}
+            [make_real_case(rng, teach, repeat, **kw) for _ in range(trials)],
+            [] if pairs is None else pairs)}
     return {'data': str(path), 'teach_objects': len(teach[0]),
             'repeat_objects': len(repeat[0]), 'labels': sorted(set(teach[0])), 'cells': cells}
 
@@ -129,13 +164,16 @@ def _timing(counts: list[int], repeats: int, seed: int) -> list[dict[str, Any]]:
 
 
 def run(trials: int = 50, seed: int = 0, tum_dir: str | None = None) -> dict[str, Any]:
-    return {
+    pairs: list[tuple[float, bool]] = []
+    out = {
         'criteria': 'success: yaw error < 3 deg, robot position error < 0.1 x room size (8 m), '
                     'scale error < 5 %',
         'defaults': {'objects': 20, 'repeated_share': 0.4, 'noise_m': 0.05, 'moved_fraction': 0.0,
                      'room_m': [8, 6]},
-        'sweeps': {name: _sweep(key, values, trials, seed)
+        'sweeps': {name: _sweep(key, values, trials, seed, pairs)
                    for name, (key, values) in SWEEPS.items()},
-        'real_data': real_data(trials, seed, tum_dir),
+        'real_data': real_data(trials, seed, tum_dir, pairs),
         'time_per_call': _timing([10, 20, 30, 40], 20, seed),
     }
+    out['confidence_calibration'] = calibration(pairs)  # all the cases above, robust
+    return out

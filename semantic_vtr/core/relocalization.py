@@ -14,8 +14,10 @@ Two estimators:
 * :func:`relocalize_robust` -- the project's estimator: two-correspondence hypotheses that allow
   repeated labels, scored with a truncated (MSAC) cost over nearest same-label objects, exhaustive
   or sampled within a budget, refined by a closed-form 2D Umeyama fit over a one-to-one
-  (Hungarian) assignment, with a confidence from the best versus the second-best *distinct*
-  hypothesis and minimum-evidence rules. :class:`Relocalizer` re-estimates as the repeat map
+  (Hungarian) assignment, minimum-evidence rules and a margin over the second-best *distinct*
+  hypothesis; its confidence is the probability that no chance alignment explains as many
+  objects (:func:`chance_confidence`, from the other hypotheses' inlier counts in the same
+  maps). :class:`Relocalizer` re-estimates as the repeat map
   grows, with the previous estimate as a prior that is never locked in.
 
 Distances are in teach-map units; thresholds are relative to the teach map's size unless a
@@ -460,6 +462,36 @@ def _consistent_heights(assignment: list[tuple[int, int, float]], Rz: NDArray[np
     return [a for a, k in zip(assignment, ok) if k]
 
 
+def chance_confidence(null_inliers: NDArray[np.int64], n_in: int) -> float:
+    """The probability that no chance alignment explains ``n_in`` objects: the hypotheses
+    whose transform is not the best one (``null_inliers``, their inlier counts: pairs of
+    same-label objects matched wrongly, in *these* maps, with their labels' frequencies, their
+    spread and the inlier threshold) give the chance of an object agreeing beyond the two that
+    make a hypothesis, a Poisson count of mean ``lam``; of ``H`` such hypotheses the expected
+    number that reach ``n_in`` is ``nfa = H * P(X >= n_in - 2)`` (a contrario), and the
+    confidence ``exp(-nfa)``."""
+    from scipy.stats import poisson
+    if n_in < 3 or len(null_inliers) == 0:
+        return 0.0 if n_in < 3 else 1.0
+    lam = max(float(np.mean(np.clip(null_inliers - 2, 0, None))), 1e-6)
+    nfa = len(null_inliers) * float(poisson.sf(n_in - 3, lam))
+    return float(math.exp(-nfa))
+
+
+def _agrees(sc: NDArray[np.float64], yaw: NDArray[np.float64], tr: NDArray[np.float64],
+            t: tuple[float, float, NDArray[np.float64]], probe: NDArray[np.float64], tau: float,
+            yaw_tol: float) -> NDArray[np.bool_]:
+    """Which hypotheses are not :func:`_distinct` from transform ``t`` (vectorised)."""
+    c, s_ = np.cos(yaw), np.sin(yaw)
+    put = sc[:, None] * np.stack([c * probe[0] - s_ * probe[1], s_ * probe[0] + c * probe[1]],
+                                 axis=1) + tr
+    ts, ty, tt = t
+    ref = ts * np.array([math.cos(ty) * probe[0] - math.sin(ty) * probe[1],
+                         math.sin(ty) * probe[0] + math.cos(ty) * probe[1]]) + tt
+    dyaw = np.abs(wrap_angle(yaw - ty))
+    return (dyaw <= yaw_tol) & (np.linalg.norm(put - ref, axis=1) <= 2.0 * tau)
+
+
 def _distinct(a: tuple[float, float, NDArray[np.float64]], b: tuple[float, float,
               NDArray[np.float64]], probe: NDArray[np.float64], tau: float,
               yaw_tol: float) -> bool:
@@ -585,34 +617,32 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
         sigma = max(math.sqrt(best[2] / dof) if n_in > 2 else 0.0, cfg.noise_floor_rel * tau)
         yaw_std = sigma / math.sqrt(max(spread2, 1e-18))
         pos_std = sigma / math.sqrt(n_in)
-    confidence = 0.0
-    if n_in >= cfg.min_inliers and math.isfinite(yaw_std):
-        confidence = float(np.clip(margin / max(1, n_in), 0.0, 1.0) *
-                           math.exp(-yaw_std / max(cfg.max_yaw_std_rad, 1e-9)))
-    common_kwargs = dict(transform=sim, matches=matches, inliers=n_in, residual_rms=rms,
-                         second_best_inliers=second_inliers, hypotheses=len(sc),
-                         yaw_std_rad=yaw_std, position_std=pos_std)
+    null = ~_agrees(sc, yaw, tr, best[3], probe, tau, cfg.distinct_yaw_rad)
+    confidence = chance_confidence(inl[null], n_in)
+    common_kwargs = dict(transform=sim, confidence=confidence, matches=matches, inliers=n_in,
+                         residual_rms=rms, second_best_inliers=second_inliers,
+                         hypotheses=len(sc), yaw_std_rad=yaw_std, position_std=pos_std)
     if n_in < cfg.min_inliers:
         return RelocalizationResult(RelocState.NOT_RELOCALISED,
                                     f'only {n_in} consistent objects (need {cfg.min_inliers})'
-                                    f'{note}', confidence=0.0, **common_kwargs)  # type: ignore
+                                    f'{note}', **common_kwargs)  # type: ignore
     places = _places(matched_t, cfg.same_place_rel * tau)
     if places < cfg.min_inliers:
         return RelocalizationResult(RelocState.NOT_RELOCALISED,
                                     f'{n_in} objects agree but at only {places} distinct places '
-                                    f'(need {cfg.min_inliers}){note}', confidence=0.0,
+                                    f'(need {cfg.min_inliers}){note}',
                                     **common_kwargs)  # type: ignore[arg-type]
     labels = sorted({teach.labels[a[1]] for a in assignment})
     if len(labels) < cfg.min_labels:
         return RelocalizationResult(RelocState.NOT_RELOCALISED,
                                     f'{n_in} objects agree but of {len(labels)} label(s) '
                                     f'({", ".join(labels)}; need {cfg.min_labels}){note}',
-                                    confidence=0.0, **common_kwargs)  # type: ignore[arg-type]
+                                    **common_kwargs)  # type: ignore[arg-type]
     spread = float(np.ptp(matched_t, axis=0).max())
     if spread < cfg.min_spread_rel * tau:
         return RelocalizationResult(RelocState.NOT_RELOCALISED,
                                     f'matched objects too close together (span {spread:.3g}, '
-                                    f'inlier threshold {tau:.3g}){note}', confidence=0.0,
+                                    f'inlier threshold {tau:.3g}){note}',
                                     **common_kwargs)  # type: ignore[arg-type]
     need_margin = cfg.min_margin if prior is not None else \
         max(cfg.min_margin, cfg.first_fix_margin)
@@ -620,17 +650,17 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
         return RelocalizationResult(RelocState.AMBIGUOUS,
                                     f'a distinct transform explains {second_inliers} objects, as '
                                     f'many as the best ({n_in}): symmetric or repetitive layout'
-                                    f'{note}', confidence=confidence,
+                                    f'{note}',
                                     **common_kwargs)  # type: ignore[arg-type]
     if yaw_std > cfg.max_yaw_std_rad:
         return RelocalizationResult(RelocState.AMBIGUOUS,
                                     f'{n_in} objects agree but span too little for an accurate '
                                     f'heading (predicted yaw error {math.degrees(yaw_std):.1f} '
-                                    f'deg){note}', confidence=confidence,
+                                    f'deg){note}',
                                     **common_kwargs)  # type: ignore[arg-type]
     return RelocalizationResult(RelocState.RELOCALISED,
                                 f'{n_in} objects agree, next distinct transform explains '
-                                f'{second_inliers}{note}', confidence=confidence,
+                                f'{second_inliers}{note}',
                                 **common_kwargs)  # type: ignore[arg-type]
 
 
