@@ -470,12 +470,24 @@ def chance_confidence(null_inliers: NDArray[np.int64], n_in: int) -> float:
     make a hypothesis, a Poisson count of mean ``lam``; of ``H`` such hypotheses the expected
     number that reach ``n_in`` is ``nfa = H * P(X >= n_in - 2)`` (a contrario), and the
     confidence ``exp(-nfa)``."""
-    from scipy.stats import poisson
     if n_in < 3 or len(null_inliers) == 0:
         return 0.0 if n_in < 3 else 1.0
     lam = max(float(np.mean(np.clip(null_inliers - 2, 0, None))), 1e-6)
-    nfa = len(null_inliers) * float(poisson.sf(n_in - 3, lam))
+    nfa = len(null_inliers) * _poisson_tail(n_in - 2, lam)
     return float(math.exp(-nfa))
+
+
+def _poisson_tail(k: int, lam: float) -> float:
+    """``P(X >= k)`` for ``X ~ Poisson(lam)``, summed upward from ``k`` (no cancellation)."""
+    if k <= 0:
+        return 1.0
+    term = math.exp(k * math.log(lam) - lam - math.lgamma(k + 1))
+    total, j = 0.0, k
+    while term > 1e-18 * max(total, 1e-300) and j < k + 1000:
+        total += term
+        j += 1
+        term *= lam / j
+    return min(1.0, total)
 
 
 def _agrees(sc: NDArray[np.float64], yaw: NDArray[np.float64], tr: NDArray[np.float64],
