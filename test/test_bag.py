@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 import subprocess
 import sys
 
@@ -146,3 +147,25 @@ def test_replay_selected_topics_rate_and_offset(tmp_path):
     clocks = [cv.stamp_to_ns(m.msg.clock) for m in got if m.topic == '/clock']
     assert clocks and clocks == sorted(clocks)
     assert clocks[-1] == max(m.log_time_ns for m in BagReader(path).messages(['/odom']))
+
+
+def test_a_written_bag_reads_in_the_official_mcap_ros2_decoder_and_in_rosbags(tmp_path):
+    """The schemas are the ROS 2 dialect (builtin_interfaces/Time, not ROS 1's `time`): the
+    mcap-ros2-support decoder and rosbags' AnyReader read every message of a bag we write."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.highlevel import AnyReader
+    path = write_sample_bag(tmp_path / 'sample.mcap')
+    with open(path, 'rb') as f:
+        decoded = [(c.topic, m) for _, c, _, m in make_reader(
+            f, decoder_factories=[DecoderFactory()]).iter_decoded_messages()]
+    assert len(decoded) == 20 * 4
+    odom = [m for t, m in decoded if t == '/odom']
+    assert odom[3].pose.pose.position.x == pytest.approx(0.15)
+    assert odom[3].header.stamp.nanosec == 75_000_000
+    with AnyReader([Path(path)]) as reader:
+        n = sum(1 for _ in reader.messages())
+        first = next(reader.messages(connections=[
+            c for c in reader.connections if c.topic == '/slam/pose']))
+        msg = reader.deserialize(first[2], first[0].msgtype)
+    assert n == 80 and msg.pose.orientation.w == 1.0

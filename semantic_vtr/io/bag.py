@@ -156,7 +156,7 @@ def _msgdef(typename: str) -> str:
     from rosbags.typesys import get_typestore, Stores
     store = get_typestore(Stores.ROS2_JAZZY)
     try:
-        text, _ = store.generate_msgdef(typename)
+        text, _ = store.generate_msgdef(typename, ros_version=2)  # the ros2msg dialect
     except Exception as err:  # rosbags raises its own TypesysError
         raise BagError(f'unknown message type {typename!r} for the bag schema: {err}') from err
     return text
