@@ -259,6 +259,24 @@ def test_offline_cli_writes_tum(tmp_path, capsys):
     np.testing.assert_allclose(np.linalg.norm(rows[:, 4:], axis=1), 1.0, atol=1e-6)
 
 
+def test_offline_cli_writes_base_link_trajectories_for_evo(tmp_path, capsys):
+    """--base-out and --ground-truth: the estimated and the true base_link in TUM files, the
+    base_link ATE as evo_ape -as computes it from those files (a camera estimate against
+    base_link truth would differ by the camera's offset)."""
+    import json
+    from semantic_vtr.bench.trajectory import ate_sim3
+    base, gt = tmp_path / 'base.tum', tmp_path / 'gt.tum'
+    assert cli_main(['slam', '--bag', str(BAGS / 'lab_bwd01.mcap'), '--out',
+                     str(tmp_path / 'cam.tum'), '--base-out', str(base), '--ground-truth',
+                     str(gt), '--json']) == 0
+    summary = json.loads(capsys.readouterr().out)
+    e, g = np.loadtxt(base), np.loadtxt(gt)
+    assert len(e) == len(g) == summary['tracked_frames']
+    np.testing.assert_array_equal(e[:, 0], g[:, 0])
+    rmse = ate_sim3(e[:, 1:4], g[:, 1:4])[0]
+    assert abs(rmse - summary['ate_base_link_m']) < 1e-3 and rmse < 0.05
+
+
 def test_node_over_dds_on_a_repeat_bag():
     got = replay_bag(BAGS / 'lab_fwd01.mcap',
                      {'slam/pose': 'geometry_msgs/msg/PoseStamped',

@@ -5,6 +5,7 @@ import argparse
 from collections import Counter
 import json
 import sys
+from typing import Any
 
 from semantic_vtr.cli.argtypes import finite_float
 
@@ -13,6 +14,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--bag', required=True)
     parser.add_argument('--out', required=True, help='TUM trajectory file (slam_map frame)')
     parser.add_argument('--keyframes', default=None, help='also write the keyframes (TUM)')
+    parser.add_argument('--base-out', default=None, metavar='TUM',
+                        help='also write the estimated base_link trajectory (slam_map frame: '
+                             'the camera pose less the camera mount), for evo against '
+                             '--ground-truth')
+    parser.add_argument('--ground-truth', default=None, metavar='TUM',
+                        help="also write the bag's ground-truth base_link poses at the tracked "
+                             "frames (a simulated bag's ground_truth/pose)")
     parser.add_argument('--pitch-deg', type=finite_float, default=0.0,
                         help='camera pitch (down +)')
     parser.add_argument('--json', action='store_true')
@@ -55,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
         summary['ate_rmse_m'] = round(rmse, 4)
         summary['ate_percent_of_path'] = round(100 * rmse / max(path_length(np.array(gt)), 1e-9),
                                                3)
+    summary.update(_base_link(args, res, idx))
     if args.json:
         sys.stdout.write(json.dumps(summary, indent=1) + '\n')
     else:
@@ -65,3 +74,45 @@ def run(args: argparse.Namespace) -> int:
                          'initialise)\n')
         return 1
     return 0
+
+
+def _base_link(args: argparse.Namespace, res: Any, idx: list[int]) -> dict[str, Any]:
+    """``--base-out`` / ``--ground-truth``: the base_link trajectories (estimated: the camera
+    pose less the mount, its offset in map units once SLAM has a metric scale; true: the bag's
+    ground truth) as TUM files, and the base_link ATE as ``evo_ape tum GT EST -as`` computes
+    it (Sim(3) alignment of the 3D positions, RMSE)."""
+    import numpy as np
+
+    from semantic_vtr.bench.trajectory import ate_sim3, write_tum
+    from semantic_vtr.core.geometry import quat_from_yaw, matrix_from_quat
+    from semantic_vtr.core.mount import CameraMount, units_of
+    out: dict[str, Any] = {}
+    mount = CameraMount()
+    upm = res.slam.metric_scale if res.slam is not None else None
+    stamps, est, gt = [], [], []
+    for i in idx:
+        T = res.frames[i].T_map_cam
+        x, y, yaw = mount.base_pose(T, upm)
+        B = np.eye(4)
+        B[:3, :3] = matrix_from_quat(quat_from_yaw(yaw))
+        B[:3, 3] = (x, y, T[2, 3] - units_of(mount.height_m, upm))
+        truth = res.true_base[i]
+        G = None
+        if truth is not None:
+            G = np.eye(4)
+            G[:3, :3] = matrix_from_quat(quat_from_yaw(truth[2]))
+            G[:3, 3] = (truth[0], truth[1], 0.0)
+        stamps.append(res.frames[i].stamp_ns)
+        est.append(B)
+        gt.append(G)
+    if args.base_out:
+        out['base_link_trajectory'] = str(write_tum(args.base_out, stamps, est))
+    have = [k for k, G in enumerate(gt) if G is not None]
+    if args.ground_truth and have:
+        out['ground_truth'] = str(write_tum(args.ground_truth, [stamps[k] for k in have],
+                                            [gt[k] for k in have]))
+    if have:
+        rmse, _, _ = ate_sim3(np.array([est[k][:3, 3] for k in have]),
+                              np.array([gt[k][:3, 3] for k in have]))
+        out['ate_base_link_m'] = round(rmse, 4)
+    return out

@@ -23,6 +23,7 @@ __all__ = ['SlamRun', 'run_slam', 'why_no_frames']
 class SlamRun:
     frames: list[SlamFrame] = field(default_factory=list)
     true_camera_xy: list[tuple[float, float] | None] = field(default_factory=list)
+    true_base: list[tuple[float, float, float] | None] = field(default_factory=list)  # x, y, yaw
     slam: MonoSlam | None = None
     images: int = 0  # decoded from the bag
     undecodable: int = 0
@@ -71,5 +72,6 @@ def run_slam(bag: str | Path, config: SlamConfig | None = None,
         run.frames.append(step.frame)
         run.true_camera_xy.append(None if fr.true_pose is None else
                                   camera_position_from_base(fr.true_pose, camera_forward_m))
+        run.true_base.append(fr.true_pose)
     run.undecodable = streams.undecodable
     return run
