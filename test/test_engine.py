@@ -186,3 +186,13 @@ def test_poses_are_handed_on_as_a_message_carries_them():
         T[:3, 3] = rng.normal(size=3)
         sent = cv.pose_to_matrix(cv.pose_stamped(T, 0, 'm').pose)
         np.testing.assert_array_equal(pose_as_sent(T), sent)
+
+
+def test_a_fix_of_low_confidence_is_not_acted_on():
+    stage = following()  # relocalised with the default confidence of a baseline (1)
+    stage.on_pose(camera_at(0.0, -0.5), 1.0)
+    assert stage.step(1.0).state == FollowerState.DRIVING
+    stage.on_relocalization('RELOCALISED', 0.2)  # below min_confidence (0.5): as no fix
+    assert not stage.relocalised and stage.step(1.05).state != FollowerState.DRIVING
+    stage.on_relocalization('RELOCALISED', 0.97)
+    assert stage.relocalised

@@ -27,6 +27,7 @@ from std_msgs.msg import Float64, String
 
 from semantic_vtr import conversions as cv
 from semantic_vtr.core.detector import default_model_path
+from semantic_vtr.core.follower import FollowerState
 from semantic_vtr.core.geometry import quat_from_matrix
 from semantic_vtr.core.schemas import (MAX_DOCUMENT_BYTES, MapObject, RelocalizationMessage,
                                        SemanticMapMessage)
@@ -159,7 +160,7 @@ def _route() -> Path:
 
 GOOD_RELOC = ('{"schema":"semantic_vtr/relocalization","version":1,"header":{"stamp":'
               '{"sec":1,"nanosec":0},"frame_id":"teach_map"},"state":"RELOCALISED",'
-              '"scale":1.0,"yaw_rad":0.0,"translation":[0,0,0]}')
+              '"scale":1.0,"yaw_rad":0.0,"translation":[0,0,0],"confidence":1.0}')
 
 
 def _bad_inputs(now_ns: int) -> list[tuple[str, str, Any]]:
@@ -198,6 +199,7 @@ def test_the_follower_stops_on_every_bad_pose_or_relocalisation(ros_context, tmp
     node.pub_cmd.publish = lambda msg: (sent.append(msg), publish(msg))
     fuzz = Fuzz(ros_context, node)
     moving = lambda t: t.linear.x != 0.0 or t.angular.z != 0.0  # noqa: E731
+    following = (FollowerState.DRIVING, FollowerState.ALIGNING)  # (not searching)
     stopped_on: list[str] = []
     try:
         fuzz.send('vtr/teach_scale', 'scale', Float64(data=1.0))
@@ -211,8 +213,8 @@ def test_the_follower_stops_on_every_bad_pose_or_relocalisation(ros_context, tmp
             fuzz.send('vtr/pose', 'good', cv.pose_stamped(
                 T, node.get_clock().now().nanoseconds, 'teach_map'))
             node.tick()
-            assert moving(sent[-1]), f'not driving on a good pose before {what}: ' \
-                f'{node.stage.step(1e12)}'
+            assert moving(sent[-1]) and node.stage.state in following, \
+                f'not following the route on a good pose before {what}: {node.stage.state}'
             fuzz.send(topic, what, msg)
             node.tick()
             if not moving(sent[-1]):

@@ -95,7 +95,8 @@ class PathFollowerNode(GuardedCallbacks, Node):
 
     def _on_reloc(self, msg: String) -> None:
         try:
-            self.stage.on_relocalization(RelocalizationMessage.from_json(msg.data).state)
+            reloc = RelocalizationMessage.from_json(msg.data)
+            self.stage.on_relocalization(reloc.state, reloc.confidence)
         except SchemaError as err:
             self.stage.on_relocalization('')
             self.get_logger().error(f'bad relocalisation message: {err}',

@@ -41,6 +41,10 @@ class FollowingStageConfig:
     control_hz: float = field(default=20.0, metadata=param(
         'Control rate (cmd_vel, on the node clock: simulated time with use_sim_time).', 'Hz',
         (1.0, 100.0)))
+    min_confidence: float = field(default=0.5, metadata=param(
+        "A RELOCALISED fix whose confidence (vtr/relocalization: the probability that no chance "
+        'alignment explains its objects) is below this is not acted on: the follower stops and '
+        'searches as without a fix.', '', (0.0, 1.0), live=True))
 
 
 def taught_path(camera_poses: NDArray[np.float64], metres_per_unit: float | None,
@@ -124,8 +128,9 @@ class FollowingStage:
             self.pose = self.config.mount.base_pose(T_teach_cam, self.metric_scale)
         self.pose_stamp_s = float(stamp_s)
 
-    def on_relocalization(self, state: str) -> None:
-        self.relocalised = state == 'RELOCALISED'
+    def on_relocalization(self, state: str, confidence: float = 1.0) -> None:
+        """The relocaliser's state and confidence (a baseline without one: 1)."""
+        self.relocalised = state == 'RELOCALISED' and confidence >= self.config.min_confidence
 
     def on_tracking(self, tracking: bool) -> None:
         self.tracking = bool(tracking)

@@ -121,7 +121,7 @@ class RepeatEngine:
                                    self.detector.detect(image_bgr, stamp_ns))
         if live is not None:
             self.result = self.localization.on_map(live)
-            f.on_relocalization(self.result.state.value)
+            f.on_relocalization(self.result.state.value, self.result.confidence)
         return step
 
     def step(self, now_s: float) -> Command:
