@@ -189,7 +189,9 @@ def test_bad_arguments_are_usage_errors(tmp_path, capsys):
                  ['repeat', '--map', 'x.json', '--sim', '--rtf', 'nan'],
                  ['bench', 'repeat', '--graph', '--rtf', '-1'],
                  ['relocalize', 'a.json', 'b.json', '--inlier-threshold', 'nan'],
-                 ['relocalize', 'a.json', 'b.json', '--min-inliers', '-3']):
+                 ['relocalize', 'a.json', 'b.json', '--min-inliers', '-3'],
+                 ['bench', 'repeat', '--starts', 'nosuch'],
+                 ['sim', 'record', 'lab', '--out', str(tmp_path / 'r'), '--runs', 'nosuch']):
         rc, err = _run(argv, capsys)
         _check(' '.join(argv), argv, rc, err, problems)
         assert rc in (1, 2), (argv, rc, err)

@@ -162,8 +162,7 @@ def run(sc: Scenario, full: bool = False, max_time_s: float = 120.0,
     ``starts``, or by default one forward and one backward start."""
     runs = plan_runs(sc)
     if starts:
-        by_name = {r.name: r for r in runs}
-        chosen = [by_name[n] for n in starts]
+        chosen = plan_runs(sc, starts)  # (ConfigError naming an unknown start)
     else:
         chosen = [r for r in runs if r.kind != 'teach'] if full else \
             [r for r in runs if r.name in ('fwd04', 'bwd01')]

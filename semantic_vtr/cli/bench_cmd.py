@@ -137,8 +137,6 @@ RUNNERS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
 
 
 def run(args: argparse.Namespace) -> int:
-    import os
-    os.environ.setdefault('MUJOCO_GL', 'egl')
     names = sorted(n for n in RUNNERS if n != 'repeat') if args.name == 'all' else [args.name]
     result = {n: RUNNERS[n](args) for n in names}
     doc = result[names[0]] if len(names) == 1 else result

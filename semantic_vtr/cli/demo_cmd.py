@@ -67,8 +67,6 @@ def _dds_replay(bag: Path, rate: float, duration_s: float) -> dict[str, int]:
 
 
 def run(args: argparse.Namespace) -> int:
-    import os
-    os.environ.setdefault('MUJOCO_GL', 'egl')
     import numpy as np
 
     from semantic_vtr.bench.mapping_bench import evaluate_map, ground_truth_objects, seen_objects
