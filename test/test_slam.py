@@ -34,7 +34,8 @@ def test_teach_bag_accuracy(teach_run):
     assert first <= 15  # initialises within 1.5 s of driving
     after = teach_run.frames[first:]
     assert sum(f.T_map_cam is not None for f in after) / len(after) >= 0.98
-    gt = np.array([teach_run.true_camera_xy[i] for i in idx])
+    true_xy = teach_run.true_camera_xy()
+    gt = np.array([true_xy[i] for i in idx])
     rmse, scale, _ = ate_sim3(teach_run.positions()[:, :2], gt)
     # measured 0.11 % of the 8.9 m path with the odometry baselines in the BA (0.87 % without;
     # docs/benchmarks.md); the issue's target is 1 %
@@ -236,7 +237,8 @@ def test_odometry_scale_on_the_search_arc_is_measured_on_the_camera_path():
     odometry pose is moved to the camera before the metric scale is taken from it."""
     run = run_slam(BAGS / 'lab_fwd01.mcap')
     idx = run.tracked()
-    gt = np.array([run.true_camera_xy[i] for i in idx])
+    true_xy = run.true_camera_xy()
+    gt = np.array([true_xy[i] for i in idx])
     _, scale, _ = ate_sim3(run.positions()[:, :2], gt)
     # measured -0.2 %; with the base's x, y as the camera's it was -2.5 %
     assert run.slam.metric_scale == pytest.approx(scale, rel=0.012)

@@ -39,7 +39,8 @@ def sim_bag(bag: Path) -> dict[str, Any]:
                                     2),
                        'max': round(max(f.latency_ms for f in res.frames), 2)},
     }
-    gt = np.array([res.true_camera_xy[i] for i in idx], dtype=float)
+    true_xy = res.true_camera_xy()
+    gt = np.array([true_xy[i] for i in idx], dtype=float)
     if len(idx) > 3:
         rmse, scale, _ = ate_sim3(res.positions()[:, :2], gt)
         length = path_length(gt)

@@ -56,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
                                           2),
                'metric_scale_m_per_unit': res.slam.metric_scale if res.slam else None,
                'trajectory': args.out}
-    gt = [res.true_camera_xy[i] for i in idx]
+    true_xy = res.true_camera_xy()
+    gt = [true_xy[i] for i in idx]
     if idx and all(g is not None for g in gt):
         est = res.positions()[:, :2]
         rmse, _, _ = ate_sim3(est, np.array(gt))
@@ -84,27 +85,25 @@ def _base_link(args: argparse.Namespace, res: Any, idx: list[int]) -> dict[str, 
     import numpy as np
 
     from semantic_vtr.bench.trajectory import ate_sim3, write_tum
-    from semantic_vtr.core.geometry import quat_from_yaw, matrix_from_quat
+    from semantic_vtr.core.geometry import matrix_from_quat, quat_from_yaw
     from semantic_vtr.core.mount import CameraMount, units_of
+
+    def planar(x: float, y: float, z: float, yaw: float) -> Any:
+        T = np.eye(4)
+        T[:3, :3] = matrix_from_quat(quat_from_yaw(yaw))
+        T[:3, 3] = (x, y, z)
+        return T
     out: dict[str, Any] = {}
-    mount = CameraMount()
+    mount = res.slam.cfg.mount if res.slam is not None else CameraMount()  # SLAM's own
     upm = res.slam.metric_scale if res.slam is not None else None
     stamps, est, gt = [], [], []
     for i in idx:
         T = res.frames[i].T_map_cam
         x, y, yaw = mount.base_pose(T, upm)
-        B = np.eye(4)
-        B[:3, :3] = matrix_from_quat(quat_from_yaw(yaw))
-        B[:3, 3] = (x, y, T[2, 3] - units_of(mount.height_m, upm))
         truth = res.true_base[i]
-        G = None
-        if truth is not None:
-            G = np.eye(4)
-            G[:3, :3] = matrix_from_quat(quat_from_yaw(truth[2]))
-            G[:3, 3] = (truth[0], truth[1], 0.0)
         stamps.append(res.frames[i].stamp_ns)
-        est.append(B)
-        gt.append(G)
+        est.append(planar(x, y, T[2, 3] - units_of(mount.height_m, upm), yaw))
+        gt.append(None if truth is None else planar(truth[0], truth[1], 0.0, truth[2]))
     if args.base_out:
         out['base_link_trajectory'] = str(write_tum(args.base_out, stamps, est))
     have = [k for k, G in enumerate(gt) if G is not None]

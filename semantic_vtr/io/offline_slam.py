@@ -22,12 +22,19 @@ __all__ = ['SlamRun', 'run_slam', 'why_no_frames']
 @dataclass
 class SlamRun:
     frames: list[SlamFrame] = field(default_factory=list)
-    true_camera_xy: list[tuple[float, float] | None] = field(default_factory=list)
-    true_base: list[tuple[float, float, float] | None] = field(default_factory=list)  # x, y, yaw
+    # the ground-truth base (x, y, yaw) at each frame, None without ground truth
+    true_base: list[tuple[float, float, float] | None] = field(default_factory=list)
+    camera_forward_m: float = CameraMount().forward_m
     slam: MonoSlam | None = None
     images: int = 0  # decoded from the bag
     undecodable: int = 0
     refused: Counter[str] = field(default_factory=Counter)  # SLAM's reasons, images refused
+
+    def true_camera_xy(self) -> list[tuple[float, float] | None]:
+        """The ground-truth camera position at each frame (the base's, ``camera_forward_m``
+        ahead), None without ground truth."""
+        return [None if b is None else camera_position_from_base(b, self.camera_forward_m)
+                for b in self.true_base]
 
     def tracked(self) -> list[int]:
         return [i for i, f in enumerate(self.frames) if f.T_map_cam is not None]
@@ -58,7 +65,7 @@ def run_slam(bag: str | Path, config: SlamConfig | None = None,
     streams = BagStreams(bag)
     assert streams.camera is not None
     stage = SlamStage(SlamStageConfig(slam=config or SlamConfig()), streams.camera)
-    run = SlamRun(slam=stage.slam)
+    run = SlamRun(slam=stage.slam, camera_forward_m=camera_forward_m)
     for fr in streams.frames():
         run.images += 1
         h, w = fr.image_bgr.shape[:2]
@@ -70,8 +77,6 @@ def run_slam(bag: str | Path, config: SlamConfig | None = None,
                              fr.odom)
         run.slam = stage.slam
         run.frames.append(step.frame)
-        run.true_camera_xy.append(None if fr.true_pose is None else
-                                  camera_position_from_base(fr.true_pose, camera_forward_m))
         run.true_base.append(fr.true_pose)
     run.undecodable = streams.undecodable
     return run

@@ -25,7 +25,7 @@ from semantic_vtr.core.follower import Command, FollowerState
 from semantic_vtr.core.geometry import wrap_angle
 from semantic_vtr.core.image_relocalization import ImageRelocalizer
 from semantic_vtr.core.mount import base_pose_from_camera, units_of
-from semantic_vtr.core.odometry import carry, OdometryHistory
+from semantic_vtr.core.odometry import carry
 from semantic_vtr.core.params import node_config
 from semantic_vtr.core.teach_map import TeachMap
 from semantic_vtr.sim.scenario import Scenario
@@ -156,20 +156,18 @@ class _BaselineDriver:
     def __init__(self, baseline: _Baseline, teach: TeachMap, config: FollowingStageConfig
                  ) -> None:
         self.baseline = baseline
-        self.odometry = OdometryHistory()
         self.following = FollowingStage(config)
         self.following.set_teach_scale(teach.metric_scale)
         self.following.set_route(keyframe_matrices(teach.keyframes))
         self.following.set_objects(np.array([o.position[:2] for o in teach.objects]))
 
     def on_odometry(self, stamp_ns: int, x: float, y: float, yaw: float) -> None:
-        self.odometry.add(stamp_ns, x, y, yaw)
         self.following.on_odometry(stamp_ns, x, y, yaw)
 
     def on_frame(self, stamp_ns: int, image_bgr: NDArray[np.uint8], bumper: int = 0) -> None:
         f = self.following
         f.on_bumper(bumper)
-        odom = self.odometry.at(stamp_ns)
+        odom = self.following.odometry.at(stamp_ns)  # the follower's history: the same samples
         pose = None if odom is None else self.baseline.pose(image_bgr, stamp_ns, odom)
         f.on_relocalization('RELOCALISED' if pose is not None else 'NOT_RELOCALISED')
         if pose is not None:
