@@ -6,6 +6,7 @@ from __future__ import annotations
 import copy
 import json
 from pathlib import Path
+import sys
 from typing import Any, Iterator
 
 import cv2
@@ -15,26 +16,13 @@ import pytest
 from semantic_vtr.cli.main import main as cli_main
 from semantic_vtr.core.camera import PinholeCamera
 from semantic_vtr.core.detector import default_model_path
-from semantic_vtr.core.geometry import quat_from_matrix
-from semantic_vtr.core.schemas import MapObject
-from semantic_vtr.core.teach_map import Keyframe, TeachMap
 
-LOOK_X = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+sys.path.insert(0, str(Path(__file__).parent))
+from test_engine import teach_map  # noqa: E402 (a valid map with a camera and a scale)
+
 # the values that a hand edit, a bug or an attacker puts where a field belongs
 ODD: tuple[Any, ...] = (None, True, -1, 10 ** 4000, 1e308, 'x', '\ud800', [], [5], [[1]], {},
                         {'a': 1}, [None] * 3)
-
-
-def _valid_map() -> TeachMap:
-    rng = np.random.default_rng(7)
-    labels = ['chair', 'tv', 'plant', 'chair', 'bottle', 'couch', 'tv', 'clock']
-    objs = tuple(MapObject(i, lbl, 0, (float(rng.uniform(-4, 4)), float(rng.uniform(-3, 3)),
-                                       float(rng.uniform(0, 1))), observations=3, spread=0.02)
-                 for i, lbl in enumerate(labels))
-    q = tuple(float(v) for v in quat_from_matrix(LOOK_X))
-    kfs = tuple(Keyframe(k, (0.3 * k, 0.0, 0.45), q) for k in range(10))  # type: ignore[arg-type]
-    return TeachMap(objects=objs, keyframes=kfs, metric_scale=1.1,
-                    camera=PinholeCamera(640, 360, 264.5, 264.5, 319.5, 179.5))
 
 
 def _mutations(doc: dict[str, Any]) -> Iterator[tuple[str, Any]]:
@@ -83,7 +71,7 @@ def _raw_files() -> Iterator[tuple[str, bytes]]:
 
 
 def _cases(tmp_path: Path) -> Iterator[tuple[str, Path]]:
-    base = json.loads(_valid_map().to_json())
+    base = json.loads(teach_map().to_json())
     for i, (name, doc) in enumerate(_mutations(base)):
         p = tmp_path / f'm{i}.json'
         p.write_text(json.dumps(doc, allow_nan=True))
@@ -114,7 +102,7 @@ def _check(name: str, argv: list[str], rc: int, err: str, problems: list[str]) -
 
 def test_bad_map_files_give_one_line_and_exit_1(tmp_path, capsys):
     good = tmp_path / 'good.json'
-    _valid_map().save(good)
+    teach_map().save(good)
     refused, problems, accepted = 0, [], []
     corpus = tmp_path / 'corpus'
     corpus.mkdir()
@@ -139,7 +127,7 @@ def test_bad_map_files_give_one_line_and_exit_1(tmp_path, capsys):
 
 
 def test_a_plot_of_absurd_positions_does_not_fail_badly(tmp_path, capsys):
-    doc = json.loads(_valid_map().to_json())
+    doc = json.loads(teach_map().to_json())
     path = tmp_path / 'far.json'
     path.write_text(json.dumps(_with(doc, 'objects', 0, 'position', [1e308, -1e308, 0.0])))
     rc, err = _run(['map', 'show', str(path), '--plot', str(tmp_path / 'p.png')], capsys)

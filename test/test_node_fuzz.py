@@ -18,7 +18,6 @@ from typing import Any
 
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Path
-import numpy as np
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -28,29 +27,13 @@ from std_msgs.msg import Float64, String
 from semantic_vtr import conversions as cv
 from semantic_vtr.core.detector import default_model_path
 from semantic_vtr.core.follower import FollowerState
-from semantic_vtr.core.geometry import quat_from_matrix
-from semantic_vtr.core.schemas import (MAX_DOCUMENT_BYTES, MapObject, RelocalizationMessage,
+from semantic_vtr.core.schemas import (MAX_DOCUMENT_BYTES, RelocalizationMessage,
                                        SemanticMapMessage)
-from semantic_vtr.core.teach_map import Keyframe, TeachMap
 from semantic_vtr.errors import SchemaError
 
 sys.path.insert(0, str(FilePath(__file__).parent))
 from malformed import json_documents, malformed  # noqa: E402
-
-LOOK_X = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # optical z along +x
-
-
-def _teach_map(tmp_path: Any) -> str:
-    rng = np.random.default_rng(4)
-    labels = ['chair', 'tv', 'plant', 'chair', 'bottle', 'couch', 'tv', 'clock']
-    objs = tuple(MapObject(i, lbl, 0, (float(rng.uniform(-4, 4)), float(rng.uniform(-3, 3)),
-                                       float(rng.uniform(0, 1))))
-                 for i, lbl in enumerate(labels))
-    q = tuple(float(v) for v in quat_from_matrix(LOOK_X))
-    kfs = tuple(Keyframe(k, (0.3 * k, 0.0, 0.45), q) for k in range(10))  # type: ignore[arg-type]
-    return str(TeachMap(objects=objs, keyframes=kfs, metric_scale=1.0).save(
-        tmp_path / 'teach.json'))
-
+from test_engine import camera_at, teach_map  # noqa: E402 (the engine tests' map and route)
 
 def _make(name: str, ctx: Any, tmp_path: Any) -> Node:
     """A node as the bringup makes it (its YAML defaults), for the fuzz."""
@@ -74,7 +57,7 @@ def _make(name: str, ctx: Any, tmp_path: Any) -> Node:
         return SemanticMapperNode(context=ctx)
     if name == 'relocalizer':
         return RelocalizerNode(context=ctx, parameter_overrides=[
-            Parameter('teach_map', value=_teach_map(tmp_path))])
+            Parameter('teach_map', value=str(teach_map().save(tmp_path / 'teach.json')))])
     if name == 'path_follower':  # its timer slow: the test steps it
         return PathFollowerNode(context=ctx, parameter_overrides=[
             Parameter('control_hz', value=1.0)])
@@ -151,10 +134,7 @@ def test_every_subscription_survives_every_malformed_message(name, ros_context, 
 def _route() -> Path:
     path = Path()
     for k in range(10):
-        T = np.eye(4)
-        T[:3, :3] = LOOK_X
-        T[:3, 3] = (0.3 * k, 0.0, 0.45)
-        path.poses.append(cv.pose_stamped(T, 0, 'teach_map'))
+        path.poses.append(cv.pose_stamped(camera_at(0.3 * k), 0, 'teach_map'))
     return path
 
 
@@ -174,11 +154,8 @@ def _bad_inputs(now_ns: int) -> list[tuple[str, str, Any]]:
             msg.header.stamp = cv.ns_to_stamp(now_ns)  # the value, not the stamp, is bad
         out.append(('vtr/pose', what, msg))
     for ahead_s in (1.0, 1000.0, -5.0):
-        T = np.eye(4)
-        T[:3, :3] = LOOK_X
-        T[:3, 3] = (0.0, -0.5, 0.45)
-        out.append(('vtr/pose', f'stamped {ahead_s} s from now',
-                    cv.pose_stamped(T, now_ns + int(ahead_s * 1e9), 'teach_map')))
+        out.append(('vtr/pose', f'stamped {ahead_s} s from now', cv.pose_stamped(
+            camera_at(0.0, -0.5), now_ns + int(ahead_s * 1e9), 'teach_map')))
     for what, text in json_documents('semantic_vtr/relocalization'):
         try:
             if RelocalizationMessage.from_json(text).state == 'RELOCALISED':
@@ -206,12 +183,9 @@ def test_the_follower_stops_on_every_bad_pose_or_relocalisation(ros_context, tmp
         fuzz.send('vtr/teach_path', 'route', _route())
         now = node.get_clock().now().nanoseconds
         for topic, what, msg in _bad_inputs(now):
-            T = np.eye(4)
-            T[:3, :3] = LOOK_X
-            T[:3, 3] = (0.0, -0.5, 0.45)
             fuzz.send('vtr/relocalization', 'good', String(data=GOOD_RELOC))
             fuzz.send('vtr/pose', 'good', cv.pose_stamped(
-                T, node.get_clock().now().nanoseconds, 'teach_map'))
+                camera_at(0.0, -0.5), node.get_clock().now().nanoseconds, 'teach_map'))
             node.tick()
             assert moving(sent[-1]) and node.stage.state in following, \
                 f'not following the route on a good pose before {what}: {node.stage.state}'

@@ -20,7 +20,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
 
-__all__ = ['GuardedCallbacks', 'declare_config', 'sensor_qos', 'reliable_qos', 'latched_qos',
+__all__ = ['GuardedCallbacks', 'declare_config', 'odometry_callback', 'sensor_qos',
+           'reliable_qos', 'latched_qos',
            'NodeThreads', 'run_node']
 
 C = TypeVar('C')
@@ -91,6 +92,20 @@ class GuardedCallbacks:
 
     def on_callback_error(self) -> None:
         """After a dropped message or tick (default: nothing more)."""
+
+
+def odometry_callback(node: Node, add: Callable[[int, float, float, float], bool]
+                      ) -> Callable[[Any], None]:
+    """An ``odom`` (nav_msgs/Odometry) subscription's callback: the base's planar pose at the
+    message's stamp into ``add(stamp_ns, x, y, yaw)`` (a stage's ``on_odometry``), a sample it
+    drops (non-finite, out of order) logged, throttled."""
+    from semantic_vtr import conversions as cv
+
+    def on_odom(msg: Any) -> None:
+        if not add(cv.stamp_to_ns(msg.header.stamp), *cv.planar_pose(msg.pose.pose)):
+            node.get_logger().warning('odometry dropped: non-finite or out of order',
+                                      throttle_duration_sec=5.0)
+    return on_odom
 
 
 def declare_config(node: Node, cls: type[C], on_change: Callable[[C], None] | None = None

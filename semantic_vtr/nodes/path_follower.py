@@ -38,7 +38,7 @@ from semantic_vtr.core.follower import FollowerState
 from semantic_vtr.core.schemas import RelocalizationMessage
 from semantic_vtr.errors import ConversionError, SchemaError
 from semantic_vtr.nodes.common import (declare_config, GuardedCallbacks, latched_qos,
-                                       reliable_qos, run_node)
+                                       odometry_callback, reliable_qos, run_node)
 
 __all__ = ['PathFollowerNode', 'main']
 
@@ -67,7 +67,8 @@ class PathFollowerNode(GuardedCallbacks, Node):
         self.create_subscription(Range, 'slam/free_ahead', self._on_free_ahead, reliable_qos())
         self.create_subscription(Float64, 'slam/feature_balance', self._on_balance,
                                  reliable_qos())
-        self.create_subscription(Odometry, 'odom', self._on_odom, reliable_qos(50))
+        self.create_subscription(Odometry, 'odom', odometry_callback(self, self.stage.on_odometry),
+                                 reliable_qos(50))
         self.create_subscription(UInt8, 'bumper', self._on_bumper, reliable_qos())
         self.create_subscription(Bool, 'vtr/stop', self._on_stop, reliable_qos())
         self.timer = self.create_timer(1.0 / self.config.control_hz, self.tick)
@@ -116,12 +117,6 @@ class PathFollowerNode(GuardedCallbacks, Node):
 
     def _on_balance(self, msg: Float64) -> None:
         self.stage.on_feature_balance(float(msg.data))
-
-    def _on_odom(self, msg: Odometry) -> None:
-        if not self.stage.on_odometry(cv.stamp_to_ns(msg.header.stamp),
-                                      *cv.planar_pose(msg.pose.pose)):
-            self.get_logger().warning('odometry dropped: non-finite or out of order',
-                                      throttle_duration_sec=5.0)
 
     def _on_bumper(self, msg: UInt8) -> None:
         self.stage.on_bumper(int(msg.data))  # held until the next control step

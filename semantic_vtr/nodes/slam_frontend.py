@@ -39,7 +39,7 @@ from semantic_vtr import conversions as cv
 from semantic_vtr.core.engine import SlamStage, SlamStageConfig, SlamStep
 from semantic_vtr.errors import ConversionError
 from semantic_vtr.nodes.common import (declare_config, GuardedCallbacks, latched_qos,
-                                       reliable_qos, run_node, sensor_qos)
+                                       odometry_callback, reliable_qos, run_node, sensor_qos)
 
 __all__ = ['SlamFrontendNode', 'main']
 
@@ -74,8 +74,8 @@ class SlamFrontendNode(GuardedCallbacks, Node):
         group = MutuallyExclusiveCallbackGroup()
         self.create_subscription(CameraInfo, 'camera/camera_info', self._on_info, sensor_qos(),
                                  callback_group=group)
-        self.create_subscription(Odometry, 'odom', self._on_odom, reliable_qos(50),
-                                 callback_group=group)
+        self.create_subscription(Odometry, 'odom', odometry_callback(self, self.stage.on_odometry),
+                                 reliable_qos(50), callback_group=group)
         image_qos = sensor_qos(self.config.image_queue_depth)
         if self.config.compressed:
             self.create_subscription(CompressedImage, 'camera/image_raw/compressed',
@@ -105,12 +105,6 @@ class SlamFrontendNode(GuardedCallbacks, Node):
         except ConversionError as err:
             self._status(DiagnosticStatus.ERROR, 'CAMERA_INFO', f'unusable camera_info: {err}',
                          msg.header.stamp)
-
-    def _on_odom(self, msg: Odometry) -> None:
-        if not self.stage.on_odometry(cv.stamp_to_ns(msg.header.stamp),
-                                      *cv.planar_pose(msg.pose.pose)):
-            self.get_logger().warning('odometry dropped: non-finite or out of order',
-                                      throttle_duration_sec=5.0)
 
     def _on_image(self, msg: Image | CompressedImage) -> None:
         stamp = cv.stamp_to_ns(msg.header.stamp)
