@@ -48,11 +48,11 @@ def load_repeat(path: str) -> tuple[Any, Any]:
     p = Path(path)
     if not p.is_file():
         raise MapFormatError(f'{path}: no such map file')
+    data = p.read_bytes()
     try:
-        doc = SemanticMapMessage.from_json(p.read_bytes())
-        return doc, None
+        return SemanticMapMessage.from_json(data), None
     except SchemaError as err:
-        if 'semantic_vtr/semantic_map' in p.read_bytes()[:4096].decode('utf-8', 'replace'):
+        if b'semantic_vtr/semantic_map' in data[:4096]:
             raise MapFormatError(f'{path}: {err}') from err  # it is one, but a bad one
     m = TeachMap.load(path)
     live = SemanticMapMessage(0, 'slam_map', m.objects, m.metric_scale, extras={

@@ -8,9 +8,8 @@ image's instant, which at real time is 0.1-0.5 s behind the control step (SLAM a
 relocaliser take that long): the step carries it to its own instant by the wheel odometry since
 (:meth:`FollowingStage.pose_at`), so that the robot does not turn past the route's heading by
 what it turned meanwhile. Every input keeps its newest value; bumper presses are held until the
-next step takes them. A step at a time no
-later than the last one returns the last command (a clock that did not move, as at a timer's
-first tick on simulated time).
+next step takes them. A step at a time no later than the last one returns the last command (a
+clock that did not move, as at a timer's first tick on simulated time).
 """
 from __future__ import annotations
 
@@ -178,9 +177,8 @@ class FollowingStage:
         else:
             bumper, self.bumper = self.bumper, 0
             cmd = self.follower.step(now_s, self.pose_at(now_s), self.pose_stamp_s,
-                                     self.relocalised,
-                                     self.tracking, self.stop, self.free_ahead_m,
-                                     self.feature_balance, bumper)
+                                     self.relocalised, self.tracking, self.stop,
+                                     self.free_ahead_m, self.feature_balance, bumper)
         if not (math.isfinite(cmd.linear_mps) and math.isfinite(cmd.angular_rps)):
             cmd = Command(0.0, 0.0, FollowerState.STOPPED, 'non-finite command: stopped')
         self._last = (now_s, cmd)
