@@ -9,22 +9,28 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 SYSTEM_STAMP := $(VENV)/.system
 ASSETS_STAMP := .cache/assets/.ready
+INTERFACES_STAMP := $(VENV)/.interfaces
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
 .PHONY: setup test demo clean-venv lint bench
 
-setup: $(STAMP) $(ASSETS_STAMP)
+setup: $(STAMP) $(INTERFACES_STAMP) $(ASSETS_STAMP)
 
 $(SYSTEM_STAMP): scripts/setup_system.sh
 	@bash scripts/setup_system.sh
 	@mkdir -p $(VENV) && touch $@
 
-$(STAMP): $(SYSTEM_STAMP) constraints.txt requirements.txt setup.py package.xml
+$(STAMP): $(SYSTEM_STAMP) constraints.txt requirements.txt $(wildcard requirements/*.txt) setup.py package.xml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --disable-pip-version-check -c constraints.txt -r requirements.txt
 	$(BIN)/python -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
+	@touch $@
+
+# tf2_msgs and vision_msgs, which the PyPI ROS wheels lack, built from scripts/interfaces/
+$(INTERFACES_STAMP): $(STAMP) scripts/build_interfaces.sh $(wildcard scripts/interfaces/*/* scripts/interfaces/*/msg/*)
+	@bash scripts/build_interfaces.sh $(VENV)
 	@touch $@
 
 # furniture models converted for MuJoCo (cached; rebuilt when missing or when their config changes)
@@ -32,13 +38,13 @@ $(ASSETS_STAMP): $(STAMP) config/sim_models.yaml semantic_vtr/sim/assets.py
 	$(BIN)/semantic-vtr sim assets
 	@touch $@
 
-test: $(STAMP) $(ASSETS_STAMP)
+test: $(STAMP) $(INTERFACES_STAMP) $(ASSETS_STAMP)
 	$(BIN)/python -m pytest
 
-demo: $(STAMP) $(ASSETS_STAMP)
+demo: $(STAMP) $(INTERFACES_STAMP) $(ASSETS_STAMP)
 	$(BIN)/semantic-vtr demo
 
-bench: $(STAMP) $(ASSETS_STAMP)
+bench: $(STAMP) $(INTERFACES_STAMP) $(ASSETS_STAMP)
 	$(BIN)/semantic-vtr bench all --json
 
 lint: $(STAMP)

@@ -9,3 +9,17 @@ relocalizer:
     min_labels: 2               # the agreeing objects must not all be of one label (chairs permute)
     max_hypotheses: 600
     teach_frame_id: teach_map
+    # REP-105 frames in metres (the teach map made metric: map); see docs/architecture.md
+    map_frame_id: map
+    odom_frame_id: odom
+    base_frame_id: base_link
+    camera_frame_id: camera_optical_frame
+    slam_frame_id: slam_map
+    publish_tf: true            # /tf map -> odom and map -> slam_map while relocalised
+    publish_odom_tf: false      # also odom -> base_link from odom (a base that does not publish it)
+    publish_camera_tf: false    # also /tf_static base_link -> camera (no robot_state_publisher)
+    transform_tolerance_s: 0.1  # map -> odom is stamped this long after its pose (as AMCL)
+    # the camera on the base (the same in every node's file)
+    camera_forward_m: 0.10
+    camera_height_m: 0.45
+    camera_pitch_deg: 0.0

@@ -9,5 +9,6 @@ turtlebot_sim:
     ground_truth_detections: true
     seed: 0
     camera_frame_id: camera_optical_frame
+    publish_tf: true           # /tf odom -> base_link, /tf_static base_link -> camera_frame_id
     drive_teach_route: false   # true: a scripted operator drives the teach route (cmd_vel ignored)
     lockstep: false            # true: the bringup's lockstep driver steps it (no timing thread)

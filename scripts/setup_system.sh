@@ -2,8 +2,9 @@
 # Install the Debian packages the project needs when they are missing (idempotent).
 #   libegl1 libgl1-mesa-dri : MuJoCo offscreen rendering on the CPU (EGL + Mesa llvmpipe)
 #   sweethome3d-furniture   : the CC0 / CC-BY furniture models of the simulated room
+#   cmake g++ ninja-build   : scripts/build_interfaces.sh (tf2_msgs, vision_msgs from .msg files)
 set -euo pipefail
-PKGS=(libegl1 libgl1-mesa-dri libgles2 sweethome3d-furniture)
+PKGS=(libegl1 libgl1-mesa-dri libgles2 sweethome3d-furniture cmake g++ ninja-build)
 missing=()
 for p in "${PKGS[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -70,17 +70,25 @@ def load_class_filter(path: str | os.PathLike[str]) -> tuple[str, ...]:
 
 
 def default_model_path() -> Path:
-    """``$SEMANTIC_VTR_MODEL``, else ``models/yolox_nano.onnx`` of the share directory, else the
+    """``$SEMANTIC_VTR_MODEL``, else ``models/yolox_nano.onnx`` of the package's share directory
+    (the source tree, or ``share/semantic_vtr`` of an install: put a model there), else the
     ``shared/models`` folder beside the source checkout (the project never ships weights)."""
+    from semantic_vtr.errors import ConfigError
+    from semantic_vtr.share import share_dir
     env = os.environ.get('SEMANTIC_VTR_MODEL')
     if env:
         return Path(env)
-    repo = Path(__file__).resolve().parents[2]
-    for cand in (repo / 'models' / 'yolox_nano.onnx',
-                 repo.parent / 'shared' / 'models' / 'yolox_nano' / 'yolox_nano.onnx'):
+    try:
+        share = share_dir()
+    except ConfigError:
+        share = Path(__file__).resolve().parents[2]
+    checkout = Path(__file__).resolve().parents[2]
+    installed = share / 'models' / 'yolox_nano.onnx'
+    for cand in (installed, checkout.parent / 'shared' / 'models' / 'yolox_nano' /
+                 'yolox_nano.onnx'):
         if cand.is_file():
             return cand
-    return repo / 'models' / 'yolox_nano.onnx'
+    return installed
 
 
 @dataclass(frozen=True)

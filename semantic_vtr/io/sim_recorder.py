@@ -2,7 +2,8 @@
 
 Each bag holds ``/camera/image_raw/compressed`` (JPEG), ``/camera/camera_info``, ``/odom``,
 ``/ground_truth/pose`` (base_link in ``world``), ``/ground_truth/detections`` (JSON, from the
-segmentation pass) and an MCAP metadata record ``semantic_vtr`` (scenario, run, start pose, seed).
+segmentation pass), ``/tf`` (``odom -> base_link`` with each odometry sample), ``/tf_static``
+(``base_link -> camera_optical_frame``, the scenario's camera mount) and an MCAP metadata record ``semantic_vtr`` (scenario, run, start pose, seed).
 Runs are deterministic for a scenario and seed.
 """
 from __future__ import annotations
@@ -11,14 +12,17 @@ from dataclasses import dataclass
 import logging
 import math
 from pathlib import Path
+from typing import Any
 import zlib
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 
-from semantic_vtr import conversions as cv
+from semantic_vtr import conversions as cv, standard_msgs as sm
+from semantic_vtr.core.frames import camera_in_base, planar_matrix
 from semantic_vtr.core.geometry import quat_from_yaw
+from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.errors import ConfigError
 from semantic_vtr.io.bag import BagWriter
 from semantic_vtr.sim.detections import ground_truth_detections
@@ -28,8 +32,8 @@ from semantic_vtr.sim.simulator import OdometrySample, SensorFrame, Simulator
 from semantic_vtr.sim.world import SimWorld
 
 __all__ = ['RunSpec', 'plan_runs', 'record_run', 'teach_time_limit_s', 'odometry_msg',
-           'true_pose_msg', 'TOPIC_IMAGE', 'TOPIC_CAMERA_INFO', 'TOPIC_ODOM', 'TOPIC_GT_POSE',
-           'TOPIC_GT_DETS']
+           'odometry_tf', 'camera_tf_static', 'true_pose_msg', 'TOPIC_IMAGE', 'TOPIC_CAMERA_INFO',
+           'TOPIC_ODOM', 'TOPIC_GT_POSE', 'TOPIC_GT_DETS', 'TOPIC_TF', 'TOPIC_TF_STATIC']
 
 LOG = logging.getLogger(__name__)
 
@@ -38,6 +42,8 @@ TOPIC_CAMERA_INFO = '/camera/camera_info'
 TOPIC_ODOM = '/odom'
 TOPIC_GT_POSE = '/ground_truth/pose'
 TOPIC_GT_DETS = '/ground_truth/detections'
+TOPIC_TF = '/tf'
+TOPIC_TF_STATIC = '/tf_static'
 
 
 @dataclass(frozen=True)
@@ -88,6 +94,20 @@ def odometry_msg(sample: OdometrySample) -> Odometry:
     return msg
 
 
+def odometry_tf(sample: OdometrySample) -> Any:
+    """``odom -> base_link`` of an odometry sample (tf2_msgs/TFMessage), the pose as the
+    odometry message carries it."""
+    return sm.tf_message(sm.transform_stamped(planar_matrix(*sample.pose), sample.stamp_ns,
+                                              'odom', 'base_link'))
+
+
+def camera_tf_static(mount: CameraMount, stamp_ns: int = 0,
+                     camera_frame: str = 'camera_optical_frame') -> Any:
+    """``base_link -> camera_optical_frame`` of a camera mount (for ``/tf_static``)."""
+    return sm.tf_message(sm.transform_stamped(camera_in_base(mount), stamp_ns, 'base_link',
+                                              camera_frame))
+
+
 def true_pose_msg(stamp_ns: int, x: float, y: float, yaw: float) -> PoseStamped:
     msg = PoseStamped(header=cv.make_header(stamp_ns, 'world'))
     msg.pose.position.x, msg.pose.position.y = x, y
@@ -101,6 +121,7 @@ def _write_frame(bag: BagWriter, sim: Simulator, frame: SensorFrame, jpeg_qualit
     t = frame.stamp_ns
     for sample in sim.pop_odometry():
         bag.write(TOPIC_ODOM, sample.stamp_ns, odometry_msg(sample))
+        bag.write(TOPIC_TF, sample.stamp_ns, odometry_tf(sample))
     bag.write(TOPIC_IMAGE, t, cv.numpy_to_compressed(frame.image_bgr, 'jpeg', t,
                                                      'camera_optical_frame', jpeg_quality))
     bag.write(TOPIC_CAMERA_INFO, t, cv.camera_to_camera_info(sim.camera, t,
@@ -136,6 +157,7 @@ def record_run(scenario: Scenario, run: RunSpec, out: Path, seed: int | None = N
             'moved_objects': str(run.moved).lower(), 'seed': str(seed),
             'start_x': f'{run.start[0]:.4f}', 'start_y': f'{run.start[1]:.4f}',
             'start_yaw_deg': f'{math.degrees(run.start[2]):.3f}'})
+        bag.write(TOPIC_TF_STATIC, 0, camera_tf_static(sc.camera.mount))
         if run.kind == 'teach':
             op = WaypointOperator(np.array(scenario.teach_waypoints), scenario.teach_speed_mps)
             limit_s = max_duration_s or teach_time_limit_s(op)

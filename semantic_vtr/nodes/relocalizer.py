@@ -11,25 +11,42 @@ live map of an earlier frame), and, latched at start-up: ``vtr/teach_path`` (nav
 teach keyframes), ``vtr/teach_objects`` (geometry_msgs/PoseArray of the teach map's object
 positions in ``teach_map``: the follower passes them) and ``vtr/teach_scale`` (std_msgs/Float64,
 metres per teach-map unit; when the teach map has one).
+
+In metres, REP-105 (:mod:`semantic_vtr.core.frames`; when the teach map has a metric scale):
+``/tf`` ``map -> odom`` (from the relocalised base pose and the wheel odometry at its instant,
+stamped ``transform_tolerance_s`` ahead) and ``map -> slam_map`` while relocalised, and, with
+``publish_odom_tf``, ``odom -> base_link`` from ``odom`` (``publish_camera_tf``: the static
+``base_link -> camera_optical_frame`` of the camera mount); ``vtr/base_pose``
+(PoseWithCovarianceStamped of ``base_link`` in ``map``, the covariance from the relocalisation's
+predicted errors), latched ``vtr/route`` (nav_msgs/Path of the taught ``base_link`` poses in
+``map``: Nav2's ``FollowPath`` input), ``vtr/objects`` (vision_msgs/Detection3DArray of the
+teach objects in ``map``) and ``vtr/map_markers`` (MarkerArray: the teach objects, namespace
+``teach``, and the live map's objects where the newest estimate puts them, ``live``; a colour
+per class, a text label each).
 """
 from __future__ import annotations
 
 from typing import Any
 
-from geometry_msgs.msg import PoseArray, PoseStamped
-from nav_msgs.msg import Path
+from geometry_msgs.msg import PoseArray, PoseStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry, Path
 import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from std_msgs.msg import Float64, String
+from tf2_msgs.msg import TFMessage
+from vision_msgs.msg import Detection3DArray
+from visualization_msgs.msg import MarkerArray
 
-from semantic_vtr import conversions as cv
+from semantic_vtr import conversions as cv, standard_msgs as sm
 from semantic_vtr.core.engine import LocalizationStage, LocalizationStageConfig
 from semantic_vtr.core.relocalization import RelocalizationResult, RelocState
 from semantic_vtr.core.teach_map import TeachMap
 from semantic_vtr.errors import ConfigError, ConversionError, SchemaError
+from semantic_vtr.core.frames import camera_in_base, planar_matrix
+from semantic_vtr.core.schemas import SemanticMapMessage
 from semantic_vtr.nodes.common import (declare_config, GuardedCallbacks, latched_qos,
-                                       reliable_qos, run_node)
+                                       odometry_callback, reliable_qos, run_node)
 
 __all__ = ['RelocalizerNode', 'main']
 
@@ -51,6 +68,18 @@ class RelocalizerNode(GuardedCallbacks, Node):
         self.pub_path = self.create_publisher(Path, 'vtr/teach_path', latched_qos())
         self.pub_scale = self.create_publisher(Float64, 'vtr/teach_scale', latched_qos())
         self.pub_objects = self.create_publisher(PoseArray, 'vtr/teach_objects', latched_qos())
+        self.pub_tf = self.create_publisher(TFMessage, '/tf', reliable_qos(100))
+        self.pub_base = self.create_publisher(PoseWithCovarianceStamped, 'vtr/base_pose',
+                                              reliable_qos())
+        self.pub_route = self.create_publisher(Path, 'vtr/route', latched_qos())
+        self.pub_objects_3d = self.create_publisher(Detection3DArray, 'vtr/objects',
+                                                    latched_qos())
+        self.pub_markers = self.create_publisher(MarkerArray, 'vtr/map_markers', latched_qos())
+        if self.config.publish_camera_tf:
+            f = self.config.frames
+            self.pub_tf_static = self.create_publisher(TFMessage, '/tf_static', latched_qos())
+            self.pub_tf_static.publish(sm.tf_message(sm.transform_stamped(
+                camera_in_base(self.config.mount), 0, f.base_frame, f.camera_frame)))
         # the keyframes before a live map of the same frame (one wait with both: this order)
         group = MutuallyExclusiveCallbackGroup()
         self.create_subscription(Path, 'slam/keyframes', self._on_keyframes, latched_qos(),
@@ -59,6 +88,9 @@ class RelocalizerNode(GuardedCallbacks, Node):
                                  callback_group=group)
         self.create_subscription(String, 'semantic_map', self._on_map, latched_qos(),
                                  callback_group=group)
+        on_odom = odometry_callback(self, self.stage.on_odometry)
+        self.create_subscription(Odometry, 'odom', lambda m: self._on_odom(m, on_odom),
+                                 reliable_qos(50), callback_group=group)
         kf = self.teach_map.keyframes
         if self.teach_map.metric_scale:
             self.pub_scale.publish(Float64(data=float(self.teach_map.metric_scale)))
@@ -67,9 +99,65 @@ class RelocalizerNode(GuardedCallbacks, Node):
             [k.stamp_ns for k in kf], frame))
         self.pub_objects.publish(cv.points_to_pose_array(
             np.array([o.position for o in self.teach_map.objects]).reshape(-1, 3), frame))
+        self._publish_metric_teach_map()
         self.get_logger().info(f'teach map {self.config.teach_map}: '
                                f'{len(self.teach_map.objects)} objects, {len(kf)} keyframes; '
                                f'method {self.config.method}')
+
+    def _publish_metric_teach_map(self) -> None:
+        """The route, the objects and their markers in ``map`` (metres), latched."""
+        metric, frame = self.stage.metric, self.config.frames.map_frame
+        if metric is None:
+            self.get_logger().warning('the teach map has no metric scale: no /tf, no metric '
+                                      'poses, route or objects (only the teach_map topics)')
+            return
+        kf, objects = self.teach_map.keyframes, self.teach_map.objects
+        T_cams = np.array([k.matrix for k in kf]).reshape(-1, 4, 4)
+        self.pub_route.publish(sm.metric_path(metric.route(T_cams), [k.stamp_ns for k in kf],
+                                              frame))
+        ids, labels = [o.id for o in objects], [o.label for o in objects]
+        positions = metric.points(np.array([o.position for o in objects]).reshape(-1, 3))
+        self.pub_objects_3d.publish(sm.objects_3d(ids, labels, positions, 0, frame))
+        self._teach_markers = sm.object_markers(ids, labels, positions, 0, frame, 'teach')
+        self.pub_markers.publish(self._teach_markers)
+
+    def _publish_live_markers(self, live: SemanticMapMessage, result: RelocalizationResult
+                              ) -> None:
+        metric = self.stage.metric
+        if metric is None or not result.ok or result.transform is None:
+            return
+        T = result.transform.matrix
+        teach_xyz = np.array([T[:3, :3] @ o.xyz + T[:3, 3] for o in live.objects]).reshape(-1, 3)
+        live_markers = sm.object_markers([o.id for o in live.objects],
+                                         [o.label for o in live.objects], metric.points(teach_xyz),
+                                         live.stamp_ns, self.config.frames.map_frame, 'live',
+                                         size=0.15, alpha=0.6)
+        arr = MarkerArray(markers=list(self._teach_markers.markers) + list(live_markers.markers))
+        self.pub_markers.publish(arr)
+
+    def _on_odom(self, msg: Odometry, on_odom: Any) -> None:
+        on_odom(msg)
+        f = self.config.frames
+        if self.config.publish_odom_tf:
+            x, y, yaw = cv.planar_pose(msg.pose.pose)
+            self.pub_tf.publish(sm.tf_message(sm.transform_stamped(
+                planar_matrix(x, y, yaw), cv.stamp_to_ns(msg.header.stamp), f.odom_frame,
+                f.base_frame)))
+
+    def _publish_fix(self, T_teach: np.ndarray, stamp: int) -> None:
+        fix = self.stage.fix(T_teach, stamp)
+        if fix is None:
+            return
+        f = self.config.frames
+        self.pub_base.publish(sm.pose_with_covariance(fix.T_map_base, fix.covariance, stamp,
+                                                      f.map_frame))
+        if not self.config.publish_tf:
+            return
+        ahead = stamp + int(self.config.transform_tolerance_s * 1e9)
+        tfs = [sm.transform_stamped(fix.T_map_slam, stamp, f.map_frame, f.slam_frame)]
+        if fix.T_map_odom is not None:
+            tfs.append(sm.transform_stamped(fix.T_map_odom, ahead, f.map_frame, f.odom_frame))
+        self.pub_tf.publish(sm.tf_message(*tfs))
 
     @property
     def result(self) -> RelocalizationResult | None:
@@ -89,6 +177,7 @@ class RelocalizerNode(GuardedCallbacks, Node):
         if self.stage.warning:
             self.get_logger().error(self.stage.warning, throttle_duration_sec=5.0)
         self.pub_result.publish(String(data=result.to_message(live.stamp_ns).to_json()))
+        self._publish_live_markers(live, result)
         if result.state != RelocState.RELOCALISED:
             self.get_logger().info(f'{result.state.value}: {result.reason}',
                                    throttle_duration_sec=2.0)
@@ -110,6 +199,7 @@ class RelocalizerNode(GuardedCallbacks, Node):
         T_teach = self.stage.locate(T, stamp)
         if T_teach is not None:
             self.pub_pose.publish(cv.pose_stamped(T_teach, stamp, self.config.teach_frame_id))
+            self._publish_fix(T_teach, stamp)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -24,12 +24,14 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from std_msgs.msg import String, UInt8
+from tf2_msgs.msg import TFMessage
 
 from semantic_vtr import conversions as cv
 from semantic_vtr.errors import ConfigError, SemanticVtrError
-from semantic_vtr.io.sim_recorder import odometry_msg, plan_runs, true_pose_msg
-from semantic_vtr.nodes.common import (declare_config, GuardedCallbacks, reliable_qos, run_node,
-                                       sensor_qos)
+from semantic_vtr.io.sim_recorder import (camera_tf_static, odometry_msg, odometry_tf,
+                                          plan_runs, true_pose_msg)
+from semantic_vtr.nodes.common import (declare_config, GuardedCallbacks, latched_qos,
+                                       reliable_qos, run_node, sensor_qos)
 from semantic_vtr.sim.detections import ground_truth_detections
 from semantic_vtr.sim.operator import WaypointOperator
 from semantic_vtr.sim.scenario import load_scenario, resolve_scenario
@@ -81,6 +83,10 @@ class TurtlebotSim(GuardedCallbacks, Node):
         self.pub_dets = self.create_publisher(String, 'ground_truth/detections', reliable_qos(10))
         self.pub_bumper = self.create_publisher(UInt8, 'bumper', reliable_qos(10))
         self.pub_clock = self.create_publisher(Clock, '/clock', 10)
+        if c.publish_tf:
+            self.pub_tf = self.create_publisher(TFMessage, '/tf', reliable_qos(100))
+            self.pub_tf_static = self.create_publisher(TFMessage, '/tf_static', latched_qos())
+            self.pub_tf_static.publish(camera_tf_static(sc.camera.mount, 0, self.camera_frame))
         self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, reliable_qos(10))
         self.frames = 0
         # what a benchmark scores and times: the true base pose and the wall time
@@ -171,6 +177,8 @@ class TurtlebotSim(GuardedCallbacks, Node):
             if not self.config.lockstep:
                 self.pub_clock.publish(Clock(clock=cv.ns_to_stamp(sample.stamp_ns)))
             self.pub_odom.publish(odometry_msg(sample))
+            if self.config.publish_tf:
+                self.pub_tf.publish(odometry_tf(sample))
 
     def publish_clock(self, stamp_ns: int) -> None:
         self.pub_clock.publish(Clock(clock=cv.ns_to_stamp(stamp_ns)))

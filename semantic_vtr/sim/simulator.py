@@ -48,6 +48,10 @@ class SimNodeConfig:
                                                 (0, 2**31 - 1)))
     camera_frame_id: str = field(default='camera_optical_frame', metadata=param(
         'frame_id of the images and camera_info.'))
+    publish_tf: bool = field(default=True, metadata=param(
+        'Publish odom -> base_link on /tf with each odometry sample and base_link -> '
+        "camera_frame_id on /tf_static (the scenario's camera mount), as a Kobuki driver and "
+        'robot_state_publisher do.'))
     drive_teach_route: bool = field(default=False, metadata=param(
         "A scripted operator drives the scenario's teach route (cmd_vel ignored)."))
     lockstep: bool = field(default=False, metadata=param(

@@ -17,6 +17,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from semantic_vtr.core.frames import (FrameIds, map_to_odom, MetricMap, planar_matrix,
+                                      pose_covariance)
+from semantic_vtr.core.mount import CameraMount
+from semantic_vtr.core.odometry import OdometryHistory
 from semantic_vtr.core.params import group, param
 from semantic_vtr.core.relocalization import (ObjectSet, RelocalizationResult, Relocalizer,
                                               RobustConfig, SCALE_SOURCES, with_scale_prior)
@@ -24,7 +28,7 @@ from semantic_vtr.core.schemas import SemanticMapMessage
 from semantic_vtr.core.teach_map import TeachMap
 from semantic_vtr.errors import MapFormatError
 
-__all__ = ['LocalizationStageConfig', 'LocalizationStage']
+__all__ = ['LocalizationStageConfig', 'LocalizationStage', 'MapFix']
 
 
 @dataclass(frozen=True)
@@ -37,7 +41,30 @@ class LocalizationStageConfig:
         choices=('robust', 'paper')))
     robust: RobustConfig = field(default_factory=RobustConfig, metadata=group())
     teach_frame_id: str = field(default='teach_map', metadata=param(
-        'Frame of vtr/pose, vtr/teach_path and vtr/teach_objects.'))
+        'Frame of vtr/pose, vtr/teach_path and vtr/teach_objects (teach-map units).'))
+    frames: FrameIds = field(default_factory=FrameIds, metadata=group())
+    mount: CameraMount = field(default_factory=CameraMount, metadata=group())
+    publish_tf: bool = field(default=True, metadata=param(
+        'Publish map -> odom and map -> slam_map on /tf while relocalised.'))
+    publish_odom_tf: bool = field(default=False, metadata=param(
+        'Also publish odom -> base_link from the odom topic (a base that does not).'))
+    publish_camera_tf: bool = field(default=False, metadata=param(
+        'Also publish base_link -> camera_frame_id on /tf_static from the camera_* mount (a '
+        'robot without robot_state_publisher; the simulator publishes its own).'))
+    transform_tolerance_s: float = field(default=0.1, metadata=param(
+        "map -> odom is stamped this long after its pose's instant (AMCL's "
+        'transform_tolerance): it stays valid until the next one.', 's', (0.0, 5.0)))
+
+
+@dataclass(frozen=True)
+class MapFix:
+    """Where a relocalised SLAM pose puts the robot, in metres (:mod:`~semantic_vtr.core.
+    frames`)."""
+
+    T_map_base: NDArray[np.float64]
+    T_map_slam: NDArray[np.float64]
+    covariance: list[float]  # 6x6 row-major (x y z roll pitch yaw) of the base pose
+    T_map_odom: NDArray[np.float64] | None = None  # None without odometry at its instant
 
 
 class LocalizationStage:
@@ -61,6 +88,10 @@ class LocalizationStage:
         # (live map stamp, result) of the recent estimates, newest last
         self._results: deque[tuple[int, RelocalizationResult]] = deque(maxlen=8)
         self.warning = ''  # what was wrong with the last live map, if anything
+        # map (metres) from the teach map; None when the teach map has no metric scale
+        self.metric = MetricMap(teach.metric_scale, self.config.mount) \
+            if teach.metric_scale else None
+        self.odometry = OdometryHistory()
 
     def set_config(self, config: LocalizationStageConfig) -> None:
         """Live parameters (the robust estimator's thresholds); the next map uses them."""
@@ -109,3 +140,23 @@ class LocalizationStage:
         if r is None or not r.ok or r.transform is None:
             return None
         return r.transform.apply_pose(T_slam_cam)
+
+    def on_odometry(self, stamp_ns: int, x: float, y: float, yaw: float) -> bool:
+        """A wheel-odometry sample (for ``map -> odom``); False when dropped."""
+        return self.odometry.add(stamp_ns, x, y, yaw)
+
+    def fix(self, T_teach_cam: NDArray[np.float64], stamp_ns: int) -> MapFix | None:
+        """The base, ``map -> odom`` and ``map -> slam_map`` of a camera pose that
+        :meth:`locate` placed at ``stamp_ns``; None without a metric teach map."""
+        r = self.transform_at(stamp_ns)
+        if self.metric is None or r is None or r.transform is None:
+            return None
+        s = self.metric.metres_per_unit
+        T_map_base = self.metric.base_pose(T_teach_cam)
+        odo = self.odometry.at(stamp_ns)
+        t = r.transform
+        return MapFix(
+            T_map_base=T_map_base,
+            T_map_slam=self.metric.slam_origin(t.scale, t.yaw_rad, np.asarray(t.translation)),
+            covariance=pose_covariance(r.position_std * s, r.yaw_std_rad),
+            T_map_odom=None if odo is None else map_to_odom(T_map_base, planar_matrix(*odo)))

@@ -1,0 +1,20 @@
+# The PyPI ROS wheels export the include directories of the machine that built them
+# (/opt/python/...): an imported target naming a directory that does not exist here gets this
+# interpreter's Python and NumPy headers instead. A no-op where every directory exists.
+find_package(Python3 REQUIRED COMPONENTS Interpreter Development.Module NumPy)
+get_property(_imported DIRECTORY PROPERTY IMPORTED_TARGETS)
+foreach(_target IN LISTS _imported)
+  get_target_property(_dirs ${_target} INTERFACE_INCLUDE_DIRECTORIES)
+  if(_dirs)
+    set(_kept)
+    foreach(_dir IN LISTS _dirs)
+      if(EXISTS "${_dir}" OR _dir MATCHES "\\$<")
+        list(APPEND _kept "${_dir}")
+      endif()
+    endforeach()
+    if(NOT _kept STREQUAL _dirs)
+      list(APPEND _kept ${Python3_INCLUDE_DIRS} ${Python3_NumPy_INCLUDE_DIRS})
+      set_target_properties(${_target} PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${_kept}")
+    endif()
+  endif()
+endforeach()
