@@ -7,6 +7,7 @@ PACKAGE = 'semantic_vtr'
 
 NODES = {
     'bag_player': 'semantic_vtr.nodes.bag_player:main',
+    'bag_recorder': 'semantic_vtr.nodes.bag_recorder:main',
     'turtlebot_sim': 'semantic_vtr.nodes.turtlebot_sim:main',
     'detector': 'semantic_vtr.nodes.detector:main',
     'relocalizer': 'semantic_vtr.nodes.relocalizer:main',

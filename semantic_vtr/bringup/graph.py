@@ -30,6 +30,7 @@ from semantic_vtr.core.params import node_config, param_specs, ros_values
 from semantic_vtr.core.teach_map import TeachMap
 from semantic_vtr.errors import ConfigError, MapFormatError
 from semantic_vtr.io.playback import PlaybackConfig
+from semantic_vtr.io.recording import RecordConfig
 from semantic_vtr.bringup.observer import GraphObserver, Observed
 from semantic_vtr.nodes.common import NodeThreads
 from semantic_vtr.sim.scenario import load_scenario, resolve_scenario, taught_route_goals
@@ -44,7 +45,7 @@ NODE_CONFIGS: dict[str, type] = {
     'slam_frontend': SlamStageConfig, 'detector': DetectionStageConfig,
     'semantic_mapper': MappingStageConfig, 'relocalizer': LocalizationStageConfig,
     'path_follower': FollowingStageConfig, 'turtlebot_sim': SimNodeConfig,
-    'bag_player': PlaybackConfig}
+    'bag_player': PlaybackConfig, 'bag_recorder': RecordConfig}
 
 
 def node_parameters(node: str, overrides: dict[str, Any] | None = None,
@@ -83,6 +84,8 @@ class GraphSpec:
     # the camera on the robot for every node (None: the simulated one with the simulator,
     # else config/); a graph for a simulator that runs in another process takes its mount here
     camera_mount: CameraMount | None = None
+    record: str = ''  # an .mcap file: bag_recorder records the graph's topics into it
+    params_file: str = ''  # a ROS 2 parameters file over config/<node>.yaml (every node)
 
     def __post_init__(self) -> None:
         if self.mode not in ('teach', 'repeat'):
@@ -125,7 +128,7 @@ def build_graph(spec: GraphSpec, context: Context | None = None, world: Any = No
         names = {s.name for s in param_specs(NODE_CONFIGS[name])}
         given = {k: v for k, v in mount.items() if k in names}
         given.update(overrides or {})
-        return node_parameters(name, given) + sim_time
+        return node_parameters(name, given, spec.params_file or None) + sim_time
 
     def make(cls: Callable[..., Node], name: str, overrides: dict[str, Any] | None = None
              ) -> Node:
@@ -213,9 +216,35 @@ def run_graph(spec: GraphSpec, timeout_s: float | None = None, context: Context 
     is set, or Ctrl-C; return a summary, with each node's CPU time and the process's peak RSS.
     With ``spec.lockstep`` the simulator and the graph are stepped together from this thread
     (:mod:`semantic_vtr.bringup.lockstep`)."""
-    if spec.lockstep:
-        from semantic_vtr.bringup.lockstep import run_lockstep
-        return run_lockstep(spec, timeout_s, context, log)
+    recorder = start_recorder(spec, context, log) if spec.record else None
+    try:
+        if spec.lockstep:
+            from semantic_vtr.bringup.lockstep import run_lockstep
+            return run_lockstep(spec, timeout_s, context, log)
+        return _run_free(spec, timeout_s, context, log, stop)
+    finally:
+        if recorder is not None:
+            recorder[1].shutdown(timeout_s=2.0)
+            log(recorder[0].close())
+            recorder[0].destroy_node()
+
+
+def start_recorder(spec: GraphSpec, context: Context | None, log: Callable[[str], None]
+                   ) -> tuple[Node, NodeThreads]:
+    """``bag_recorder`` on a thread of its own (in lockstep too: it only listens), recording
+    into ``spec.record``."""
+    from semantic_vtr.nodes.bag_recorder import BagRecorder
+    sim_time = spec.sim_start is not None if spec.use_sim_time is None else spec.use_sim_time
+    params = node_parameters('bag_recorder', {'bag': spec.record}, spec.params_file or None)
+    if sim_time:
+        params.append(Parameter('use_sim_time', value=True))
+    node = BagRecorder(context=context, parameter_overrides=params)
+    log(f'recording into {spec.record}')
+    return node, NodeThreads([node], context).start()
+
+
+def _run_free(spec: GraphSpec, timeout_s: float | None, context: Context | None,
+              log: Callable[[str], None], stop: Any) -> dict[str, Any]:
     nodes = build_graph(spec, context)
     observer = GraphObserver(context=context)
     threads = NodeThreads(list(nodes.values()) + [observer], context).start()

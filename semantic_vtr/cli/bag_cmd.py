@@ -1,4 +1,4 @@
-"""``semantic-vtr bag info|play``."""
+"""``semantic-vtr bag info|play|tf``."""
 from __future__ import annotations
 
 import argparse
@@ -22,6 +22,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     play.add_argument('--loop', action='store_true')
     play.add_argument('--no-clock', action='store_true', help='do not publish /clock')
     play.set_defaults(func=_play)
+    tf = sub.add_parser('tf', help="the bag's TF tree (/tf, /tf_static): frames, rates, last "
+                                   'transforms')
+    tf.add_argument('bag')
+    tf.add_argument('--lookup', nargs=2, metavar=('TARGET', 'SOURCE'),
+                    help='also the last SOURCE pose in TARGET, through the tree')
+    tf.add_argument('--json', action='store_true', help='print JSON')
+    tf.set_defaults(func=_tf)
 
 
 def _info(args: argparse.Namespace) -> int:
@@ -46,3 +53,26 @@ def _play(args: argparse.Namespace) -> int:
         ros_args += ['-p', f'topics:=[{",".join(args.topics)}]']
     bag_player.main(ros_args)
     return 0
+
+
+def _tf(args: argparse.Namespace) -> int:
+    import math
+
+    from semantic_vtr.io.tf_tree import read_tf_tree
+    tree = read_tf_tree(args.bag)
+    out = tree.to_dict()
+    if args.lookup:
+        T = tree.lookup(*args.lookup)
+        out['lookup'] = {'target': args.lookup[0], 'source': args.lookup[1],
+                         'xyz': [round(float(v), 4) for v in T[:3, 3]],
+                         'yaw_deg': round(math.degrees(math.atan2(T[1, 0], T[0, 0])), 2)}
+    if args.json:
+        json.dump(out, sys.stdout, indent=1)
+        sys.stdout.write('\n')
+    else:
+        sys.stdout.write(tree.format() + '\n')
+        if args.lookup:
+            lk = out['lookup']
+            sys.stdout.write(f"{lk['source']} in {lk['target']}: xyz {lk['xyz']}, yaw "
+                             f"{lk['yaw_deg']} deg\n")
+    return 0 if not tree.conflicts else 1

@@ -45,6 +45,12 @@ def add_live_arguments(parser: argparse.ArgumentParser) -> None:
                       help='velocity topic (kobuki_ros: commands/velocity)')
     live.add_argument('--remap', nargs='*', default=[], metavar='FROM:=TO',
                       help='topic remappings for every node (e.g. camera/image_raw:=/zed/rgb)')
+    live.add_argument('--params-file', default='', metavar='YAML',
+                      help="a ROS 2 parameters file (sections per node, or /**) used instead "
+                           "of config/<node>.yaml; what it leaves out keeps its default")
+    live.add_argument('--record', default='', metavar='BAG.mcap',
+                      help="record the graph's topics (/tf, poses, maps, markers, status; "
+                           'config/bag_recorder.yaml) into this MCAP bag')
 
 
 def remappings(items: list[str]) -> dict[str, str]:
@@ -69,6 +75,16 @@ def remappings(items: list[str]) -> dict[str, str]:
     return out
 
 
+def _params_file(path: str) -> str:
+    """A parameters file that exists (ConfigError otherwise), or ''."""
+    from pathlib import Path
+
+    from semantic_vtr.errors import ConfigError
+    if path and not Path(path).is_file():
+        raise ConfigError(f'--params-file {path}: no such file')
+    return path
+
+
 def run_live(args: argparse.Namespace, spec_kwargs: dict[str, object]) -> int:
     """Run the live graph with rclpy's default context (ROS_DOMAIN_ID, visible to RViz)."""
     import rclpy
@@ -77,6 +93,7 @@ def run_live(args: argparse.Namespace, spec_kwargs: dict[str, object]) -> int:
     spec = GraphSpec(scenario=args.scenario, real_time_factor=args.rtf,
                      model_path=args.model or '', cmd_vel_topic=args.cmd_vel,
                      remap=remappings(args.remap), lockstep=args.lockstep,
+                     params_file=_params_file(args.params_file), record=args.record,
                      **spec_kwargs)  # type: ignore[arg-type]
     rclpy.init()
     try:

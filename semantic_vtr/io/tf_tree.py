@@ -1,0 +1,121 @@
+"""The TF tree of a bag (``/tf`` and ``/tf_static``): which frame hangs from which, how often
+each transform came, and the chain of transforms between two frames (``semantic-vtr bag tf``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from semantic_vtr.core.geometry import matrix_from_quat
+from semantic_vtr.errors import BagError
+
+__all__ = ['TfEdge', 'TfTree', 'read_tf_tree']
+
+
+@dataclass
+class TfEdge:
+    parent: str
+    child: str
+    static: bool
+    count: int = 0
+    first_ns: int = 0
+    last_ns: int = 0
+    last: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
+
+    def to_dict(self) -> dict[str, Any]:
+        T = self.last
+        return {'parent': self.parent, 'child': self.child, 'static': self.static,
+                'count': self.count, 'first_s': self.first_ns * 1e-9,
+                'last_s': self.last_ns * 1e-9, 'rate_hz': round(self.rate_hz, 2),
+                'last_xyz': [round(float(v), 4) for v in T[:3, 3]],
+                'last_yaw_deg': round(math.degrees(math.atan2(T[1, 0], T[0, 0])), 2)}
+
+    @property
+    def rate_hz(self) -> float:
+        span = (self.last_ns - self.first_ns) * 1e-9
+        return (self.count - 1) / span if self.count > 1 and span > 0 else 0.0
+
+
+@dataclass
+class TfTree:
+    edges: dict[str, TfEdge] = field(default_factory=dict)  # by child frame
+    conflicts: list[str] = field(default_factory=list)  # a child given two parents
+
+    def add(self, msg: Any, static: bool) -> None:
+        """The transforms of one tf2_msgs/TFMessage."""
+        for t in msg.transforms:
+            parent, child = t.header.frame_id.lstrip('/'), t.child_frame_id.lstrip('/')
+            stamp = int(t.header.stamp.sec) * 1_000_000_000 + int(t.header.stamp.nanosec)
+            edge = self.edges.get(child)
+            if edge is None:
+                edge = self.edges[child] = TfEdge(parent, child, static, first_ns=stamp)
+            elif edge.parent != parent:
+                self.conflicts.append(f'{child} has parents {edge.parent} and {parent}')
+                continue
+            q, p = t.transform.rotation, t.transform.translation
+            T = np.eye(4)
+            T[:3, :3] = matrix_from_quat([q.x, q.y, q.z, q.w])
+            T[:3, 3] = (p.x, p.y, p.z)
+            edge.count += 1
+            edge.last_ns, edge.last = stamp, T
+
+    def roots(self) -> list[str]:
+        return sorted({e.parent for e in self.edges.values()} - set(self.edges))
+
+    def chain(self, frame: str) -> list[str]:
+        """The frames from the root down to ``frame``."""
+        out = [frame]
+        while out[-1] in self.edges and len(out) <= len(self.edges):
+            out.append(self.edges[out[-1]].parent)
+        return out[::-1]
+
+    def lookup(self, target: str, source: str) -> NDArray[np.float64]:
+        """``target -> source`` from the last transform of each edge (both in one tree)."""
+        def to_root(frame: str) -> NDArray[np.float64]:
+            T = np.eye(4)
+            for child in self.chain(frame)[1:]:
+                T = T @ self.edges[child].last
+            return T
+        if self.chain(target)[0] != self.chain(source)[0]:
+            raise BagError(f'{target} and {source} are not in one TF tree')
+        return np.linalg.inv(to_root(target)) @ to_root(source)
+
+    def format(self) -> str:
+        lines: list[str] = []
+
+        def walk(frame: str, prefix: str) -> None:
+            kids = sorted(e.child for e in self.edges.values() if e.parent == frame)
+            for i, child in enumerate(kids):
+                e, last = self.edges[child], i == len(kids) - 1
+                d = e.to_dict()
+                how = 'static' if e.static else f'{e.count} msgs, {e.rate_hz:.1f} Hz'
+                lines.append(f'{prefix}{"└── " if last else "├── "}{child}  ({how}; last '
+                             f'xyz {d["last_xyz"]}, yaw {d["last_yaw_deg"]} deg)')
+                walk(child, prefix + ('    ' if last else '│   '))
+        for root in self.roots():
+            lines.append(root)
+            walk(root, '')
+        lines += [f'conflict: {c}' for c in sorted(set(self.conflicts))]
+        return '\n'.join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {'roots': self.roots(), 'edges': [e.to_dict() for e in self.edges.values()],
+                'conflicts': sorted(set(self.conflicts))}
+
+
+def read_tf_tree(path: str | Path) -> TfTree:
+    """The TF tree of a bag (BagError when it has no /tf and no /tf_static)."""
+    from semantic_vtr.io.bag import BagReader, deserialize
+    reader = BagReader(path)
+    topics = [t for t in ('/tf', '/tf_static') if t in reader.topics]
+    if not topics:
+        raise BagError(f'{path}: no /tf or /tf_static in this bag')
+    tree = TfTree()
+    for m in reader.messages(topics):
+        tree.add(deserialize(m), static=m.topic == '/tf_static')
+    return tree
