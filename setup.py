@@ -25,7 +25,9 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/config', glob('config/*.yaml') + glob('config/*.txt') +
-         glob('config/*.xml')),
+         glob('config/*.xml') + glob('config/*.rviz') + glob('config/*.json')),
+        (f'share/{PACKAGE}/launch', glob('launch/*.py')),
+        (f'share/{PACKAGE}/models', glob('models/*.onnx')),  # (none shipped: put one there)
     ],
     install_requires=['setuptools'],
     zip_safe=True,

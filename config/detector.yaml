@@ -11,6 +11,6 @@ detector:
                                # ones: docs/benchmarks.md, bench mapping); tiles + 1 inferences
     class_names_file: ""       # empty: config/coco80.txt
     class_filter_file: ""      # empty: config/indoor_classes.yaml; "none": keep every class
-    compressed: false          # subscribe camera/image_raw/compressed instead of camera/image_raw
+    image_transport: auto      # auto (the first of camera/image_raw, .../compressed to deliver) | raw | compressed
     publish_debug_image: false
     autostart: true

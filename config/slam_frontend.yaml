@@ -2,7 +2,7 @@
 # --params-file config/slam_frontend.yaml)
 slam_frontend:
   ros__parameters:
-    compressed: false          # subscribe camera/image_raw/compressed instead of camera/image_raw
+    image_transport: auto      # auto (the first of camera/image_raw, .../compressed to deliver) | raw | compressed
     map_frame_id: slam_map
     image_queue_depth: 2       # images waiting while SLAM is busy: few = fresh poses, more = fewer drops
     max_features: 500

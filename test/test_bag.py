@@ -93,9 +93,10 @@ def test_missing_topic_and_unknown_type(tmp_path):
         list(BagReader(path).messages(['/nope']))
     odd = tmp_path / 'odd.mcap'
     with BagWriter(odd) as bag:  # a type that rosbags knows but no installed package provides
-        bag.add_topic('/tf', 'tf2_msgs/msg/TFMessage')
-        bag.write('/tf', 5, b'\x00\x01\x00\x00\x00\x00\x00\x00', typename='tf2_msgs/msg/TFMessage')
-    with pytest.raises(BagError, match="unknown message type 'tf2_msgs/msg/TFMessage'"):
+        bag.add_topic('/traj', 'trajectory_msgs/msg/JointTrajectory')
+        bag.write('/traj', 5, b'\x00\x01\x00\x00\x00\x00\x00\x00',
+                  typename='trajectory_msgs/msg/JointTrajectory')
+    with pytest.raises(BagError, match="unknown message type 'trajectory_msgs/msg/Joint"):
         read_info(odd)
 
 

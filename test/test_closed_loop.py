@@ -57,18 +57,26 @@ def test_live_repeat_graph_over_dds_arrives(teach, tmp_path):
     its own on a private ROS domain): turtlebot_sim + slam_frontend + detector +
     semantic_mapper + relocalizer + path_follower over DDS, parameters from config/, sim time,
     in lockstep: the simulator steps a frame when the graph has answered the last, so the
-    outcome does not depend on the machine's load."""
+    outcome does not depend on the machine's load. Recorded (`--record`), its bag opens in
+    every reader and has the REP-105 tree map -> odom -> base_link -> camera_optical_frame,
+    the robot's TF pose at the end where its metric route (vtr/route) ends."""
     import json
+    import math
+    import sys
+    sys.path.insert(0, str(Path(__file__).parent))
+    from bag_readers import decoded_by_every_reader
+    from semantic_vtr.io.bag import BagReader, deserialize
+    from semantic_vtr.io.tf_tree import read_tf_tree
     import os
     import subprocess
-    import sys
     from semantic_vtr.testing import unique_domain_id
     path = teach.teach_map.save(tmp_path / 'teach.json')
     env = dict(os.environ, ROS_DOMAIN_ID=str(unique_domain_id()),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     proc = subprocess.run([sys.executable, '-m', 'semantic_vtr.cli.main', 'repeat', '--map',
                            str(path), '--direction', 'forward', '--sim', '--start', 'fwd04',
-                           '--lockstep', '--timeout', '400'],
+                           '--lockstep', '--timeout', '400', '--record',
+                           str(tmp_path / 'run.mcap')],
                           capture_output=True, text=True, timeout=520, env=env)
     out = proc.stdout
     summary = json.loads(out[out.index('\n{') + 1:]) if '\n{' in out else {}
@@ -76,6 +84,16 @@ def test_live_repeat_graph_over_dds_arrives(teach, tmp_path):
     assert summary['ended'] == 'ARRIVED', summary
     assert summary['distance_to_route_end_m'] < 0.15, summary
     assert summary['relocalisation'].startswith('RELOCALISED'), summary
+    counts = decoded_by_every_reader(tmp_path / 'run.mcap')
+    assert counts['mcap_ros2'] == counts['rosbags'] == counts['semantic_vtr'] > 100, counts
+    tree = read_tf_tree(tmp_path / 'run.mcap')
+    assert tree.chain('camera_optical_frame') == ['map', 'odom', 'base_link',
+                                                  'camera_optical_frame'], tree.format()
+    assert tree.chain('slam_map') == ['map', 'slam_map'] and not tree.conflicts
+    route = [deserialize(m) for m in BagReader(tmp_path / 'run.mcap').messages(['/vtr/route'])]
+    end = route[-1].poses[-1].pose.position
+    T = tree.lookup('map', 'base_link')
+    assert math.hypot(T[0, 3] - end.x, T[1, 3] - end.y) < 0.25, (T[:3, 3], end)
 
 
 def test_the_node_graph_in_lockstep_is_the_in_process_engine(scenario, teach, tmp_path):

@@ -43,7 +43,7 @@ def _make(name: str, ctx: Any, tmp_path: Any) -> Node:
     from semantic_vtr.nodes.semantic_mapper import SemanticMapperNode
     from semantic_vtr.nodes.slam_frontend import SlamFrontendNode
     from semantic_vtr.nodes.turtlebot_sim import TurtlebotSim
-    compressed = [Parameter('compressed', value=name.endswith('compressed'))]
+    compressed = [Parameter('image_transport', value='compressed' if name.endswith('compressed') else 'raw')]
     if name.startswith('slam_frontend'):
         return SlamFrontendNode(context=ctx, parameter_overrides=compressed)
     if name.startswith('detector'):

@@ -41,7 +41,7 @@ def test_package_xml_declares_every_imported_ros_package():
     for path in [*(REPO / 'semantic_vtr').rglob('*.py'), *(REPO / 'launch').glob('*.py')]:
         imported |= set(ROS_PACKAGE.findall(path.read_text()))
     assert {'rclpy', 'tf2_msgs', 'vision_msgs', 'rcl_interfaces'} <= imported
-    missing = {p for p in imported if p not in deps and not p.startswith('launch')}
+    missing = {p for p in imported if p not in deps}
     assert not missing, f'imported but not in package.xml: {sorted(missing)}'
     # rosdep keys that do not exist (rosdistro rosdep/python.yaml) stay out
     assert not deps & {'python3-mcap-pip', 'python3-threadpoolctl'}

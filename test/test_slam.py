@@ -285,7 +285,7 @@ def test_node_over_dds_on_a_repeat_bag():
                       'slam/tracked_points': 'sensor_msgs/msg/PointCloud2',
                       'slam/status': 'diagnostic_msgs/msg/DiagnosticArray'},
                      nodes=[lambda ctx: SlamFrontendNode(context=ctx, parameter_overrides=[
-                         Parameter('compressed', value=True)])],
+                         Parameter('image_transport', value='compressed')])],
                      topics=['/camera/image_raw/compressed', '/camera/camera_info', '/odom'],
                      rate=0.5, timeout_s=45.0)
     # Half rate: this test checks the node's DDS interface, not real-time speed on a loaded CI

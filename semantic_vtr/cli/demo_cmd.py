@@ -56,7 +56,7 @@ def _dds_replay(bag: Path, rate: float, duration_s: float) -> dict[str, int]:
     def make_detector(ctx: Any) -> DetectorNode:
         return DetectorNode(context=ctx, parameter_overrides=[
             Parameter('model_path', value=str(default_model_path())),
-            Parameter('compressed', value=True)])
+            Parameter('image_transport', value='compressed')])
     got = replay_bag(bag, {'detections': 'std_msgs/msg/String',
                            '/camera/image_raw/compressed': 'sensor_msgs/msg/CompressedImage'},
                      nodes=[make_detector], rate=rate,

@@ -10,9 +10,12 @@ before any message is handed out, so that a consumer never acts on half a bag.
 """
 from __future__ import annotations
 
+import functools
+
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 import importlib
+import importlib.util
 import logging
 import os
 from pathlib import Path
@@ -152,9 +155,35 @@ def typename_of(msg: Any) -> str:
     return f'{module[0]}/msg/{type(msg).__name__}'
 
 
-def _msgdef(typename: str) -> str:
+@functools.lru_cache(maxsize=1)
+def _typestore() -> Any:
     from rosbags.typesys import get_typestore, Stores
-    store = get_typestore(Stores.ROS2_JAZZY)
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _register_package(store: Any, typename: str) -> None:
+    """Add the messages of ``typename``'s package from its installed ``.msg`` files (a package
+    rosbags' Jazzy store lacks, vision_msgs); nothing when it is not installed."""
+    from rosbags.typesys import get_types_from_msg
+    pkg = typename.split('/')[0]
+    try:  # the ament index, else the prefix the package's Python module is installed in
+        from ament_index_python.packages import get_package_share_directory
+        share = Path(get_package_share_directory(pkg)) / 'msg'
+    except (ImportError, LookupError, ValueError, OSError):
+        spec = importlib.util.find_spec(pkg)
+        if spec is None or spec.origin is None:
+            return
+        share = Path(spec.origin).parents[4] / 'share' / pkg / 'msg'
+    types: dict[str, Any] = {}
+    for path in sorted(share.glob('*.msg')):
+        types.update(get_types_from_msg(path.read_text(), f'{pkg}/msg/{path.stem}'))
+    store.register(types)
+
+
+def _msgdef(typename: str) -> str:
+    store = _typestore()
+    if typename not in store.types:
+        _register_package(store, typename)
     try:
         text, _ = store.generate_msgdef(typename, ros_version=2)  # the ros2msg dialect
     except Exception as err:  # rosbags raises its own TypesysError

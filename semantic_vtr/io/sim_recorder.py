@@ -3,7 +3,8 @@
 Each bag holds ``/camera/image_raw/compressed`` (JPEG), ``/camera/camera_info``, ``/odom``,
 ``/ground_truth/pose`` (base_link in ``world``), ``/ground_truth/detections`` (JSON, from the
 segmentation pass), ``/tf`` (``odom -> base_link`` with each odometry sample), ``/tf_static``
-(``base_link -> camera_optical_frame``, the scenario's camera mount) and an MCAP metadata record ``semantic_vtr`` (scenario, run, start pose, seed).
+(``base_link -> camera_optical_frame``, the scenario's camera mount) and an MCAP metadata
+record ``semantic_vtr`` (scenario, run, start pose, seed).
 Runs are deterministic for a scenario and seed.
 """
 from __future__ import annotations

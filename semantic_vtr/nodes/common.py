@@ -20,7 +20,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
 
-__all__ = ['GuardedCallbacks', 'declare_config', 'odometry_callback', 'sensor_qos',
+__all__ = ['GuardedCallbacks', 'declare_config', 'odometry_callback',
+           'subscribe_image', 'sensor_qos',
            'reliable_qos', 'latched_qos',
            'NodeThreads', 'run_node']
 
@@ -92,6 +93,36 @@ class GuardedCallbacks:
 
     def on_callback_error(self) -> None:
         """After a dropped message or tick (default: nothing more)."""
+
+
+def subscribe_image(node: Node, transport: str, callback: Callable[[Any], None], qos: Any,
+                    callback_group: Any = None) -> list[Any]:
+    """The camera subscription(s) of ``image_transport``: ``raw`` (``camera/image_raw``),
+    ``compressed`` (``camera/image_raw/compressed``) or ``auto``: both, and the first topic to
+    deliver an image is used from then on (the other subscription is destroyed, logged)."""
+    from sensor_msgs.msg import CompressedImage, Image
+    topics = {'raw': (Image, 'camera/image_raw'),
+              'compressed': (CompressedImage, 'camera/image_raw/compressed')}
+    kinds = ('raw', 'compressed') if transport == 'auto' else (transport,)
+    subs: dict[str, Any] = {}
+    chosen: list[str] = []
+
+    def on(kind: str) -> Callable[[Any], None]:
+        def cb(msg: Any) -> None:
+            if transport == 'auto' and not chosen:
+                chosen.append(kind)
+                for other in [k for k in subs if k != kind]:
+                    node.destroy_subscription(subs.pop(other))
+                name = node.resolve_topic_name(topics[kind][1])
+                node.get_logger().info(f'images arrive on {name}: using it')
+            if not chosen or chosen[0] == kind:
+                callback(msg)
+        return cb
+    for kind in kinds:
+        cls, topic = topics[kind]
+        subs[kind] = node.create_subscription(cls, topic, on(kind), qos,
+                                              callback_group=callback_group)
+    return list(subs.values())
 
 
 def odometry_callback(node: Node, add: Callable[[int, float, float, float], bool]

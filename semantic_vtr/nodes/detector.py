@@ -1,8 +1,10 @@
 """``detector``: YOLO-style ONNX detection on camera images (a lifecycle node).
 
-Subscribes ``camera/image_raw`` (sensor_msgs/Image, any supported encoding) or, with
-``compressed: true``, ``camera/image_raw/compressed``. Publishes ``detections`` (std_msgs/String
-holding the detection JSON, stamped with the image stamp and frame id) and, when
+Subscribes ``camera/image_raw`` (sensor_msgs/Image, any supported encoding) and/or
+``camera/image_raw/compressed`` (``image_transport``: auto takes the first to deliver).
+Publishes ``detections`` (std_msgs/String holding the detection JSON, stamped with the image
+stamp and frame id; what the mapper reads), ``detections/vision`` (the same boxes as
+vision_msgs/Detection2DArray: ``class_id`` the label, ``id`` the index in the JSON) and, when
 ``publish_debug_image`` is set, ``detections/image`` (bgr8 with boxes and labels).
 
 The ONNX session is opened in ``on_configure`` (FAILURE when the model is missing or unusable);
@@ -18,13 +20,14 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import String
+from vision_msgs.msg import Detection2DArray
 
-from semantic_vtr import conversions as cv
+from semantic_vtr import conversions as cv, standard_msgs as sm
 from semantic_vtr.core.detector import Detector, draw_detections
 from semantic_vtr.core.engine import DetectionStageConfig
 from semantic_vtr.errors import ConfigError, ConversionError, ModelError, SchemaError
 from semantic_vtr.nodes.common import (declare_config, GuardedCallbacks, reliable_qos, run_node,
-                                       sensor_qos)
+                                       sensor_qos, subscribe_image)
 
 __all__ = ['DetectorNode', 'main']
 
@@ -41,8 +44,9 @@ class DetectorNode(GuardedCallbacks, LifecycleNode):
         self.processed = 0
         self.dropped = 0
         self._group = MutuallyExclusiveCallbackGroup()
-        self._sub: Any = None
+        self._subs: list[Any] = []
         self._pub: Any = None
+        self._pub_vision: Any = None
         self._pub_image: Any = None
         if self.config.autostart:
             if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
@@ -63,13 +67,10 @@ class DetectorNode(GuardedCallbacks, LifecycleNode):
         self._pub = self.create_publisher(String, 'detections', reliable_qos(10))
         if self.config.publish_debug_image:
             self._pub_image = self.create_publisher(Image, 'detections/image', sensor_qos())
-        if self.config.compressed:
-            self._sub = self.create_subscription(CompressedImage, 'camera/image_raw/compressed',
-                                                 self._on_image, sensor_qos(1),
-                                                 callback_group=self._group)
-        else:
-            self._sub = self.create_subscription(Image, 'camera/image_raw', self._on_image,
-                                                 sensor_qos(1), callback_group=self._group)
+        self._pub_vision = self.create_publisher(Detection2DArray, 'detections/vision',
+                                                 reliable_qos(10))
+        self._subs = subscribe_image(self, self.config.image_transport, self._on_image,
+                                     sensor_qos(1), self._group)
         d = self.detector
         self.get_logger().info(f'{d.model_name}: layout {d.layout}, input {d.input_hw}, '
                                f'{d.num_classes} classes')
@@ -93,11 +94,13 @@ class DetectorNode(GuardedCallbacks, LifecycleNode):
 
     def _teardown(self) -> None:
         self._active = False
-        for entity in (self._sub, self._pub, self._pub_image):
-            if entity is not None:
-                self.destroy_subscription(entity) if entity is self._sub else \
-                    self.destroy_publisher(entity)
-        self._sub = self._pub = self._pub_image = None
+        for sub in self._subs:
+            self.destroy_subscription(sub)  # (a destroyed one again: rclpy returns False)
+        for pub in (self._pub, self._pub_vision, self._pub_image):
+            if pub is not None:
+                self.destroy_publisher(pub)
+        self._subs, self._pub = [], None
+        self._pub_vision = self._pub_image = None
         self.detector = None
 
     # ------------------------------------------------------------------ data
@@ -110,6 +113,7 @@ class DetectorNode(GuardedCallbacks, LifecycleNode):
             result = self.detector.detect(image, cv.stamp_to_ns(msg.header.stamp),
                                           msg.header.frame_id)
             out = cv.detections_to_msg(result)
+            vision = sm.detections_2d(result)
             debug = None if self._pub_image is None else cv.numpy_to_image(
                 draw_detections(image, result), 'bgr8', result.stamp_ns, result.frame_id)
         except (ConversionError, ModelError, SchemaError) as err:
@@ -117,6 +121,7 @@ class DetectorNode(GuardedCallbacks, LifecycleNode):
             self.get_logger().error(f'dropped an image: {err}', throttle_duration_sec=2.0)
             return
         self._pub.publish(out)
+        self._pub_vision.publish(vision)
         if debug is not None:
             self._pub_image.publish(debug)
         self.processed += 1

@@ -39,7 +39,8 @@ from semantic_vtr import conversions as cv
 from semantic_vtr.core.engine import SlamStage, SlamStageConfig, SlamStep
 from semantic_vtr.errors import ConversionError
 from semantic_vtr.nodes.common import (declare_config, GuardedCallbacks, latched_qos,
-                                       odometry_callback, reliable_qos, run_node, sensor_qos)
+                                       odometry_callback, reliable_qos, run_node, sensor_qos,
+                                       subscribe_image)
 
 __all__ = ['SlamFrontendNode', 'main']
 
@@ -77,12 +78,7 @@ class SlamFrontendNode(GuardedCallbacks, Node):
         self.create_subscription(Odometry, 'odom', odometry_callback(self, self.stage.on_odometry),
                                  reliable_qos(50), callback_group=group)
         image_qos = sensor_qos(self.config.image_queue_depth)
-        if self.config.compressed:
-            self.create_subscription(CompressedImage, 'camera/image_raw/compressed',
-                                     self._on_image, image_qos, callback_group=group)
-        else:
-            self.create_subscription(Image, 'camera/image_raw', self._on_image, image_qos,
-                                     callback_group=group)
+        subscribe_image(self, self.config.image_transport, self._on_image, image_qos, group)
 
     @property
     def frames(self) -> int:

@@ -34,8 +34,10 @@ class DetectionStageConfig:
         'Class names, one per line (empty: config/coco80.txt).'))
     class_filter_file: str = field(default='', metadata=param(
         "YAML with the classes to keep (empty: config/indoor_classes.yaml; 'none': keep all)."))
-    compressed: bool = field(default=False, metadata=param(
-        'Subscribe camera/image_raw/compressed instead of camera/image_raw.'))
+    image_transport: str = field(default='auto', metadata=param(
+        'Which camera topic: camera/image_raw (raw), camera/image_raw/compressed (compressed), '
+        'or auto: both subscribed, the first to deliver an image is used.',
+        choices=('auto', 'raw', 'compressed')))
     publish_debug_image: bool = field(default=False, metadata=param(
         'Publish detections/image (the boxes drawn on the image).'))
     autostart: bool = field(default=True, metadata=param(

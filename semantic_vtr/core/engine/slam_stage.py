@@ -31,8 +31,10 @@ class SlamStageConfig:
     """``slam_frontend``'s parameters."""
 
     slam: SlamConfig = field(default_factory=SlamConfig, metadata=group())
-    compressed: bool = field(default=False, metadata=param(
-        'Subscribe camera/image_raw/compressed instead of camera/image_raw.'))
+    image_transport: str = field(default='auto', metadata=param(
+        'Which camera topic: camera/image_raw (raw), camera/image_raw/compressed (compressed), '
+        'or auto: both subscribed, the first to deliver an image is used.',
+        choices=('auto', 'raw', 'compressed')))
     map_frame_id: str = field(default='slam_map', metadata=param('Frame of the outputs.'))
     image_queue_depth: int = field(default=2, metadata=param(
         'Camera images kept (keep-last) while SLAM is busy: 1-2 track the newest image (the '
