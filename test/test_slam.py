@@ -1,7 +1,9 @@
 """The monocular SLAM front-end: accuracy on the simulator's teach bag, dropouts, bad input."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
+import sys
 
 import cv2
 import numpy as np
@@ -277,6 +279,16 @@ def test_offline_cli_writes_base_link_trajectories_for_evo(tmp_path, capsys):
     np.testing.assert_array_equal(e[:, 0], g[:, 0])
     rmse = ate_sim3(e[:, 1:4], g[:, 1:4])[0]
     assert abs(rmse - summary['ate_base_link_m']) < 1e-3 and rmse < 0.05
+    evo_ape = Path(sys.executable).parent / 'evo_ape'
+    if evo_ape.is_file():  # evo itself (requirements/test.txt), on the written files
+        import re
+        import subprocess
+        out = subprocess.run([str(evo_ape), 'tum', str(gt), str(base), '-as'],
+                             capture_output=True, text=True, timeout=120, cwd=tmp_path,
+                             env=dict(os.environ, HOME=str(tmp_path), MPLBACKEND='Agg'))
+        assert out.returncode == 0, out.stderr[-2000:]
+        evo_rmse = float(re.search(r'rmse\s+([0-9.eE+-]+)', out.stdout).group(1))
+        assert abs(evo_rmse - summary['ate_base_link_m']) < 1e-3, out.stdout
 
 
 def test_node_over_dds_on_a_repeat_bag():
