@@ -4,14 +4,17 @@ from __future__ import annotations
 from collections.abc import Sequence
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from semantic_vtr.core.teach_map import TeachMap
 
-__all__ = ['plot_teach_map', 'plot_top_down']
+if TYPE_CHECKING:
+    from semantic_vtr.io.bag_view import BagView
+
+__all__ = ['plot_bag_view', 'plot_teach_map', 'plot_top_down']
 
 
 def _pyplot() -> Any:
@@ -78,3 +81,40 @@ def plot_teach_map(teach_map: TeachMap, out: str | os.PathLike[str], title: str 
     return plot_top_down(out, objects=objects, paths=[('teach keyframes', path, 'tab:blue')],
                          title=title or f'teach map: {len(teach_map.objects)} objects, '
                                         f'{len(teach_map.keyframes)} keyframes', units=units)
+
+
+def plot_bag_view(view: BagView, out: str | os.PathLike[str], title: str = '') -> Path:
+    """A recorded run as RViz shows it in the fixed frame: the taught route, the robot's TF
+    path and final pose, and the map markers in their own colours with their labels."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 6), dpi=110)
+    for dot in view.markers:
+        live = dot.ns == 'live'
+        ax.scatter([dot.xy[0]], [dot.xy[1]], s=30 if live else 70, color=dot.rgba[:3],
+                   marker='x' if live else 'o', edgecolors=None if live else 'k', zorder=3)
+        if not live and dot.label:
+            ax.annotate(dot.label, dot.xy, textcoords='offset points', xytext=(4, 4), fontsize=7)
+    if len(view.route):
+        ax.plot(view.route[:, 0], view.route[:, 1], '-', color='tab:blue', lw=1.8,
+                label='vtr/route (taught base_link)')
+    if len(view.robot):
+        r = view.robot
+        ax.plot(r[:, 1], r[:, 2], '-', color='tab:red', lw=1.4,
+                label=f'{view.fixed_frame} -> base_link (TF)')
+        ax.arrow(r[-1, 1], r[-1, 2], 0.35 * np.cos(r[-1, 3]), 0.35 * np.sin(r[-1, 3]),
+                 head_width=0.12, color='tab:red', length_includes_head=True, zorder=4)
+    ax.scatter([], [], marker='o', color='0.5', edgecolors='k', label='teach objects')
+    ax.scatter([], [], marker='x', color='0.5', label='live objects (placed by the fix)')
+    ax.set_aspect('equal', adjustable='datalim')
+    ax.set_xlabel(f'x [m] ({view.fixed_frame})')
+    ax.set_ylabel('y [m]')
+    ax.grid(True, lw=0.3)
+    ax.legend(loc='best', fontsize=7)
+    ax.set_title(title or f'TF tree: {" -> ".join(view.tree.chain("camera_optical_frame"))}',
+                 fontsize=9)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return out

@@ -50,3 +50,20 @@ def test_teach_bag_replays_through_bag_player():
     for t in topics:
         sent = [m.data for m in BagReader(bag).messages([t])]
         assert [bytes(m.msg) for m in got if m.topic == t] == sent
+
+
+@pytest.mark.parametrize('name', sorted(p.name for p in BAGS.glob('*.mcap')))
+def test_every_committed_bag_reads_in_every_reader_and_has_its_tf_tree(name):
+    """ROS 2 schemas: the official MCAP ROS 2 decoder, rosbags' AnyReader and the project's
+    reader decode every message; /tf and /tf_static make odom -> base_link ->
+    camera_optical_frame."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).parent))
+    from bag_readers import decoded_by_every_reader
+    from semantic_vtr.io.tf_tree import read_tf_tree
+    counts = decoded_by_every_reader(BAGS / name)
+    assert counts['mcap_ros2'] == counts['rosbags'] == counts['semantic_vtr'] == \
+        read_info(BAGS / name).message_count, counts
+    tree = read_tf_tree(BAGS / name)
+    assert tree.chain('camera_optical_frame') == ['odom', 'base_link', 'camera_optical_frame']
+    assert tree.edges['base_link'].count == read_info(BAGS / name).topics['/odom'].count

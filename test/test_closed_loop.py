@@ -94,6 +94,11 @@ def test_live_repeat_graph_over_dds_arrives(teach, tmp_path):
     end = route[-1].poses[-1].pose.position
     T = tree.lookup('map', 'base_link')
     assert math.hypot(T[0, 3] - end.x, T[1, 3] - end.y) < 0.25, (T[:3, 3], end)
+    from semantic_vtr.cli.main import main as cli_main
+    assert cli_main(['bag', 'tf', str(tmp_path / 'run.mcap'), '--lookup', 'map', 'base_link',
+                     '--json']) == 0
+    assert cli_main(['bag', 'plot', str(tmp_path / 'run.mcap'), '--out',
+                     str(tmp_path / 'run.png')]) == 0 and (tmp_path / 'run.png').stat().st_size
 
 
 def test_the_node_graph_in_lockstep_is_the_in_process_engine(scenario, teach, tmp_path):

@@ -47,6 +47,6 @@ def test_detector_node_fails_configure_without_model(ros_context, tmp_path):
         Parameter('model_path', value=str(tmp_path / 'none.onnx'))])
     try:
         assert node.detector is None  # on_configure returned FAILURE, nothing crashed
-        assert node._sub is None
+        assert node._subs == []
     finally:
         node.destroy_node()

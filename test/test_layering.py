@@ -11,7 +11,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / 'semantic_vtr'
 # the layer of each top-level module or sub-package of semantic_vtr
 LAYERS = {
     'errors': 0, 'share': 0, 'core': 0,
-    'io': 1, 'sim': 1, 'conversions': 1, 'plotting': 1,
+    'io': 1, 'sim': 1, 'conversions': 1, 'standard_msgs': 1, 'plotting': 1,
     'nodes': 2,
     'bringup': 3, 'pipeline': 3,
     'bench': 4, 'testing': 4,

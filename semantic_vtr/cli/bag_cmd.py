@@ -1,4 +1,4 @@
-"""``semantic-vtr bag info|play|tf``."""
+"""``semantic-vtr bag info|play|tf|plot``."""
 from __future__ import annotations
 
 import argparse
@@ -29,6 +29,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                     help='also the last SOURCE pose in TARGET, through the tree')
     tf.add_argument('--json', action='store_true', help='print JSON')
     tf.set_defaults(func=_tf)
+    plot = sub.add_parser('plot', help='a recorded run as RViz shows it in the fixed frame: '
+                                       'route, TF path, map markers (PNG)')
+    plot.add_argument('bag')
+    plot.add_argument('--out', required=True, metavar='PNG')
+    plot.add_argument('--fixed-frame', default='map')
+    plot.set_defaults(func=_plot)
 
 
 def _info(args: argparse.Namespace) -> int:
@@ -76,3 +82,13 @@ def _tf(args: argparse.Namespace) -> int:
             sys.stdout.write(f"{lk['source']} in {lk['target']}: xyz {lk['xyz']}, yaw "
                              f"{lk['yaw_deg']} deg\n")
     return 0 if not tree.conflicts else 1
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from semantic_vtr.io.bag_view import read_bag_view
+    from semantic_vtr.plotting import plot_bag_view
+    view = read_bag_view(args.bag, args.fixed_frame)
+    out = plot_bag_view(view, args.out)
+    sys.stdout.write(f'{out}: {len(view.robot)} robot poses, {len(view.route)} route poses, '
+                     f'{len(view.markers)} markers\n')
+    return 0

@@ -158,7 +158,8 @@ def record_run(scenario: Scenario, run: RunSpec, out: Path, seed: int | None = N
             'moved_objects': str(run.moved).lower(), 'seed': str(seed),
             'start_x': f'{run.start[0]:.4f}', 'start_y': f'{run.start[1]:.4f}',
             'start_yaw_deg': f'{math.degrees(run.start[2]):.3f}'})
-        bag.write(TOPIC_TF_STATIC, 0, camera_tf_static(sc.camera.mount))
+        t0_ns = int(round(sim.time_s * 1e9))  # the static transform as the run starts
+        bag.write(TOPIC_TF_STATIC, t0_ns, camera_tf_static(sc.camera.mount, t0_ns))
         if run.kind == 'teach':
             op = WaypointOperator(np.array(scenario.teach_waypoints), scenario.teach_speed_mps)
             limit_s = max_duration_s or teach_time_limit_s(op)

@@ -3,6 +3,7 @@ each transform came, and the chain of transforms between two frames (``semantic-
 """
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass, field
 import math
 from pathlib import Path
@@ -26,6 +27,16 @@ class TfEdge:
     first_ns: int = 0
     last_ns: int = 0
     last: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
+    stamps: list[int] = field(default_factory=list)  # every transform, in stamp order
+    history: list[NDArray[np.float64]] = field(default_factory=list)
+
+    def at(self, stamp_ns: int | None) -> NDArray[np.float64] | None:
+        """The newest transform not after ``stamp_ns`` (the last one for None or a static
+        edge); None before the first."""
+        if stamp_ns is None or self.static:
+            return self.last
+        i = bisect.bisect_right(self.stamps, stamp_ns)
+        return self.history[i - 1] if i else None
 
     def to_dict(self) -> dict[str, Any]:
         T = self.last
@@ -62,7 +73,11 @@ class TfTree:
             T[:3, :3] = matrix_from_quat([q.x, q.y, q.z, q.w])
             T[:3, 3] = (p.x, p.y, p.z)
             edge.count += 1
-            edge.last_ns, edge.last = stamp, T
+            if stamp >= edge.last_ns or not edge.stamps:
+                edge.last_ns, edge.last = stamp, T
+            i = bisect.bisect_right(edge.stamps, stamp)
+            edge.stamps.insert(i, stamp)
+            edge.history.insert(i, T)
 
     def roots(self) -> list[str]:
         return sorted({e.parent for e in self.edges.values()} - set(self.edges))
@@ -74,16 +89,34 @@ class TfTree:
             out.append(self.edges[out[-1]].parent)
         return out[::-1]
 
-    def lookup(self, target: str, source: str) -> NDArray[np.float64]:
-        """``target -> source`` from the last transform of each edge (both in one tree)."""
+    def lookup(self, target: str, source: str, stamp_ns: int | None = None
+               ) -> NDArray[np.float64]:
+        """``target -> source`` (the source frame's pose in the target frame) from each edge's
+        newest transform not after ``stamp_ns`` (the last ones for None). BagError when the
+        two are not in one tree or an edge has nothing yet at ``stamp_ns``."""
         def to_root(frame: str) -> NDArray[np.float64]:
             T = np.eye(4)
             for child in self.chain(frame)[1:]:
-                T = T @ self.edges[child].last
+                E = self.edges[child].at(stamp_ns)
+                if E is None:
+                    raise BagError(f'no {self.edges[child].parent} -> {child} yet at {stamp_ns}')
+                T = T @ E
             return T
         if self.chain(target)[0] != self.chain(source)[0]:
             raise BagError(f'{target} and {source} are not in one TF tree')
         return np.linalg.inv(to_root(target)) @ to_root(source)
+
+    def trajectory(self, target: str, source: str, every: int = 1) -> NDArray[np.float64]:
+        """(N, 4) stamp_s, x, y, yaw of ``source`` in ``target`` at each ``every``-th stamp of
+        the source's own edge where the whole chain is known."""
+        rows = []
+        for t in self.edges[source].stamps[::every] if source in self.edges else []:
+            try:
+                T = self.lookup(target, source, t)
+            except BagError:
+                continue
+            rows.append((t * 1e-9, T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0])))
+        return np.array(rows, dtype=np.float64).reshape(-1, 4)
 
     def format(self) -> str:
         lines: list[str] = []

@@ -5,7 +5,8 @@ Subscribes ``slam/map_id`` (a new one: the SLAM map was started anew, the object
 ``camera/camera_info``, ``slam/keyframes`` (the trajectory), ``slam/scale`` and then
 ``slam/pose``, ``slam/tracked_points`` and ``detections``, matched by image stamp in a bounded
 buffer. Publishes ``semantic_map`` (JSON, transient-local) and ``semantic_map/markers``
-(visualization_msgs/MarkerArray: a sphere and a label per object) every ``publish_hz``-th of a
+(visualization_msgs/MarkerArray in ``slam_map``, SLAM units: a sphere in its class colour and a
+label per object, :func:`~semantic_vtr.standard_msgs.object_markers`) every ``publish_hz``-th of a
 second of image stamps. In teach mode (``mode: teach``) the teach map is written atomically to
 ``map_path`` on the ``~/save_map`` service (std_srvs/Trigger) and on shutdown, and every
 ``checkpoint_s`` of image stamps while mapping (``metadata.complete: false``: a killed run leaves
@@ -18,14 +19,15 @@ from typing import Any
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
+import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, PointCloud2
 from std_msgs.msg import Float64, String, UInt32
 from std_srvs.srv import Trigger
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
-from semantic_vtr import conversions as cv
+from semantic_vtr import conversions as cv, standard_msgs as sm
 from semantic_vtr.core.engine import MappingStage, MappingStageConfig
 from semantic_vtr.core.mapper import StampSync
 from semantic_vtr.core.schemas import SemanticMapMessage
@@ -152,21 +154,10 @@ class SemanticMapperNode(GuardedCallbacks, Node):
         live.extras['expired'] = dict(self.sync.expired)
         self.pub_map.publish(cv.semantic_map_to_msg(live))
         scene = float(live.extras.get('scene_depth', 1.0))
-        arr = MarkerArray()
-        arr.markers.append(Marker(action=Marker.DELETEALL))
-        for o in live.objects:
-            for kind, shift in ((Marker.SPHERE, 0.0), (Marker.TEXT_VIEW_FACING, 0.25)):
-                m = Marker(header=cv.make_header(live.stamp_ns, live.frame_id), ns='objects',
-                           id=2 * o.id + int(kind == Marker.TEXT_VIEW_FACING), type=kind,
-                           action=Marker.ADD)
-                m.pose.position.x, m.pose.position.y = o.position[0], o.position[1]
-                m.pose.position.z = o.position[2] + shift * scene
-                m.pose.orientation.w = 1.0
-                m.scale.x = m.scale.y = m.scale.z = 0.1 * scene
-                m.color.r, m.color.g, m.color.b, m.color.a = 0.1, 0.7, 0.2, 0.9
-                if kind == Marker.TEXT_VIEW_FACING:
-                    m.text = f'{o.label} #{o.id}'
-                arr.markers.append(m)
+        objects = live.objects
+        arr = sm.object_markers([o.id for o in objects], [o.label for o in objects],
+                                np.array([o.position for o in objects]).reshape(-1, 3),
+                                live.stamp_ns, live.frame_id, 'objects', size=0.1 * scene)
         self.pub_markers.publish(arr)
 
     def teach_map(self, complete: bool = True) -> TeachMap:
