@@ -98,3 +98,105 @@ def test_relocalizer_node_drops_the_prior_on_a_new_slam_map(ros_context, tmp_pat
         np.testing.assert_allclose(node.stage.keyframes[0], T)
     finally:
         node.destroy_node()
+
+
+def test_relocalizer_publishes_rep105_tf_and_metric_outputs(ros_context, tmp_path):
+    """With a metric teach map: /tf map -> odom (odometry at the pose's instant, stamped
+    transform_tolerance_s ahead) and map -> slam_map, odom -> base_link (publish_odom_tf),
+    /tf_static base_link -> camera (publish_camera_tf), vtr/base_pose, vtr/route, vtr/objects
+    and vtr/map_markers in metres in map."""
+    from nav_msgs.msg import Odometry
+    from semantic_vtr.core.frames import camera_in_base, MetricMap
+    from semantic_vtr.core.geometry import matrix_from_quat, quat_from_yaw
+    from semantic_vtr.core.mount import CameraMount
+    from semantic_vtr.standard_msgs import class_colour
+    case = make_case(np.random.default_rng(9), n_objects=14)
+    scale = 0.5  # metres per teach unit
+    teach = TeachMap(objects=tuple(MapObject(int(i), lbl, 0, tuple(p)) for i, lbl, p in zip(
+        case.teach.ids, case.teach.labels, case.teach.positions)),
+        keyframes=tuple(Keyframe(k, (0.1 * k, 0.0, 0.0)) for k in range(5)), metric_scale=scale)
+    path = teach.save(tmp_path / 'teach.json')
+    live = SemanticMapMessage(7_000_000_000, 'slam_map', tuple(
+        MapObject(int(i), lbl, 0, tuple(p)) for i, lbl, p in zip(
+            case.repeat.ids, case.repeat.labels, case.repeat.positions)))
+    tf_types = {'/tf': 'tf2_msgs/msg/TFMessage'}
+    with GraphRunner(ros_context) as runner:
+        runner.add(RelocalizerNode(context=ros_context, parameter_overrides=[
+            Parameter('teach_map', value=str(path)), Parameter('publish_odom_tf', value=True),
+            Parameter('publish_camera_tf', value=True)]))
+        latched = runner.add(TopicCollector({
+            '/tf_static': 'tf2_msgs/msg/TFMessage', 'vtr/route': 'nav_msgs/msg/Path',
+            'vtr/objects': 'vision_msgs/msg/Detection3DArray',
+            'vtr/map_markers': 'visualization_msgs/msg/MarkerArray'},
+            context=ros_context, qos=latched_qos()))
+        live_out = runner.add(TopicCollector({
+            **tf_types, 'vtr/base_pose': 'geometry_msgs/msg/PoseWithCovarianceStamped'},
+            context=ros_context, qos=reliable_qos(100)))
+        src = runner.add(Node('sources', context=ros_context))
+        pub_map = src.create_publisher(String, 'semantic_map', latched_qos())
+        pub_pose = src.create_publisher(PoseStamped, 'slam/pose', reliable_qos())
+        pub_odom = src.create_publisher(Odometry, 'odom', reliable_qos(50))
+        assert runner.spin_until(lambda: pub_odom.get_subscription_count() > 0 and
+                                 pub_pose.get_subscription_count() > 0, 5.0)
+        for k in range(11):  # the base drives along odom's x at 0.1 m/s, 7.5 s to 8.5 s
+            odom = Odometry()
+            odom.header = cv.make_header(7_500_000_000 + k * 100_000_000, 'odom')
+            odom.pose.pose.position.x = 0.01 * k
+            q = quat_from_yaw(0.3)
+            odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = q[2], q[3]
+            pub_odom.publish(odom)
+        pub_map.publish(cv.semantic_map_to_msg(live))
+        runner.spin_for(0.5)
+        T = np.eye(4)
+        T[:3, :3] = camera_in_base(CameraMount())[:3, :3]  # a level camera looking along x
+        T[:3, 3] = case.repeat.positions[0]
+        pub_pose.publish(cv.pose_stamped(T, 8_000_000_000, 'slam_map'))
+        assert runner.spin_until(lambda: live_out.count('vtr/base_pose') >= 1 and
+                                 latched.count('vtr/map_markers') >= 1, 10.0)
+        runner.spin_for(0.3)
+    transforms = [t for m in live_out.on('/tf') for t in m.transforms]
+    by_child = {}
+    for t in transforms:
+        by_child.setdefault((t.header.frame_id, t.child_frame_id), []).append(t)
+    assert len(by_child[('odom', 'base_link')]) == 11
+    (map_odom,) = by_child[('map', 'odom')]
+    assert cv.stamp_to_ns(map_odom.header.stamp) == 8_100_000_000  # + transform_tolerance_s
+    assert ('map', 'slam_map') in by_child
+
+    def matrix(tr):
+        M = np.eye(4)
+        q, p = tr.transform.rotation, tr.transform.translation
+        M[:3, :3] = matrix_from_quat([q.x, q.y, q.z, q.w])
+        M[:3, 3] = (p.x, p.y, p.z)
+        return M
+    odom_at_pose = by_child[('odom', 'base_link')][5]  # the 8.0 s sample
+    assert cv.stamp_to_ns(odom_at_pose.header.stamp) == 8_000_000_000
+    base = live_out.on('vtr/base_pose')[0]
+    assert base.header.frame_id == 'map'
+    T_map_base = matrix(map_odom) @ matrix(odom_at_pose)
+    np.testing.assert_allclose(T_map_base[:2, 3], [base.pose.pose.position.x,
+                                                   base.pose.pose.position.y], atol=1e-9)
+    cov = np.array(base.pose.covariance).reshape(6, 6)
+    assert cov[0, 0] > 0 and cov[5, 5] > 0
+    # where the relocalisation puts the camera, the base 0.10 m behind it, in metres
+    expected = MetricMap(scale).base_pose(case.truth.apply_pose(T))
+    np.testing.assert_allclose(T_map_base[:2, 3], expected[:2, 3], atol=0.1)
+    (static,) = [t for m in latched.on('/tf_static') for t in m.transforms]
+    assert (static.header.frame_id, static.child_frame_id) == ('base_link',
+                                                                'camera_optical_frame')
+    np.testing.assert_allclose(matrix(static), camera_in_base(CameraMount()), atol=1e-12)
+    route = latched.on('vtr/route')[0]
+    assert route.header.frame_id == 'map' and len(route.poses) == 5
+    objects = latched.on('vtr/objects')[0]
+    assert objects.header.frame_id == 'map' and len(objects.detections) == 14
+    d0 = objects.detections[0]
+    np.testing.assert_allclose([d0.bbox.center.position.x, d0.bbox.center.position.z],
+                               [case.teach.positions[0][0] * scale,
+                                case.teach.positions[0][2] * scale + 0.45])
+    markers = latched.on('vtr/map_markers')[-1].markers
+    spheres = [m for m in markers if m.type == m.SPHERE and m.ns == 'teach']
+    texts = {m.text.split(' #')[0] for m in markers if m.type == m.TEXT_VIEW_FACING}
+    assert len(spheres) == 14 and texts == set(case.teach.labels)
+    for m, label in zip(spheres, case.teach.labels):
+        assert (m.color.r, m.color.g, m.color.b) == pytest.approx(
+            (class_colour(label).r, class_colour(label).g, class_colour(label).b))
