@@ -28,8 +28,10 @@ def plot_top_down(out: str | os.PathLike[str], *, objects: Sequence[tuple[str, N
                   paths: Sequence[tuple[str, NDArray[Any], str]] = (),
                   poses: Sequence[tuple[str, float, float, float, str]] = (),
                   title: str = '', units: str = 'm',
-                  extent: tuple[float, float, float, float] | None = None) -> Path:
-    """Draw objects (label, xy), paths (name, (N,2) xy, colour) and poses (name, x, y, yaw, colour).
+                  extent: tuple[float, float, float, float] | None = None,
+                  boxes: Sequence[tuple[float, float, float, float, float]] = ()) -> Path:
+    """Draw objects (label, xy), paths (name, (N,2) xy, colour), poses (name, x, y, yaw,
+    colour) and boxes (x, y, size x, size y, yaw: props).
 
     Returns the written PNG path.
     """
@@ -38,6 +40,11 @@ def plot_top_down(out: str | os.PathLike[str], *, objects: Sequence[tuple[str, N
     if extent is not None:
         x0, x1, y0, y1 = extent
         ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, lw=1.5, ec='0.3'))
+    for bx, by, bsx, bsy, byaw in boxes:  # props (x, y, size x, size y, yaw): grey boxes
+        from matplotlib.transforms import Affine2D
+        patch = plt.Rectangle((bx - bsx / 2, by - bsy / 2), bsx, bsy, fc='0.75', ec='0.4')
+        patch.set_transform(Affine2D().rotate_around(bx, by, byaw) + ax.transData)
+        ax.add_patch(patch)
     labels = sorted({lbl for lbl, _ in objects})
     cmap = plt.get_cmap('tab20')
     colour = {lbl: cmap(i % 20) for i, lbl in enumerate(labels)}

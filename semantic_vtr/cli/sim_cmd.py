@@ -1,4 +1,4 @@
-"""``semantic-vtr sim assets|check|record|plot|render``: the simulated world."""
+"""``semantic-vtr sim assets|check|generate|record|plot|render``: the simulated world."""
 from __future__ import annotations
 
 import argparse
@@ -19,6 +19,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                          'and repeat starts')
     check.add_argument('scenario', help='scenario YAML or name')
     check.set_defaults(func=_check)
+    gen = sub.add_parser('generate', help='a world the system was never tuned on: room, '
+                                          'objects, teach route, protocol starts (YAML)')
+    gen.add_argument('--seed', type=int, required=True, help='a seed is a world')
+    gen.add_argument('--out', required=True, help='scenario YAML to write')
+    gen.set_defaults(func=_generate)
     rec = sub.add_parser('record', help='record the teach drive and repeat starts as MCAP bags')
     rec.add_argument('scenario', help='scenario YAML (e.g. config/scenario_lab.yaml) or name')
     rec.add_argument('--out', required=True, help='output directory')
@@ -64,6 +69,17 @@ def _check(args: argparse.Namespace) -> int:
     sys.stdout.write(f'{args.scenario}: valid scenario {scenario.name!r}: '
                      f'{len(scenario.objects)} objects, '
                      + ', '.join(f'{n} {k}' for k, n in kinds.items()) + ' runs\n')
+    return 0
+
+
+def _generate(args: argparse.Namespace) -> int:
+    from semantic_vtr.sim.generate import write_world
+    path, sc = write_world(args.seed, Path(args.out))
+    sys.stdout.write(f'{path}: world {args.seed}: {sc.room_size[0]:.1f} x {sc.room_size[1]:.1f} m '
+                     f'({len(sc.props)} inner walls/blocks), {len(sc.objects)} objects, teach route '
+                     f'{sc.teach_path_length:.1f} m with {len(sc.teach_waypoints) - 2} turns, '
+                     f'{len(sc.forward_starts)} forward + {len(sc.backward_starts)} backward '
+                     f'starts, {len(sc.moved_objects)} objects moved\n')
     return 0
 
 
@@ -113,7 +129,8 @@ def _plot(args: argparse.Namespace) -> int:
                         paths=[('teach route', np.array(wp), 'tab:blue')], poses=poses,
                         title=f'scenario {sc.name}: {len(sc.objects)} objects, teach route '
                               f'{sc.teach_path_length:.1f} m',
-                        extent=(-sx / 2, sx / 2, -sy / 2, sy / 2))
+                        extent=(-sx / 2, sx / 2, -sy / 2, sy / 2),
+                        boxes=[(p.x, p.y, p.size[0], p.size[1], p.yaw_rad) for p in sc.props])
     sys.stdout.write(f'{out}\n')
     return 0
 

@@ -67,7 +67,7 @@ def plan_runs(scenario: Scenario, names: list[str] | None = None) -> list[RunSpe
              for s in scenario.backward_starts]
     if scenario.moved_objects:
         runs += [RunSpec(f'moved_{s.name}', 'forward', (s.x, s.y, s.yaw_rad), True)
-                 for s in scenario.forward_starts[:7]]
+                 for s in scenario.forward_starts[:scenario.moved_runs]]
     if names:
         by_name = {r.name: r for r in runs}
         unknown = [n for n in names if n not in by_name]

@@ -117,6 +117,7 @@ class Scenario:
     teach_speed_mps: float = 0.3
     seed: int = 0
     path: Path | None = None
+    moved_runs: int = 7  # the first this many forward starts are also run with objects moved
 
     def with_moved_objects(self) -> Scenario:
         """The variant with the ``moved_objects`` at their new places."""
@@ -272,4 +273,10 @@ def _scenario(doc: Any, p: Path) -> Scenario:
                               for i, v in enumerate(repeat.get('backward', []))),
         moved_objects=moved, props=props, camera=cam, robot=robot,
         teach_speed_mps=float(teach.get('speed_mps', 0.3)), seed=int(doc.get('seed', 0)),
-        path=p)
+        path=p, moved_runs=_count(repeat.get('moved_runs', 7), 'repeat.moved_runs'))
+
+
+def _count(value: Any, key: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 1000:
+        raise ConfigError(f'{key}: expected a count 0-1000, got {value!r}')
+    return value
