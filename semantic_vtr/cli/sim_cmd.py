@@ -76,7 +76,8 @@ def _generate(args: argparse.Namespace) -> int:
     from semantic_vtr.sim.generate import write_world
     path, sc = write_world(args.seed, Path(args.out))
     sys.stdout.write(f'{path}: world {args.seed}: {sc.room_size[0]:.1f} x {sc.room_size[1]:.1f} '
-                     f'm ({len(sc.props)} inner walls/blocks), {len(sc.objects)} objects, teach route '
+                     f'm ({len(sc.props)} inner walls/blocks), {len(sc.objects)} objects, '
+                     'teach route '
                      f'{sc.teach_path_length:.1f} m with {len(sc.teach_waypoints) - 2} turns, '
                      f'{len(sc.forward_starts)} forward + {len(sc.backward_starts)} backward '
                      f'starts, {len(sc.moved_objects)} objects moved\n')
