@@ -154,12 +154,107 @@ def repeat_systems(sc: Scenario, teach_run: TeachRun, teach_bag: Path,
         world.close()
 
 
-def run(sc: Scenario, full: bool = False, max_time_s: float = 120.0,
+def summarize(rows: list[dict[str, Any]], systems: Iterable[str]) -> dict[str, Any]:
+    """Per system and group (forward, backward, forward with objects moved) the runs'
+    summary (:func:`_group_summary`), and the real-time graph blocks together."""
+    summary: dict[str, Any] = {}
+    for system in systems:
+        mine = [r for r in rows if r['system'] == system]
+        per: dict[str, Any] = {}
+        for group, sel in (('forward', lambda r: r['direction'] == 'forward' and not
+                            r['moved_objects']),
+                           ('backward', lambda r: r['direction'] == 'backward'),
+                           ('forward_moved_objects', lambda r: r['moved_objects'])):
+            g = [r for r in mine if sel(r)]
+            if g:
+                per[group] = _group_summary(g)
+        if mine:
+            per['all'] = _group_summary(mine)
+            per['all']['arrived_wrong_place_0_5_m'] = sum(
+                1 for r in mine if r['final_state'] == 'ARRIVED' and r['end_error_m'] > 0.5)
+        summary[system] = per
+        if any('graph' in r for r in mine):
+            per['graph'] = _graph_summary([r['graph'] for r in mine if 'graph' in r])
+    return summary
+
+
+def run_worlds(seeds: Iterable[int], out_dir: Path, log: Any = None, **kwargs: Any
+               ) -> dict[str, Any]:
+    """:func:`run` with the whole protocol in each generated world
+    (:func:`~semantic_vtr.sim.generate.write_world`: ``out_dir/world<seed>.yaml``, with a plot
+    of the world and where each run of this project ended), the runs of every world together
+    in ``runs`` (each with its ``world``), per world and pooled summaries."""
+    from semantic_vtr.sim.generate import write_world
+    from semantic_vtr.sim.scenario import load_scenario
+    worlds, rows = [], []
+    systems = tuple(kwargs.get('systems', SYSTEMS))
+    for seed in seeds:
+        path, _ = write_world(seed, out_dir / f'world{seed}.yaml')
+        sc = load_scenario(path)
+        if log is not None:
+            log(f'world {seed}: {sc.room_size[0]:.1f} x {sc.room_size[1]:.1f} m, '
+                f'{len(sc.objects)} objects, route {sc.teach_path_length:.1f} m')
+        res = run(sc, full=True, log=log, **kwargs)
+        for r in res['runs']:
+            r['world'] = seed
+        rows += res['runs']
+        worlds.append({'seed': seed, 'scenario': str(path), 'room_m': list(sc.room_size),
+                       'shape': _generated(path).get('shape'), 'objects': len(sc.objects),
+                       'route_m': round(sc.teach_path_length, 2),
+                       'teach_objects': res['teach_objects'], 'summary': res['summary'],
+                       'plot': str(plot_world_runs(sc, res['runs'], out_dir /
+                                                   f'world{seed}.png'))})
+    return {'worlds': worlds, 'full_protocol': True, 'graph': kwargs.get('graph') or
+            'in-process', 'systems': {k: SYSTEM_NOTES[k] for k in systems}, 'runs': rows,
+            'summary': summarize(rows, systems)}
+
+
+def _generated(path: Path) -> dict[str, Any]:
+    import yaml
+    doc = yaml.safe_load(path.read_text()) or {}
+    return doc.get('generated', {}) if isinstance(doc, dict) else {}
+
+
+def plot_world_runs(sc: Scenario, runs: list[dict[str, Any]], out: Path,
+                    system: str = 'semantic_vtr') -> Path:
+    """The world and, per start of ``system``, an arrow coloured by its outcome (green:
+    within 0.15 m and 5 deg; orange: arrived, off; red: not arrived)."""
+    from semantic_vtr.plotting import plot_top_down
+    from semantic_vtr.share import config_path
+    from semantic_vtr.sim.assets import load_model_specs
+    specs = load_model_specs(config_path('sim_models.yaml'))
+    poses = []
+    for r in runs:
+        if r['system'] != system:
+            continue
+        ok = r['end_error_m'] <= 0.15 and r['heading_error_deg'] <= 5.0
+        colour = 'tab:green' if ok else 'tab:orange' if r['final_state'] == 'ARRIVED' \
+            else 'tab:red'
+        poses.append((r['run'], r['start'][0], r['start'][1], r['start'][2], colour))
+    sx, sy = sc.room_size
+    n_ok = sum(1 for p in poses if p[4] == 'tab:green')
+    return plot_top_down(out, objects=[(specs[o.model].label, np.array([o.x, o.y]))
+                                       for o in sc.objects],
+                         paths=[('teach route', np.array(sc.teach_waypoints), 'tab:blue')],
+                         poses=poses, extent=(-sx / 2, sx / 2, -sy / 2, sy / 2),
+                         boxes=[(p.x, p.y, p.size[0], p.size[1], p.yaw_rad) for p in sc.props],
+                         title=f'{sc.name}: {system} {n_ok}/{len(poses)} within 0.15 m / 5 deg')
+
+
+def repeat_time_limit_s(sc: Scenario) -> float:
+    """How long a repeat may take: a minute to relocalise and twice the route at the teach
+    speed (at least two minutes; the lab's 9.2 m route: about two)."""
+    return max(120.0, 60.0 + 2.0 * sc.teach_path_length / sc.teach_speed_mps)
+
+
+def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
         systems: tuple[str, ...] = SYSTEMS, starts: list[str] | None = None,
         log: Any = None, graph: str | None = None, rtf: float = 1.0,
         against: dict[str, Any] | None = None) -> dict[str, Any]:
     """Closed-loop repeats of every system from the protocol's starts (``full``), the given
-    ``starts``, or by default one forward and one backward start."""
+    ``starts``, or by default one forward and one backward start; each run for at most
+    ``max_time_s`` of simulated time (default :func:`repeat_time_limit_s`)."""
+    max_time_s = max_time_s or repeat_time_limit_s(sc)
     runs = plan_runs(sc)
     if starts:
         chosen = plan_runs(sc, starts)  # (ConfigError naming an unknown start)
@@ -194,20 +289,7 @@ def run(sc: Scenario, full: bool = False, max_time_s: float = 120.0,
             if log is not None:
                 log(f"{system:13s} {spec.name:12s} {row['final_state']:9s} end "
                     f"{row['end_error_m']:.3f} m heading {row['heading_error_deg']:.1f} deg")
-    summary: dict[str, Any] = {}
-    for system in systems:
-        mine = [r for r in rows if r['system'] == system]
-        per: dict[str, Any] = {}
-        for group, sel in (('forward', lambda r: r['direction'] == 'forward' and not
-                            r['moved_objects']),
-                           ('backward', lambda r: r['direction'] == 'backward'),
-                           ('forward_moved_objects', lambda r: r['moved_objects'])):
-            g = [r for r in mine if sel(r)]
-            if g:
-                per[group] = _group_summary(g)
-        summary[system] = per
-        if any('graph' in r for r in mine):
-            per['graph'] = _graph_summary([r['graph'] for r in mine if 'graph' in r])
+    summary = summarize(rows, systems)
     extra = {} if against is None else {'differences': differences(rows, against)}
     return {'scenario': sc.name, 'full_protocol': full, 'graph': graph or 'in-process', **extra,
             'teach_objects': len(teach.objects),

@@ -44,6 +44,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--against', metavar='JSON', default=None,
                         help='repeat: another bench repeat result (e.g. the in-process run): '
                              'the per-run differences of the end errors beside the runs')
+    parser.add_argument('--worlds', type=int, default=None, metavar='N',
+                        help='repeat: the whole protocol in N generated worlds (semantic-vtr '
+                             'sim generate: seeds --seed .. --seed+N-1) instead of --scenario')
+    parser.add_argument('--seed', type=int, default=1, help='repeat --worlds: the first seed')
+    parser.add_argument('--out', default='out/worlds', metavar='DIR',
+                        help='repeat --worlds: where the worlds and their plots are written')
     parser.add_argument('--lockstep', action='store_true',
                         help='repeat --graph: the simulator steps a frame when the graph has '
                              'answered the last (independent of the machine)')
@@ -111,9 +117,17 @@ def _repeat(args: argparse.Namespace) -> dict[str, Any]:
     unknown = set(systems) - set(SYSTEMS)
     if unknown:
         raise ConfigError(f'unknown system(s) {sorted(unknown)}; choose from {SYSTEMS}')
+    log = (lambda m: sys.stderr.write(m + '\n'))  # noqa: E731
+    if args.worlds is not None:
+        if args.worlds < 1 or args.starts or args.against:
+            raise ConfigError('--worlds N (N >= 1) runs every start of each world: no --starts '
+                              'or --against with it')
+        from pathlib import Path
+        return repeat_bench.run_worlds(range(args.seed, args.seed + args.worlds),
+                                       Path(args.out), log=log, systems=systems, graph=graph,
+                                       rtf=args.rtf or 1.0)
     return repeat_bench.run(load_scenario(resolve_scenario(args.scenario)), full=args.full,
-                            systems=systems, starts=args.starts,
-                            log=lambda m: sys.stderr.write(m + '\n'), graph=graph,
+                            systems=systems, starts=args.starts, log=log, graph=graph,
                             rtf=args.rtf or 1.0, against=_load_json(args.against))
 
 
