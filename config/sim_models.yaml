@@ -19,3 +19,6 @@ models:
   sofa2:         {library: BlendSwap-CC-0,  id: sofa2,              label: couch,        class_id: 57, licence: CC0}
   laptop:        {library: KatorLegaz,      id: apple-ibook-2001,   label: laptop,       class_id: 63, licence: CC-BY-3.0}
   alarm_clock:   {library: BlendSwap-CC-BY, id: clock,              label: clock,        class_id: 74, licence: CC-BY-3.0, scale: 4.0}
+  # people walking through a repeat run (scenario changes.people): detected as person, kept out of the map
+  mannequin_male:   {library: Scopia, id: mannequinMale,      label: person, class_id: 0, licence: CC-BY-3.0}
+  mannequin_female: {library: Scopia, id: mannequinBrunette,  label: person, class_id: 0, licence: CC-BY-3.0}

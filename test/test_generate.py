@@ -105,3 +105,61 @@ def test_a_written_world_is_a_scenario_with_the_8_run_protocol(tmp_path):
     assert [r.name for r in runs] == ['fwd01', 'fwd02', 'fwd03', 'fwd04', 'bwd01', 'bwd02',
                                       'moved_fwd01', 'moved_fwd02']
     assert sc.with_moved_objects().objects != sc.objects
+
+
+def test_changes_apply_to_the_repeat_runs_only(sizes, tmp_path):
+    """--changes lighting,pictures,people: the same world, its repeat runs lit otherwise, other
+    pictures and floor, 1-3 people walking across the route (not obstacles, not map objects)."""
+    from semantic_vtr.sim.scenario import load_scenario
+    plain = generate_world(2, sizes)
+    changed = generate_world(2, sizes, changes=('lighting', 'pictures', 'people'))
+    assert {k: v for k, v in changed.items() if k != 'changes'} == plain
+    c = changed['changes']
+    assert 0.3 <= c['lighting']['intensity'] <= 1.5
+    assert 2700 <= c['lighting']['colour_temperature_k'] <= 6500
+    assert 1 <= len(c['people']) <= 3 and c['textures']['seed'] != plain['room']['texture_seed']
+    _, sc = write_world(2, tmp_path / 'w2.yaml', ('lighting', 'pictures', 'people'))
+    rep = sc.for_repeat()
+    assert sc.lighting is None and rep.lighting is not None
+    assert rep.texture_seed == c['textures']['seed'] and sc.texture_seed != rep.texture_seed
+    assert len(rep.objects) == len(sc.objects) + len(c['people'])
+    assert [i for i, _ in rep.walkers] == list(range(len(sc.objects), len(rep.objects)))
+    walk = rep.walkers[0][1]
+    x0, y0, _ = walk.pose_at(0.0)
+    x1, y1, _ = walk.pose_at(1.0)
+    assert math.hypot(x1 - x0, y1 - y0) == pytest.approx(walk.speed_mps, rel=1e-6)
+    assert load_scenario(tmp_path / 'w2.yaml').changes == sc.changes
+    with pytest.raises(Exception, match='unknown change'):
+        generate_world(2, sizes, changes=('weather',))
+
+
+def test_a_changed_repeat_world_renders_dimmer_and_its_people_walk(tmp_path):
+    import yaml
+    from semantic_vtr.share import config_path
+    from semantic_vtr.sim.scenario import load_scenario
+    from semantic_vtr.sim.simulator import Simulator
+    doc = yaml.safe_load(config_path('scenario_lab.yaml').read_text())
+    doc['changes'] = {'lighting': {'intensity': 0.4, 'colour_temperature_k': 3000},
+                      'people': [{'model': 'mannequin_male', 'path': [[-1.0, -2.0], [-1.0, 0.0]],
+                                  'speed_mps': 0.5}]}
+    (tmp_path / 'lab.yaml').write_text(yaml.safe_dump(doc))
+    sc = load_scenario(tmp_path / 'lab.yaml')
+    means = []
+    for s in (sc, sc.for_repeat()):
+        sim = Simulator(s, start=(-2.5, -1.5, 0.0), ground_truth=False)
+        try:
+            frame = sim.advance_to_next_frame()
+            means.append(frame.image_bgr.reshape(-1, 3).mean(axis=0))
+            if s.walkers:
+                index = s.walkers[0][0]
+                before = sim.world.data.mocap_pos[sim.world._object_mocap[index]].copy()
+                for _ in range(10):
+                    sim.advance_to_next_frame()
+                after = sim.world.data.mocap_pos[sim.world._object_mocap[index]]
+                assert np.hypot(*(after - before)[:2]) == pytest.approx(0.5, abs=0.06)
+                assert sim.footprints is not None and 'person_0' not in sim.footprints.names
+        finally:
+            sim.close()
+    teach, repeat = means
+    assert repeat.sum() < 0.75 * teach.sum()  # dimmer
+    assert repeat[2] / repeat[0] > teach[2] / teach[0]  # warmer (BGR: more red than blue)

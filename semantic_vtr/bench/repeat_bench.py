@@ -132,6 +132,7 @@ def repeat_systems(sc: Scenario, teach_run: TeachRun, teach_bag: Path,
     detector = make_detector(default_model_path())
     # one rendered world for every run (the objects moved into each run's places): a world
     # per run left ~80 MB more resident after each of the first runs
+    sc = sc.for_repeat()  # the changes between teach and repeat (light, pictures, people)
     world = SimWorld(sc, segmentation=False)
     try:
         for spec in specs:
@@ -178,8 +179,8 @@ def summarize(rows: list[dict[str, Any]], systems: Iterable[str]) -> dict[str, A
     return summary
 
 
-def run_worlds(seeds: Iterable[int], out_dir: Path, log: Any = None, **kwargs: Any
-               ) -> dict[str, Any]:
+def run_worlds(seeds: Iterable[int], out_dir: Path, log: Any = None,
+               changes: tuple[str, ...] = (), **kwargs: Any) -> dict[str, Any]:
     """:func:`run` with the whole protocol in each generated world
     (:func:`~semantic_vtr.sim.generate.write_world`: ``out_dir/world<seed>.yaml``, with a plot
     of the world and where each run of this project ended), the runs of every world together
@@ -189,7 +190,7 @@ def run_worlds(seeds: Iterable[int], out_dir: Path, log: Any = None, **kwargs: A
     worlds, rows = [], []
     systems = tuple(kwargs.get('systems', SYSTEMS))
     for seed in seeds:
-        path, _ = write_world(seed, out_dir / f'world{seed}.yaml')
+        path, _ = write_world(seed, out_dir / f'world{seed}.yaml', changes)
         sc = load_scenario(path)
         if log is not None:
             log(f'world {seed}: {sc.room_size[0]:.1f} x {sc.room_size[1]:.1f} m, '
@@ -204,7 +205,8 @@ def run_worlds(seeds: Iterable[int], out_dir: Path, log: Any = None, **kwargs: A
                        'teach_objects': res['teach_objects'], 'summary': res['summary'],
                        'plot': str(plot_world_runs(sc, res['runs'], out_dir /
                                                    f'world{seed}.png'))})
-    return {'worlds': worlds, 'full_protocol': True, 'graph': kwargs.get('graph') or
+    return {'worlds': worlds, 'changes': list(changes), 'full_protocol': True,
+            'graph': kwargs.get('graph') or
             'in-process', 'systems': {k: SYSTEM_NOTES[k] for k in systems}, 'runs': rows,
             'summary': summarize(rows, systems)}
 

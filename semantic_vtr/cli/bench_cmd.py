@@ -48,6 +48,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='repeat: the whole protocol in N generated worlds (semantic-vtr '
                              'sim generate: seeds --seed .. --seed+N-1) instead of --scenario')
     parser.add_argument('--seed', type=int, default=1, help='repeat --worlds: the first seed')
+    parser.add_argument('--changes', default='', metavar='lighting,pictures,people',
+                        help='repeat --worlds: these changes between teach and repeat in every '
+                             'world (sim generate --changes)')
     parser.add_argument('--out', default='out/worlds', metavar='DIR',
                         help='repeat --worlds: where the worlds and their plots are written')
     parser.add_argument('--lockstep', action='store_true',
@@ -125,7 +128,8 @@ def _repeat(args: argparse.Namespace) -> dict[str, Any]:
         from pathlib import Path
         return repeat_bench.run_worlds(range(args.seed, args.seed + args.worlds),
                                        Path(args.out), log=log, systems=systems, graph=graph,
-                                       rtf=args.rtf or 1.0)
+                                       rtf=args.rtf or 1.0,
+                                       changes=tuple(c for c in args.changes.split(',') if c))
     return repeat_bench.run(load_scenario(resolve_scenario(args.scenario)), full=args.full,
                             systems=systems, starts=args.starts, log=log, graph=graph,
                             rtf=args.rtf or 1.0, against=_load_json(args.against))

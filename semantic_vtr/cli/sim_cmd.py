@@ -23,6 +23,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                           'objects, teach route, protocol starts (YAML)')
     gen.add_argument('--seed', type=int, required=True, help='a seed is a world')
     gen.add_argument('--out', required=True, help='scenario YAML to write')
+    gen.add_argument('--changes', default='', metavar='lighting,pictures,people',
+                     help='changes between teach and repeat (applied to the repeat runs only)')
     gen.set_defaults(func=_generate)
     rec = sub.add_parser('record', help='record the teach drive and repeat starts as MCAP bags')
     rec.add_argument('scenario', help='scenario YAML (e.g. config/scenario_lab.yaml) or name')
@@ -74,7 +76,8 @@ def _check(args: argparse.Namespace) -> int:
 
 def _generate(args: argparse.Namespace) -> int:
     from semantic_vtr.sim.generate import write_world
-    path, sc = write_world(args.seed, Path(args.out))
+    path, sc = write_world(args.seed, Path(args.out),
+                           tuple(c for c in args.changes.split(',') if c))
     sys.stdout.write(f'{path}: world {args.seed}: {sc.room_size[0]:.1f} x {sc.room_size[1]:.1f} '
                      f'm ({len(sc.props)} inner walls/blocks), {len(sc.objects)} objects, '
                      'teach route '

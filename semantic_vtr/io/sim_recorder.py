@@ -146,10 +146,13 @@ def record_run(scenario: Scenario, run: RunSpec, out: Path, seed: int | None = N
     ConfigError (and no bag) when the scripted teach drive does not reach the route's end
     within ``max_duration_s`` (default :func:`teach_time_limit_s`)."""
     seed = scenario.seed if seed is None else seed
-    sc = scenario.with_moved_objects() if run.moved else scenario
+    changed = run.kind != 'teach' and scenario.changes.any
+    sc = scenario.for_repeat() if changed else scenario  # a repeat run: its changes
+    sc = sc.with_moved_objects() if run.moved else sc
+    own_world = world is None or changed  # (the given world renders the teach run's room)
     # a given world is reused (the renderer), the objects put where this run wants them
     sim = Simulator(sc, start=run.start, seed=seed + zlib.crc32(run.name.encode()) % 1000,
-                    world=world)
+                    world=None if own_world else world)
     det_rng = np.random.default_rng(seed)
     frames = 0
     with BagWriter(out) as bag:
@@ -195,7 +198,7 @@ def record_run(scenario: Scenario, run: RunSpec, out: Path, seed: int | None = N
                'start': [round(v, 4) for v in run.start], 'end': [round(s.x, 4), round(s.y, 4),
                                                                   round(s.yaw, 4)],
                'size_bytes': out.stat().st_size}
-    if world is None:
+    if own_world:
         sim.close()
     LOG.info('recorded %s: %d frames, %.1f m, %.1f MB', run.name, frames, sim.distance_m,
              out.stat().st_size / 1e6)

@@ -59,6 +59,8 @@ class TurtlebotSim(GuardedCallbacks, Node):
             c.drive_teach_route, c.start, c.seed
         sc = load_scenario(resolve_scenario(c.scenario))
         pose, moved = self._start_pose(sc, start)
+        if start != 'teach':  # a repeat run: the scenario's changes since the teach run
+            sc = sc.for_repeat()
         if moved:
             sc = sc.with_moved_objects()
         self.scenario, self._start, self._seed = sc, pose, seed

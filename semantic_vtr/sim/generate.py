@@ -28,7 +28,8 @@ from numpy.typing import NDArray
 from semantic_vtr.errors import ConfigError
 from semantic_vtr.sim.scenario import Scenario
 
-__all__ = ['WorldLimits', 'generate_world', 'model_sizes', 'write_world', 'MODEL_WEIGHTS']
+__all__ = ['WorldLimits', 'generate_world', 'model_sizes', 'write_world', 'MODEL_WEIGHTS',
+           'CHANGES']
 
 # model -> weight: the detector's good models (../shared/SIM_ASSETS.md), chairs the commonest
 MODEL_WEIGHTS = {
@@ -324,11 +325,54 @@ def _moved(rng: np.random.Generator, lim: WorldLimits, room: _Room, objects: lis
     return moved
 
 
+CHANGES = ('lighting', 'pictures', 'people')
+PEOPLE = ('mannequin_male', 'mannequin_female')
+
+
+def _changes(seed: int, which: tuple[str, ...], room: _Room, pts: list[NDArray[np.float64]]
+             ) -> dict[str, Any]:
+    """The ``changes:`` of the repeat runs, drawn from a stream of their own (the world is
+    the same with or without them): the light 0.3-1.5 x, 2700-6500 K, the key light from
+    anywhere; other wall pictures and floor; 1-3 people walking 3-5 m across the route."""
+    unknown = set(which) - set(CHANGES)
+    if unknown:
+        raise ConfigError(f'unknown change(s) {sorted(unknown)}; choose from {list(CHANGES)}')
+    rng = np.random.default_rng([seed, 1])
+    out: dict[str, Any] = {}
+    if 'lighting' in which:
+        out['lighting'] = {'intensity': round(float(rng.uniform(0.3, 1.5)), 2),
+                           'colour_temperature_k': round(float(rng.uniform(2700, 6500))),
+                           'key_light_azimuth_deg': round(float(rng.uniform(-180, 180)), 1)}
+    if 'pictures' in which:
+        out['textures'] = {'seed': int(rng.integers(100, 1000))}
+    if 'people' in which:
+        route = np.concatenate([_segment(a, b) for a, b in zip(pts, pts[1:])])
+        people: list[dict[str, Any]] = []
+        n = int(rng.integers(1, 4))
+        for _ in range(200):
+            if len(people) >= n:
+                break
+            c = route[int(rng.integers(len(route)))]
+            a = float(rng.uniform(-math.pi, math.pi))
+            half = float(rng.uniform(1.5, 2.5)) * np.array([math.cos(a), math.sin(a)])
+            path = _segment(c - half, c + half)
+            if (room.wall_distance(path) < 0.4).any():
+                continue
+            people.append({'model': str(rng.choice(PEOPLE)),
+                           'path': [[round(float(v), 3) for v in path[0]],
+                                    [round(float(v), 3) for v in path[-1]]],
+                           'speed_mps': round(float(rng.uniform(0.4, 0.9)), 2)})
+        out['people'] = people
+    return out
+
+
 def generate_world(seed: int, sizes: dict[str, tuple[float, float, float]],
-                   limits: WorldLimits | None = None) -> dict[str, Any]:
+                   limits: WorldLimits | None = None, changes: tuple[str, ...] = ()
+                   ) -> dict[str, Any]:
     """The scenario document of world ``seed`` (``sizes``: each model's extent along its x, y,
-    z in metres, as the converted models have them). ConfigError when the seed's room cannot
-    hold a protocol after many tries (rare)."""
+    z in metres, as the converted models have them), with ``changes`` (of :data:`CHANGES`) for
+    its repeat runs. ConfigError when the seed's room cannot hold a protocol after many tries
+    (rare)."""
     lim = limits or WorldLimits()
     rng = np.random.default_rng(seed)
     for _ in range(20):
@@ -373,6 +417,7 @@ def generate_world(seed: int, sizes: dict[str, tuple[float, float, float]],
                       'waypoints': [[round(float(p[0]), 3), round(float(p[1]), 3)] for p in pts]},
             'repeat': {'forward': forward, 'backward': backward, 'moved_runs': lim.moved_runs},
             'moved_objects': moved,
+            **({'changes': _changes(seed, tuple(changes), room, pts)} if changes else {}),
         }
     raise ConfigError(f'world {seed}: no room with a free protocol after 20 tries')
 
@@ -387,13 +432,13 @@ def model_sizes() -> dict[str, tuple[float, float, float]]:
     return {k: tuple(m.size_m) for k, m in models.items()}  # type: ignore[misc]
 
 
-def write_world(seed: int, out: Path) -> tuple[Path, Scenario]:
+def write_world(seed: int, out: Path, changes: tuple[str, ...] = ()) -> tuple[Path, Scenario]:
     """Generate world ``seed`` into ``out`` (written atomically, then loaded and checked like
     any scenario file); the path and the loaded scenario."""
     import yaml
 
     from semantic_vtr.sim.scenario import load_scenario
-    doc = generate_world(seed, model_sizes())
+    doc = generate_world(seed, model_sizes(), changes=changes)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + '.part')
     header = (f'# A generated world: semantic-vtr sim generate --seed {seed} (semantic_vtr/sim/'

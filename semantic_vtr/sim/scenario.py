@@ -11,12 +11,14 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.errors import ConfigError
 
 __all__ = ['ObjectPlacement', 'Prop', 'CameraConfig', 'RobotConfig', 'StartPose', 'Scenario',
+           'Lighting', 'PersonWalk', 'Changes',
            'load_scenario', 'resolve_scenario', 'route_goals', 'taught_route_goals']
 
 
@@ -98,6 +100,68 @@ class StartPose:
 
 
 @dataclass(frozen=True)
+class Lighting:
+    """The room's light: an intensity gain on every light (and the walls' glow), its colour
+    temperature, and where the key light (the sun) comes from."""
+
+    intensity: float = 1.0  # 0.3-1.5 in the generated changes
+    colour_temperature_k: float = 6500.0  # 6500: neutral (the teach run's)
+    key_light_azimuth_deg: float | None = None  # None: as built (from the south-west)
+
+    @property
+    def rgb(self) -> tuple[float, float, float]:
+        """The tint of a black body at the colour temperature, relative to 6500 K (max 1)."""
+        t = min(max(self.colour_temperature_k, 1500.0), 12000.0) / 100.0
+        r = 1.0 if t <= 66 else min(1.0, 1.293 * (t - 60) ** -0.1332)
+        g = min(1.0, 0.3901 * math.log(t) - 0.6318) if t <= 66 else \
+            min(1.0, 1.1299 * (t - 60) ** -0.0755)
+        b = 1.0 if t >= 66 else 0.0 if t <= 19 else min(1.0, 0.5432 * math.log(t - 10) - 1.1963)
+        ref = (1.0, 0.9987, 0.9827)  # the same formula at 6500 K
+        rgb = (r / ref[0], g / ref[1], b / ref[2])
+        top = max(rgb)
+        return (rgb[0] / top, rgb[1] / top, rgb[2] / top)
+
+
+@dataclass(frozen=True)
+class PersonWalk:
+    """A person walking back and forth along a polyline through a repeat run."""
+
+    model: str  # a person model of config/sim_models.yaml
+    path: tuple[tuple[float, float], ...]
+    speed_mps: float = 0.6
+
+    def pose_at(self, t_s: float) -> tuple[float, float, float]:
+        """(x, y, heading) after ``t_s`` of walking (there and back, over and over)."""
+        pts = np.asarray(self.path, dtype=np.float64)
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        total = float(seg.sum())
+        if total <= 0.0:
+            return float(pts[0, 0]), float(pts[0, 1]), 0.0
+        s = (self.speed_mps * t_s) % (2.0 * total)
+        back = s > total
+        s = 2.0 * total - s if back else s
+        k = int(min(np.searchsorted(np.cumsum(seg), s), len(seg) - 1))
+        s0 = float(np.cumsum(seg)[k] - seg[k])
+        a, b = pts[k], pts[k + 1]
+        p = a + (b - a) * ((s - s0) / seg[k] if seg[k] > 0 else 0.0)
+        d = (a - b) if back else (b - a)
+        return float(p[0]), float(p[1]), math.atan2(float(d[1]), float(d[0]))
+
+
+@dataclass(frozen=True)
+class Changes:
+    """What differs in the repeat runs from the teach run (:meth:`Scenario.for_repeat`)."""
+
+    lighting: Lighting | None = None
+    texture_seed: int | None = None  # other wall pictures and floor
+    people: tuple[PersonWalk, ...] = ()
+
+    @property
+    def any(self) -> bool:
+        return self.lighting is not None or self.texture_seed is not None or bool(self.people)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A simulated world and its protocol."""
 
@@ -118,6 +182,9 @@ class Scenario:
     seed: int = 0
     path: Path | None = None
     moved_runs: int = 7  # the first this many forward starts are also run with objects moved
+    changes: Changes = field(default_factory=Changes)  # for the repeat runs (for_repeat)
+    lighting: Lighting | None = None  # the light this world renders with (None: as built)
+    walkers: tuple[tuple[int, PersonWalk], ...] = ()  # (object index, walk) of moving people
 
     def with_moved_objects(self) -> Scenario:
         """The variant with the ``moved_objects`` at their new places."""
@@ -128,6 +195,21 @@ class Scenario:
                 o = replace(o, x=x, y=y, yaw_rad=yaw)
             objs.append(o)
         return replace(self, objects=tuple(objs), name=f'{self.name}_moved')
+
+    def for_repeat(self) -> Scenario:
+        """The world of the repeat runs: the ``changes`` applied (the light, the wall
+        pictures and floor, the people walking, appended to the objects), or this one."""
+        c = self.changes
+        if not c.any:
+            return self
+        people = tuple(ObjectPlacement(f'person_{k}', w.model, *w.pose_at(0.0)[:2],
+                                       w.pose_at(0.0)[2]) for k, w in enumerate(c.people))
+        n = len(self.objects)
+        return replace(self, objects=self.objects + people,
+                       texture_seed=self.texture_seed if c.texture_seed is None
+                       else c.texture_seed, lighting=c.lighting or self.lighting,
+                       walkers=tuple((n + k, w) for k, w in enumerate(c.people)),
+                       changes=Changes())
 
     @property
     def teach_path_length(self) -> float:
@@ -273,7 +355,35 @@ def _scenario(doc: Any, p: Path) -> Scenario:
                               for i, v in enumerate(repeat.get('backward', []))),
         moved_objects=moved, props=props, camera=cam, robot=robot,
         teach_speed_mps=float(teach.get('speed_mps', 0.3)), seed=int(doc.get('seed', 0)),
-        path=p, moved_runs=_count(repeat.get('moved_runs', 7), 'repeat.moved_runs'))
+        path=p, moved_runs=_count(repeat.get('moved_runs', 7), 'repeat.moved_runs'),
+        changes=_changes(_section(doc, 'changes', dict, {})))
+
+
+def _changes(doc: dict[str, Any]) -> Changes:
+    """``changes:`` -- ``lighting: {intensity, colour_temperature_k, key_light_azimuth_deg}``,
+    ``textures: {seed}``, ``people: [{model, path: [[x, y], ...], speed_mps}]``."""
+    unknown = set(doc) - {'lighting', 'textures', 'people'}
+    if unknown:
+        raise ConfigError(f'changes: unknown key(s) {sorted(unknown)} (lighting, textures, '
+                          'people)')
+    light = None
+    if doc.get('lighting') is not None:
+        ld = dict(doc['lighting'])
+        az = ld.get('key_light_azimuth_deg')
+        light = Lighting(float(ld.get('intensity', 1.0)),
+                         float(ld.get('colour_temperature_k', 6500.0)),
+                         None if az is None else float(az))
+        if not 0.05 <= light.intensity <= 5.0:
+            raise ConfigError(f'changes.lighting.intensity: 0.05-5, got {light.intensity}')
+    tex = doc.get('textures')
+    seed = None if tex is None else _count(dict(tex).get('seed'), 'changes.textures.seed')
+    people = []
+    for i, w in enumerate(doc.get('people') or []):
+        path = tuple((float(a), float(b)) for a, b in w['path'])
+        if len(path) < 2:
+            raise ConfigError(f'changes.people[{i}].path needs at least two points')
+        people.append(PersonWalk(str(w['model']), path, float(w.get('speed_mps', 0.6))))
+    return Changes(light, seed, tuple(people))
 
 
 def _count(value: Any, key: str) -> int:

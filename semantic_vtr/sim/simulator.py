@@ -10,7 +10,7 @@ benchmark all drive this same class.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 from pathlib import Path
 
@@ -126,8 +126,12 @@ class Simulator:
         self.odom_samples: list[OdometrySample] = [self._odometry_sample()]
         self.distance_m = 0.0
         r = scenario.robot
+        # people walk through the robot's view but not into its bumper (they step aside)
+        walking = {i for i, _ in scenario.walkers}
+        still = replace(scenario, objects=tuple(o for i, o in enumerate(scenario.objects)
+                                                if i not in walking))
         self.footprints = Footprints.of_scenario(
-            scenario, self.world.model_footprints(r.height_m), r.height_m) if r.contacts \
+            still, self.world.model_footprints(r.height_m), r.height_m) if r.contacts \
             else None
         self._reset_contacts()
 
@@ -212,6 +216,9 @@ class Simulator:
 
     def render(self) -> SensorFrame:
         s = self.base.state
+        t_s = (self.time_ns - self.start_time_ns) * 1e-9
+        for index, walk in self.scenario.walkers:  # the people where they have walked to
+            self.world.move_object(index, *walk.pose_at(t_s))
         self.world.set_robot_pose(s.x, s.y, s.yaw)
         image = self.world.render_rgb(self.rng)
         boxes = self.world.ground_truth_boxes() if self.ground_truth else []

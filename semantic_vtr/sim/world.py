@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from semantic_vtr.core.camera import PinholeCamera
 from semantic_vtr.sim.assets import ConvertedModel, ensure_assets, load_model_specs, ModelSpec
-from semantic_vtr.sim.scenario import ObjectPlacement, Scenario
+from semantic_vtr.sim.scenario import Lighting, ObjectPlacement, Scenario
 from semantic_vtr.sim.textures import write_textures
 
 __all__ = ['SimWorld', 'GroundTruthBox', 'default_cache_dir', 'camera_model', 'T_base_cam']
@@ -133,7 +133,31 @@ class SimWorld:
             if name.startswith('obj_'):
                 geom_obj[g] = int(name.split('_')[1])
         self._geom_to_object = geom_obj
+        if scenario.lighting is not None:
+            self.set_lighting(scenario.lighting)
         self.set_robot_pose(0.0, 0.0, 0.0)
+
+    def set_lighting(self, lighting: Lighting) -> None:
+        """Every light, the headlight and the walls' glow scaled by the intensity and tinted
+        by the colour temperature; the key light turned to come from its azimuth."""
+        mj, m = self._mj, self.model
+        if not hasattr(self, '_lights_built'):  # what the MJCF built (a second call restarts)
+            self._lights_built = (m.light_diffuse.copy(), m.light_dir.copy(),
+                                  m.vis.headlight.diffuse.copy(), m.vis.headlight.ambient.copy(),
+                                  m.mat_emission.copy())
+        diffuse, direction, head_d, head_a, emission = self._lights_built
+        tint = np.array(lighting.rgb) * lighting.intensity
+        m.light_diffuse[:] = diffuse * tint
+        m.vis.headlight.diffuse[:] = head_d * tint
+        m.vis.headlight.ambient[:] = head_a * tint
+        m.mat_emission[:] = emission * lighting.intensity
+        sun = mj.mj_name2id(m, mj.mjtObj.mjOBJ_LIGHT, 'sun')
+        m.light_dir[:] = direction
+        if lighting.key_light_azimuth_deg is not None and sun >= 0:
+            a = math.radians(lighting.key_light_azimuth_deg)  # it comes from there: points away
+            horizontal = math.hypot(direction[sun][0], direction[sun][1])
+            m.light_dir[sun] = (-horizontal * math.cos(a), -horizontal * math.sin(a),
+                                direction[sun][2])
 
     # ------------------------------------------------------------------ scene
     @property
