@@ -24,6 +24,16 @@ def _pyplot() -> Any:
     return plt
 
 
+def _save(plt: Any, fig: Any, out: str | os.PathLike[str]) -> Path:
+    """Write the figure as a PNG (its folder made) and close it."""
+    path = Path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def plot_top_down(out: str | os.PathLike[str], *, objects: Sequence[tuple[str, NDArray[Any]]] = (),
                   paths: Sequence[tuple[str, NDArray[Any], str]] = (),
                   poses: Sequence[tuple[str, float, float, float, str]] = (),
@@ -71,12 +81,7 @@ def plot_top_down(out: str | os.PathLike[str], *, objects: Sequence[tuple[str, N
         ax.legend(loc='best', fontsize=8)
     if title:
         ax.set_title(title)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return _save(plt, fig, out)
 
 
 def plot_teach_map(teach_map: TeachMap, out: str | os.PathLike[str], title: str = '') -> Path:
@@ -119,9 +124,4 @@ def plot_bag_view(view: BagView, out: str | os.PathLike[str], title: str = '') -
     ax.legend(loc='best', fontsize=7)
     ax.set_title(title or f'TF tree: {" -> ".join(view.tree.chain("camera_optical_frame"))}',
                  fontsize=9)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return _save(plt, fig, out)
