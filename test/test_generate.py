@@ -163,3 +163,17 @@ def test_a_changed_repeat_world_renders_dimmer_and_its_people_walk(tmp_path):
     teach, repeat = means
     assert repeat.sum() < 0.75 * teach.sum()  # dimmer
     assert repeat[2] / repeat[0] > teach[2] / teach[0]  # warmer (BGR: more red than blue)
+
+
+def test_the_simulator_node_applies_the_changes_to_repeat_starts_only(ros_context, tmp_path):
+    from rclpy.parameter import Parameter
+    from semantic_vtr.nodes.turtlebot_sim import TurtlebotSim
+    path, sc = write_world(2, tmp_path / 'w2.yaml', ('lighting', 'people'))
+    for start, changed in (('teach', False), ('fwd01', True), ('moved_fwd01', True)):
+        node = TurtlebotSim(context=ros_context, start_thread=False, parameter_overrides=[
+            Parameter('scenario', value=str(path)), Parameter('start', value=start)])
+        try:
+            assert bool(node.scenario.walkers) == changed, start
+            assert (node.scenario.lighting is not None) == changed, start
+        finally:
+            node.destroy_node()
