@@ -88,6 +88,9 @@ def test_installed_nodes_detect_objects_in_the_shipped_bag(install, tmp_path):
             [str(lib / 'bag_player'), '--ros-args', '--params-file',
              str(config / 'bag_player.yaml'), '-p', f'bag:={REPO / "bags" / "lab_fwd01.mcap"}',
              '-p', 'topics:=[/camera/image_raw/compressed]', '-p', 'publish_clock:=false',
+             # at half speed the detector (newest frame, depth 1) keeps up on a loaded machine:
+             # at full speed it dropped a run below 30 of the 62 images
+             '-p', 'rate:=0.5',
              '-p', 'wait_for_subscribers_s:=60.0', '-p', 'shutdown_when_done:=true'],
             env=env, capture_output=True, text=True, timeout=180, cwd=tmp_path)
         assert player.returncode == 0, player.stderr[-2000:]
