@@ -13,8 +13,9 @@ from semantic_vtr.core.teach_map import TeachMap
 
 if TYPE_CHECKING:
     from semantic_vtr.io.bag_view import BagView
+    from semantic_vtr.sim.scenario import Scenario
 
-__all__ = ['plot_bag_view', 'plot_teach_map', 'plot_top_down']
+__all__ = ['plot_bag_view', 'plot_scenario', 'plot_teach_map', 'plot_top_down']
 
 
 def _pyplot() -> Any:
@@ -125,3 +126,18 @@ def plot_bag_view(view: BagView, out: str | os.PathLike[str], title: str = '') -
     ax.set_title(title or f'TF tree: {" -> ".join(view.tree.chain("camera_optical_frame"))}',
                  fontsize=9)
     return _save(plt, fig, out)
+
+
+def plot_scenario(sc: Scenario, out: str | os.PathLike[str],
+                  poses: Sequence[tuple[str, float, float, float, str]], title: str) -> Path:
+    """A scenario's room (walls, props), its objects by label and its teach route, with
+    ``poses`` (name, x, y, yaw, colour) on it: its starts, or where runs from them ended."""
+    from semantic_vtr.share import config_path
+    from semantic_vtr.sim.assets import load_model_specs
+    specs = load_model_specs(config_path('sim_models.yaml'))
+    sx, sy = sc.room_size
+    return plot_top_down(out, objects=[(specs[o.model].label, np.array([o.x, o.y]))
+                                       for o in sc.objects],
+                         paths=[('teach route', np.array(sc.teach_waypoints), 'tab:blue')],
+                         poses=poses, title=title, extent=(-sx / 2, sx / 2, -sy / 2, sy / 2),
+                         boxes=[(p.x, p.y, p.size[0], p.size[1], p.yaw_rad) for p in sc.props])

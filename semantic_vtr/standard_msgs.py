@@ -24,10 +24,13 @@ from vision_msgs.msg import (BoundingBox2D, BoundingBox3D, Detection2D, Detectio
 from visualization_msgs.msg import Marker, MarkerArray
 
 from semantic_vtr.conversions import make_header, matrix_to_pose
-from semantic_vtr.core.geometry import quat_from_matrix
+from semantic_vtr.core.frames import camera_in_base, planar_matrix
+from semantic_vtr.core.geometry import matrix_from_quat, quat_from_matrix
+from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.core.schemas import DetectionArray
 
-__all__ = ['transform_stamped', 'tf_message', 'pose_with_covariance', 'metric_path',
+__all__ = ['transform_stamped', 'transform_matrix', 'tf_message', 'planar_tf',
+           'camera_tf_static', 'pose_with_covariance', 'metric_path',
            'class_colour', 'object_markers', 'detections_2d', 'objects_3d']
 
 # matplotlib's tab10 (colour-blind friendly, distinct on a dark or light background)
@@ -49,8 +52,30 @@ def transform_stamped(T: NDArray[np.floating], stamp_ns: int, parent: str, child
                                                 w=float(q[3]))))
 
 
+def transform_matrix(t: TransformStamped) -> NDArray[np.float64]:
+    """The 4x4 matrix of a TransformStamped (the inverse of :func:`transform_stamped`)."""
+    q, p = t.transform.rotation, t.transform.translation
+    T = np.eye(4)
+    T[:3, :3] = matrix_from_quat([q.x, q.y, q.z, q.w])
+    T[:3, 3] = (p.x, p.y, p.z)
+    return T
+
+
 def tf_message(*transforms: TransformStamped) -> TFMessage:
     return TFMessage(transforms=list(transforms))
+
+
+def planar_tf(x: float, y: float, yaw: float, stamp_ns: int, parent: str, child: str
+              ) -> TFMessage:
+    """``parent -> child`` of a planar pose (``odom -> base_link`` of an odometry pose)."""
+    return tf_message(transform_stamped(planar_matrix(x, y, yaw), stamp_ns, parent, child))
+
+
+def camera_tf_static(mount: CameraMount, stamp_ns: int = 0, base_frame: str = 'base_link',
+                     camera_frame: str = 'camera_optical_frame') -> TFMessage:
+    """``base_link -> camera_optical_frame`` of a camera mount (for ``/tf_static``)."""
+    return tf_message(transform_stamped(camera_in_base(mount), stamp_ns, base_frame,
+                                        camera_frame))
 
 
 def pose_with_covariance(T: NDArray[np.floating], covariance: list[float], stamp_ns: int,

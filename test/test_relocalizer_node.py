@@ -107,9 +107,9 @@ def test_relocalizer_publishes_rep105_tf_and_metric_outputs(ros_context, tmp_pat
     and vtr/map_markers in metres in map."""
     from nav_msgs.msg import Odometry
     from semantic_vtr.core.frames import camera_in_base, MetricMap
-    from semantic_vtr.core.geometry import matrix_from_quat, quat_from_yaw
+    from semantic_vtr.core.geometry import quat_from_yaw
     from semantic_vtr.core.mount import CameraMount
-    from semantic_vtr.standard_msgs import class_colour
+    from semantic_vtr.standard_msgs import class_colour, transform_matrix as matrix
     case = make_case(np.random.default_rng(9), n_objects=14)
     scale = 0.5  # metres per teach unit
     teach = TeachMap(objects=tuple(MapObject(int(i), lbl, 0, tuple(p)) for i, lbl, p in zip(
@@ -162,13 +162,6 @@ def test_relocalizer_publishes_rep105_tf_and_metric_outputs(ros_context, tmp_pat
     (map_odom,) = by_child[('map', 'odom')]
     assert cv.stamp_to_ns(map_odom.header.stamp) == 8_100_000_000  # + transform_tolerance_s
     assert ('map', 'slam_map') in by_child
-
-    def matrix(tr):
-        M = np.eye(4)
-        q, p = tr.transform.rotation, tr.transform.translation
-        M[:3, :3] = matrix_from_quat([q.x, q.y, q.z, q.w])
-        M[:3, 3] = (p.x, p.y, p.z)
-        return M
     odom_at_pose = by_child[('odom', 'base_link')][5]  # the 8.0 s sample
     assert cv.stamp_to_ns(odom_at_pose.header.stamp) == 8_000_000_000
     base = live_out.on('vtr/base_pose')[0]

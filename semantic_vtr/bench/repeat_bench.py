@@ -186,12 +186,10 @@ def run_worlds(seeds: Iterable[int], out_dir: Path, log: Any = None,
     of the world and where each run of this project ended), the runs of every world together
     in ``runs`` (each with its ``world``), per world and pooled summaries."""
     from semantic_vtr.sim.generate import write_world
-    from semantic_vtr.sim.scenario import load_scenario
     worlds, rows = [], []
     systems = tuple(kwargs.get('systems', SYSTEMS))
     for seed in seeds:
-        path, _ = write_world(seed, out_dir / f'world{seed}.yaml', changes)
-        sc = load_scenario(path)
+        path, sc = write_world(seed, out_dir / f'world{seed}.yaml', changes)  # (loaded back)
         if log is not None:
             log(f'world {seed}: {sc.room_size[0]:.1f} x {sc.room_size[1]:.1f} m, '
                 f'{len(sc.objects)} objects, route {sc.teach_path_length:.1f} m')
@@ -221,10 +219,7 @@ def plot_world_runs(sc: Scenario, runs: list[dict[str, Any]], out: Path,
                     system: str = 'semantic_vtr') -> Path:
     """The world and, per start of ``system``, an arrow coloured by its outcome (green:
     within 0.15 m and 5 deg; orange: arrived, off; red: not arrived)."""
-    from semantic_vtr.plotting import plot_top_down
-    from semantic_vtr.share import config_path
-    from semantic_vtr.sim.assets import load_model_specs
-    specs = load_model_specs(config_path('sim_models.yaml'))
+    from semantic_vtr.plotting import plot_scenario
     poses = []
     for r in runs:
         if r['system'] != system:
@@ -233,14 +228,9 @@ def plot_world_runs(sc: Scenario, runs: list[dict[str, Any]], out: Path,
         colour = 'tab:green' if ok else 'tab:orange' if r['final_state'] == 'ARRIVED' \
             else 'tab:red'
         poses.append((r['run'], r['start'][0], r['start'][1], r['start'][2], colour))
-    sx, sy = sc.room_size
     n_ok = sum(1 for p in poses if p[4] == 'tab:green')
-    return plot_top_down(out, objects=[(specs[o.model].label, np.array([o.x, o.y]))
-                                       for o in sc.objects],
-                         paths=[('teach route', np.array(sc.teach_waypoints), 'tab:blue')],
-                         poses=poses, extent=(-sx / 2, sx / 2, -sy / 2, sy / 2),
-                         boxes=[(p.x, p.y, p.size[0], p.size[1], p.yaw_rad) for p in sc.props],
-                         title=f'{sc.name}: {system} {n_ok}/{len(poses)} within 0.15 m / 5 deg')
+    return plot_scenario(sc, out, poses,
+                         f'{sc.name}: {system} {n_ok}/{len(poses)} within 0.15 m / 5 deg')
 
 
 def repeat_time_limit_s(sc: Scenario) -> float:

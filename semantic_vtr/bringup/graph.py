@@ -97,6 +97,11 @@ class GraphSpec:
             raise ConfigError('lockstep needs the simulator (a sim start)')
 
 
+def uses_sim_time(spec: GraphSpec) -> bool:
+    """Whether the graph's nodes run on ``/clock``: with the simulator, unless said."""
+    return spec.sim_start is not None if spec.use_sim_time is None else spec.use_sim_time
+
+
 # the repeat graph's nodes upstream first: the order the lockstep driver steps them in
 REPEAT_ORDER = ('turtlebot_sim', 'slam_frontend', 'detector', 'semantic_mapper', 'relocalizer',
                 'path_follower')
@@ -117,8 +122,7 @@ def build_graph(spec: GraphSpec, context: Context | None = None, world: Any = No
         remap['cmd_vel'] = spec.cmd_vel_topic
     cli = ['--ros-args'] + [a for k, v in remap.items() for a in ('-r', f'{k}:={v}')] \
         if remap else None
-    sim_time = [Parameter('use_sim_time', value=True)] \
-        if (sim if spec.use_sim_time is None else spec.use_sim_time) else []
+    sim_time = [Parameter('use_sim_time', value=True)] if uses_sim_time(spec) else []
     # with the simulator, every node knows the simulated camera's mount
     mount = mount_overrides(spec.camera_mount) if spec.camera_mount is not None else \
         mount_overrides(load_scenario(resolve_scenario(spec.scenario)).camera.mount) \
@@ -234,9 +238,8 @@ def start_recorder(spec: GraphSpec, context: Context | None, log: Callable[[str]
     """``bag_recorder`` on a thread of its own (in lockstep too: it only listens), recording
     into ``spec.record``."""
     from semantic_vtr.nodes.bag_recorder import BagRecorder
-    sim_time = spec.sim_start is not None if spec.use_sim_time is None else spec.use_sim_time
     params = node_parameters('bag_recorder', {'bag': spec.record}, spec.params_file or None)
-    if sim_time:
+    if uses_sim_time(spec):
         params.append(Parameter('use_sim_time', value=True))
     node = BagRecorder(context=context, parameter_overrides=params)
     log(f'recording into {spec.record}')

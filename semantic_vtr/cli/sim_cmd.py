@@ -115,26 +115,15 @@ def _record(args: argparse.Namespace) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from semantic_vtr.plotting import plot_top_down
-    from semantic_vtr.share import config_path
-    from semantic_vtr.sim.assets import load_model_specs
+    from semantic_vtr.plotting import plot_scenario
     from semantic_vtr.sim.scenario import load_scenario, resolve_scenario
     sc = load_scenario(resolve_scenario(args.scenario))
-    specs = load_model_specs(config_path('sim_models.yaml'))
-    sx, sy = sc.room_size
     poses = [(s.name, s.x, s.y, s.yaw_rad, 'tab:green') for s in sc.forward_starts]
     poses += [(s.name, s.x, s.y, s.yaw_rad, 'tab:red') for s in sc.backward_starts]
     wp = sc.teach_waypoints
     poses.append(('teach start', wp[0][0], wp[0][1], sc.teach_start_yaw_rad, 'tab:blue'))
-    out = plot_top_down(args.out, objects=[(specs[o.model].label, np.array([o.x, o.y]))
-                                           for o in sc.objects],
-                        paths=[('teach route', np.array(wp), 'tab:blue')], poses=poses,
-                        title=f'scenario {sc.name}: {len(sc.objects)} objects, teach route '
-                              f'{sc.teach_path_length:.1f} m',
-                        extent=(-sx / 2, sx / 2, -sy / 2, sy / 2),
-                        boxes=[(p.x, p.y, p.size[0], p.size[1], p.yaw_rad) for p in sc.props])
+    out = plot_scenario(sc, args.out, poses, f'scenario {sc.name}: {len(sc.objects)} objects, '
+                                             f'teach route {sc.teach_path_length:.1f} m')
     sys.stdout.write(f'{out}\n')
     return 0
 

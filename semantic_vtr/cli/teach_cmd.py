@@ -75,16 +75,6 @@ def remappings(items: list[str]) -> dict[str, str]:
     return out
 
 
-def _params_file(path: str) -> str:
-    """A parameters file that exists (ConfigError otherwise), or ''."""
-    from pathlib import Path
-
-    from semantic_vtr.errors import ConfigError
-    if path and not Path(path).is_file():
-        raise ConfigError(f'--params-file {path}: no such file')
-    return path
-
-
 def run_live(args: argparse.Namespace, spec_kwargs: dict[str, object]) -> int:
     """Run the live graph with rclpy's default context (ROS_DOMAIN_ID, visible to RViz)."""
     import rclpy
@@ -93,7 +83,7 @@ def run_live(args: argparse.Namespace, spec_kwargs: dict[str, object]) -> int:
     spec = GraphSpec(scenario=args.scenario, real_time_factor=args.rtf,
                      model_path=args.model or '', cmd_vel_topic=args.cmd_vel,
                      remap=remappings(args.remap), lockstep=args.lockstep,
-                     params_file=_params_file(args.params_file), record=args.record,
+                     params_file=args.params_file, record=args.record,
                      **spec_kwargs)  # type: ignore[arg-type]
     rclpy.init()
     try:

@@ -78,11 +78,11 @@ def default_model_path() -> Path:
     env = os.environ.get('SEMANTIC_VTR_MODEL')
     if env:
         return Path(env)
+    checkout = Path(__file__).resolve().parents[2]
     try:
         share = share_dir()
     except ConfigError:
-        share = Path(__file__).resolve().parents[2]
-    checkout = Path(__file__).resolve().parents[2]
+        share = checkout
     installed = share / 'models' / 'yolox_nano.onnx'
     for cand in (installed, checkout.parent / 'shared' / 'models' / 'yolox_nano' /
                  'yolox_nano.onnx'):

@@ -21,9 +21,7 @@ from nav_msgs.msg import Odometry
 import numpy as np
 
 from semantic_vtr import conversions as cv, standard_msgs as sm
-from semantic_vtr.core.frames import camera_in_base, planar_matrix
 from semantic_vtr.core.geometry import quat_from_yaw
-from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.errors import ConfigError
 from semantic_vtr.io.bag import BagWriter
 from semantic_vtr.sim.detections import ground_truth_detections
@@ -33,7 +31,7 @@ from semantic_vtr.sim.simulator import OdometrySample, SensorFrame, Simulator
 from semantic_vtr.sim.world import SimWorld
 
 __all__ = ['RunSpec', 'plan_runs', 'record_run', 'teach_time_limit_s', 'odometry_msg',
-           'odometry_tf', 'camera_tf_static', 'true_pose_msg', 'TOPIC_IMAGE', 'TOPIC_CAMERA_INFO',
+           'odometry_tf', 'true_pose_msg', 'TOPIC_IMAGE', 'TOPIC_CAMERA_INFO',
            'TOPIC_ODOM', 'TOPIC_GT_POSE', 'TOPIC_GT_DETS', 'TOPIC_TF', 'TOPIC_TF_STATIC']
 
 LOG = logging.getLogger(__name__)
@@ -98,15 +96,7 @@ def odometry_msg(sample: OdometrySample) -> Odometry:
 def odometry_tf(sample: OdometrySample) -> Any:
     """``odom -> base_link`` of an odometry sample (tf2_msgs/TFMessage), the pose as the
     odometry message carries it."""
-    return sm.tf_message(sm.transform_stamped(planar_matrix(*sample.pose), sample.stamp_ns,
-                                              'odom', 'base_link'))
-
-
-def camera_tf_static(mount: CameraMount, stamp_ns: int = 0,
-                     camera_frame: str = 'camera_optical_frame') -> Any:
-    """``base_link -> camera_optical_frame`` of a camera mount (for ``/tf_static``)."""
-    return sm.tf_message(sm.transform_stamped(camera_in_base(mount), stamp_ns, 'base_link',
-                                              camera_frame))
+    return sm.planar_tf(*sample.pose, sample.stamp_ns, 'odom', 'base_link')
 
 
 def true_pose_msg(stamp_ns: int, x: float, y: float, yaw: float) -> PoseStamped:
@@ -162,7 +152,7 @@ def record_run(scenario: Scenario, run: RunSpec, out: Path, seed: int | None = N
             'start_x': f'{run.start[0]:.4f}', 'start_y': f'{run.start[1]:.4f}',
             'start_yaw_deg': f'{math.degrees(run.start[2]):.3f}'})
         t0_ns = int(round(sim.time_s * 1e9))  # the static transform as the run starts
-        bag.write(TOPIC_TF_STATIC, t0_ns, camera_tf_static(sc.camera.mount, t0_ns))
+        bag.write(TOPIC_TF_STATIC, t0_ns, sm.camera_tf_static(sc.camera.mount, t0_ns))
         if run.kind == 'teach':
             op = WaypointOperator(np.array(scenario.teach_waypoints), scenario.teach_speed_mps)
             limit_s = max_duration_s or teach_time_limit_s(op)

@@ -12,8 +12,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from semantic_vtr.core.geometry import matrix_from_quat
+from semantic_vtr.conversions import stamp_to_ns
 from semantic_vtr.errors import BagError
+from semantic_vtr.standard_msgs import transform_matrix
 
 __all__ = ['TfEdge', 'TfTree', 'read_tf_tree']
 
@@ -23,12 +24,30 @@ class TfEdge:
     parent: str
     child: str
     static: bool
-    count: int = 0
-    first_ns: int = 0
-    last_ns: int = 0
-    last: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
     stamps: list[int] = field(default_factory=list)  # every transform, in stamp order
     history: list[NDArray[np.float64]] = field(default_factory=list)
+
+    def add(self, stamp_ns: int, T: NDArray[np.float64]) -> None:
+        i = bisect.bisect_right(self.stamps, stamp_ns)
+        self.stamps.insert(i, stamp_ns)
+        self.history.insert(i, T)
+
+    @property
+    def count(self) -> int:
+        return len(self.stamps)
+
+    @property
+    def first_ns(self) -> int:
+        return self.stamps[0]
+
+    @property
+    def last_ns(self) -> int:
+        return self.stamps[-1]
+
+    @property
+    def last(self) -> NDArray[np.float64]:
+        """The newest transform (by stamp)."""
+        return self.history[-1]
 
     def at(self, stamp_ns: int | None) -> NDArray[np.float64] | None:
         """The newest transform not after ``stamp_ns`` (the last one for None or a static
@@ -61,23 +80,13 @@ class TfTree:
         """The transforms of one tf2_msgs/TFMessage."""
         for t in msg.transforms:
             parent, child = t.header.frame_id.lstrip('/'), t.child_frame_id.lstrip('/')
-            stamp = int(t.header.stamp.sec) * 1_000_000_000 + int(t.header.stamp.nanosec)
             edge = self.edges.get(child)
             if edge is None:
-                edge = self.edges[child] = TfEdge(parent, child, static, first_ns=stamp)
+                edge = self.edges[child] = TfEdge(parent, child, static)
             elif edge.parent != parent:
                 self.conflicts.append(f'{child} has parents {edge.parent} and {parent}')
                 continue
-            q, p = t.transform.rotation, t.transform.translation
-            T = np.eye(4)
-            T[:3, :3] = matrix_from_quat([q.x, q.y, q.z, q.w])
-            T[:3, 3] = (p.x, p.y, p.z)
-            edge.count += 1
-            if stamp >= edge.last_ns or not edge.stamps:
-                edge.last_ns, edge.last = stamp, T
-            i = bisect.bisect_right(edge.stamps, stamp)
-            edge.stamps.insert(i, stamp)
-            edge.history.insert(i, T)
+            edge.add(stamp_to_ns(t.header.stamp), transform_matrix(t))
 
     def roots(self) -> list[str]:
         return sorted({e.parent for e in self.edges.values()} - set(self.edges))

@@ -43,7 +43,6 @@ from semantic_vtr.core.engine import LocalizationStage, LocalizationStageConfig
 from semantic_vtr.core.relocalization import RelocalizationResult, RelocState
 from semantic_vtr.core.teach_map import TeachMap
 from semantic_vtr.errors import ConfigError, ConversionError, SchemaError
-from semantic_vtr.core.frames import camera_in_base, planar_matrix
 from semantic_vtr.core.schemas import SemanticMapMessage
 from semantic_vtr.nodes.common import (declare_config, GuardedCallbacks, latched_qos,
                                        odometry_callback, reliable_qos, run_node)
@@ -78,8 +77,8 @@ class RelocalizerNode(GuardedCallbacks, Node):
         if self.config.publish_camera_tf:
             f = self.config.frames
             self.pub_tf_static = self.create_publisher(TFMessage, '/tf_static', latched_qos())
-            self.pub_tf_static.publish(sm.tf_message(sm.transform_stamped(
-                camera_in_base(self.config.mount), 0, f.base_frame, f.camera_frame)))
+            self.pub_tf_static.publish(sm.camera_tf_static(self.config.mount, 0, f.base_frame,
+                                                           f.camera_frame))
         # the keyframes before a live map of the same frame (one wait with both: this order)
         group = MutuallyExclusiveCallbackGroup()
         self.create_subscription(Path, 'slam/keyframes', self._on_keyframes, latched_qos(),
@@ -88,8 +87,7 @@ class RelocalizerNode(GuardedCallbacks, Node):
                                  callback_group=group)
         self.create_subscription(String, 'semantic_map', self._on_map, latched_qos(),
                                  callback_group=group)
-        on_odom = odometry_callback(self, self.stage.on_odometry)
-        self.create_subscription(Odometry, 'odom', lambda m: self._on_odom(m, on_odom),
+        self.create_subscription(Odometry, 'odom', odometry_callback(self, self._on_odometry),
                                  reliable_qos(50), callback_group=group)
         kf = self.teach_map.keyframes
         if self.teach_map.metric_scale:
@@ -126,8 +124,8 @@ class RelocalizerNode(GuardedCallbacks, Node):
         metric = self.stage.metric
         if metric is None or not result.ok or result.transform is None:
             return
-        T = result.transform.matrix
-        teach_xyz = np.array([T[:3, :3] @ o.xyz + T[:3, 3] for o in live.objects]).reshape(-1, 3)
+        teach_xyz = result.transform.apply(np.array([o.xyz for o in live.objects]
+                                                    ).reshape(-1, 3))
         live_markers = sm.object_markers([o.id for o in live.objects],
                                          [o.label for o in live.objects], metric.points(teach_xyz),
                                          live.stamp_ns, self.config.frames.map_frame, 'live',
@@ -135,14 +133,15 @@ class RelocalizerNode(GuardedCallbacks, Node):
         arr = MarkerArray(markers=list(self._teach_markers.markers) + list(live_markers.markers))
         self.pub_markers.publish(arr)
 
-    def _on_odom(self, msg: Odometry, on_odom: Any) -> None:
-        on_odom(msg)
-        f = self.config.frames
+    def _on_odometry(self, stamp_ns: int, x: float, y: float, yaw: float) -> bool:
+        """An odometry sample into the stage and, with ``publish_odom_tf``, onto ``/tf``
+        (only a sample the stage took: finite and in order)."""
+        if not self.stage.on_odometry(stamp_ns, x, y, yaw):
+            return False
         if self.config.publish_odom_tf:
-            x, y, yaw = cv.planar_pose(msg.pose.pose)
-            self.pub_tf.publish(sm.tf_message(sm.transform_stamped(
-                planar_matrix(x, y, yaw), cv.stamp_to_ns(msg.header.stamp), f.odom_frame,
-                f.base_frame)))
+            f = self.config.frames
+            self.pub_tf.publish(sm.planar_tf(x, y, yaw, stamp_ns, f.odom_frame, f.base_frame))
+        return True
 
     def _publish_fix(self, T_teach: np.ndarray, stamp: int) -> None:
         fix = self.stage.fix(T_teach, stamp)

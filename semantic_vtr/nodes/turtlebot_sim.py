@@ -26,10 +26,9 @@ from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from std_msgs.msg import String, UInt8
 from tf2_msgs.msg import TFMessage
 
-from semantic_vtr import conversions as cv
+from semantic_vtr import conversions as cv, standard_msgs as sm
 from semantic_vtr.errors import ConfigError, SemanticVtrError
-from semantic_vtr.io.sim_recorder import (camera_tf_static, odometry_msg, odometry_tf,
-                                          plan_runs, true_pose_msg)
+from semantic_vtr.io.sim_recorder import odometry_msg, odometry_tf, plan_runs, true_pose_msg
 from semantic_vtr.nodes.common import (declare_config, GuardedCallbacks, latched_qos,
                                        reliable_qos, run_node, sensor_qos)
 from semantic_vtr.sim.detections import ground_truth_detections
@@ -88,7 +87,8 @@ class TurtlebotSim(GuardedCallbacks, Node):
         if c.publish_tf:
             self.pub_tf = self.create_publisher(TFMessage, '/tf', reliable_qos(100))
             self.pub_tf_static = self.create_publisher(TFMessage, '/tf_static', latched_qos())
-            self.pub_tf_static.publish(camera_tf_static(sc.camera.mount, 0, self.camera_frame))
+            self.pub_tf_static.publish(sm.camera_tf_static(sc.camera.mount, 0,
+                                                           camera_frame=self.camera_frame))
         self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, reliable_qos(10))
         self.frames = 0
         # what a benchmark scores and times: the true base pose and the wall time

@@ -91,7 +91,8 @@ class _Room:
         d = np.minimum(np.minimum(hx - p[:, 0], hx + p[:, 0]),
                        np.minimum(hy - p[:, 1], hy + p[:, 1]))
         for b in self.blocks:
-            d = np.minimum(d, np.where(b.distance(p) > 0, b.distance(p), -1.0))
+            db = b.distance(p)
+            d = np.minimum(d, np.where(db > 0, db, -1.0))
         return d
 
 
