@@ -183,6 +183,12 @@ def run(scenario: str = 'lab', bag: Path | None = None) -> dict[str, Any]:
     from semantic_vtr.share import share_dir
     sc = load_scenario(resolve_scenario(scenario))
     bag = bag or share_dir() / 'bags' / f'{sc.name}_teach.mcap'
+    if not bag.is_file():  # a scenario without a committed bag (a generated world): record it
+        from semantic_vtr.io.sim_recorder import plan_runs, record_run
+        with tempfile.TemporaryDirectory() as tmp:
+            teach = Path(tmp) / f'{sc.name}_teach.mcap'
+            record_run(sc, plan_runs(sc)[0], teach)
+            return run(scenario, teach)
     gt = ground_truth_objects(sc)
     seen = seen_objects(sc, bag, gt)
     views, any_size = clean_view_counts(sc, bag)
