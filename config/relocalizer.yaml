@@ -6,7 +6,9 @@ relocalizer:
     method: robust              # robust | paper (the published best-pair baseline)
     inlier_threshold_rel: 0.10  # inlier distance as a fraction of the teach map's size
     min_inliers: 4
-    min_labels: 2               # the agreeing objects must not all be of one label (chairs permute)
+    min_labels: 2               # fewer labels agreeing (chairs alone, which permute): the rival search
+    one_label_margin: 2         # ... must find no distinct transform within this many objects
+    one_label_min_confidence: 0.5  # ... and the fit's chance confidence must reach this
     max_hypotheses: 600
     teach_frame_id: teach_map
     # REP-105 frames in metres (the teach map made metric: map); see docs/architecture.md

@@ -97,20 +97,30 @@ def test_robust_refuses_too_little_evidence():
     assert two.state == RelocState.NOT_RELOCALISED and 'need 4' in two.reason  # the node's
 
 
-def test_objects_of_one_label_alone_do_not_relocalise():
-    """Five chairs fit exactly under a transform, but chairs permute among themselves: without
-    a second label the fix is refused; one more label, also matched, makes it."""
-    chairs = [[0, 0, 0.4], [3, 0.5, 0.4], [1, 3, 0.4], [4, 3.5, 0.4], [2, 1.5, 0.4]]
+def test_objects_of_one_label_relocalise_only_when_no_permutation_rivals_them():
+    """Chairs permute among themselves. Five chairs at irregular places (no four of them a
+    parallelogram) fit under one transform that no other comes near: accepted. Five of a row of eight evenly spaced chairs fit as well
+    shifted by one chair: refused, naming the rival; one more label, also matched, makes it."""
+    chairs = [[0, 0, 0.4], [3, 0.5, 0.4], [1, 3, 0.4], [4.5, 2.5, 0.4], [2, 1.2, 0.4]]
     teach = objects(['chair'] * 5 + ['tv'], chairs + [[5, 1, 0.8]])
     truth = Similarity4(1.0, 0.7, (1.0, -2.0, 0.0))
     rep = truth.inverse().apply(np.array(chairs, dtype=float))
     res = relocalize_robust(teach, objects(['chair'] * 5, rep, id0=10))
-    assert res.state == RelocState.NOT_RELOCALISED and 'label' in res.reason
-    one = relocalize_robust(teach, objects(['chair'] * 5, rep, id0=10),
-                            RobustConfig(min_labels=1))
-    assert one.state == RelocState.RELOCALISED
-    tv = truth.inverse().apply(np.array([[5, 1, 0.8]], dtype=float))
-    both = relocalize_robust(teach, objects(['chair'] * 5 + ['tv'], np.vstack([rep, tv]),
+    assert res.state == RelocState.RELOCALISED, res.reason
+    assert abs(wrap_angle(res.transform.yaw_rad - 0.7)) < 1e-6
+    assert res.second_best_inliers <= 3
+    strict = relocalize_robust(teach, objects(['chair'] * 5, rep, id0=10),
+                               RobustConfig(one_label_margin=4))
+    assert strict.state == RelocState.NOT_RELOCALISED and 'distinct transform' in strict.reason
+
+    row = [[0.6 * k, 0.0, 0.45] for k in range(8)]
+    teach = objects(['chair'] * 8 + ['tv'], row + [[2.0, 2.5, 0.8]])
+    seen = truth.inverse().apply(np.array(row[1:6], dtype=float))
+    res = relocalize_robust(teach, objects(['chair'] * 5, seen, id0=10))
+    assert res.state == RelocState.NOT_RELOCALISED and 'of 1 label(s) (chair)' in res.reason
+    assert res.second_best_inliers >= 4  # the row shifted by one chair
+    tv = truth.inverse().apply(np.array([[2.0, 2.5, 0.8]], dtype=float))
+    both = relocalize_robust(teach, objects(['chair'] * 5 + ['tv'], np.vstack([seen, tv]),
                                             id0=10))
     assert both.state == RelocState.RELOCALISED
     assert abs(wrap_angle(both.transform.yaw_rad - 0.7)) < 1e-6

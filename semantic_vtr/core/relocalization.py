@@ -306,12 +306,20 @@ class RobustConfig:
     inlier_threshold_m: float | None = None  # absolute [teach units], overrides the relative one
     min_inliers: int = field(default=4, metadata=param(
         'Objects that must agree on a fix.', '', (2, 100), live=True))
-    # the agreeing objects must carry this many distinct labels: objects of one label (the
-    # chairs) can be permuted among themselves, so a fit of chairs alone is weak evidence
-    # (moved_fwd01 and moved_fwd07 once arrived 3.7 m off on four chairs)
+    # an agreement of fewer labels than this (chairs alone) is accepted only when no distinct
+    # transform found by an exhaustive search explains nearly as many objects: objects of one
+    # label permute among themselves (moved_fwd01 and moved_fwd07 once arrived 3.7 m off on
+    # four chairs, before this search)
     min_labels: int = field(default=2, metadata=param(
-        'Distinct labels among the agreeing objects (chairs permute among themselves).', '',
-        (1, 100), live=True))
+        'Distinct labels among the agreeing objects below which the exhaustive rival search '
+        'applies (objects of one label permute among themselves).', '', (1, 100), live=True))
+    one_label_margin: int = field(default=2, metadata=param(
+        'Objects a fit of fewer than min_labels labels must explain beyond any distinct '
+        'transform of the exhaustive search.', '', (1, 100), live=True))
+    one_label_min_confidence: float = field(default=0.5, metadata=param(
+        'Chance confidence a fit of fewer than min_labels labels must reach as well.', '',
+        (0.0, 1.0), live=True))
+    rival_hypotheses: int = 20000  # budget of that search (sampled beyond)
     # matched teach objects nearer each other than this many inlier thresholds count as one
     # place toward min_inliers: one thing seen under two labels (a potted plant also taken for
     # a vase, in the teach and in the repeat run) is one piece of evidence, not two (fwd01 once
@@ -462,6 +470,48 @@ def _consistent_heights(assignment: list[tuple[int, int, float]], Rz: NDArray[np
     return [a for a, k in zip(assignment, ok) if k]
 
 
+Transform = tuple[float, float, NDArray[np.float64]]  # scale, yaw, (tx, ty)
+Assignment = list[tuple[int, int, float]]  # (repeat index, teach index, distance)
+
+
+@dataclass(frozen=True)
+class _Geometry:
+    """The two maps as the estimator sees them (plane, heights, same-label mask) and its
+    thresholds (inlier distance, height tolerance, plausible scales)."""
+
+    R: NDArray[np.float64]
+    T: NDArray[np.float64]
+    Rz: NDArray[np.float64]
+    Tz: NDArray[np.float64]
+    same: NDArray[np.bool_]
+    tau: float
+    tau_z: float
+    scales: tuple[float, float]
+
+
+def _refine(cand: Transform, geo: _Geometry, iterations: int) -> tuple[Transform, Assignment]:
+    """Alternate a one-to-one same-label assignment (heights consistent) and a closed-form
+    fit over it, from ``cand``; the transform and the last assignment."""
+    assignment: Assignment = []
+    lo, hi = geo.scales
+    for _ in range(iterations):
+        s_, y_, t_ = cand
+        c_, sn_ = math.cos(y_), math.sin(y_)
+        R = geo.R
+        q = s_ * np.stack([c_ * R[:, 0] - sn_ * R[:, 1], sn_ * R[:, 0] + c_ * R[:, 1]],
+                          axis=1) + t_
+        assignment = _consistent_heights(_assign(q, geo.T, geo.same, geo.tau), geo.Rz, geo.Tz,
+                                         s_, geo.tau_z)
+        if len(assignment) < 2:
+            break
+        s_new, y_new, t_new = _umeyama_2d(R[[a[0] for a in assignment]],
+                                          geo.T[[a[1] for a in assignment]])
+        if not (lo <= s_new <= hi):
+            break
+        cand = (s_new, y_new, t_new)
+    return cand, assignment
+
+
 def chance_confidence(null_inliers: NDArray[np.int64], n_in: int) -> float:
     """The probability that no chance alignment explains ``n_in`` objects: the hypotheses
     whose transform is not the best one (``null_inliers``, their inlier counts: pairs of
@@ -516,6 +566,36 @@ def _distinct(a: tuple[float, float, NDArray[np.float64]], b: tuple[float, float
     return dyaw > yaw_tol or float(np.linalg.norm(put(a) - put(b))) > 2.0 * tau
 
 
+def _strongest_rival(best: Transform, teach: ObjectSet, repeat: ObjectSet, geo: _Geometry,
+                     cfg: RobustConfig, probe: NDArray[np.float64]) -> int:
+    """The most objects that a transform distinct from ``best`` explains one-to-one, searched
+    over every two same-label correspondences (``rival_hypotheses`` of them at most, sampled
+    beyond), the strongest few refined as the best one was. Objects of one label permute among
+    themselves (a row of chairs shifted by one, a symmetric table set), which the sampled
+    search and the chance confidence can miss: a fit on them must beat this rival."""
+    rng = np.random.default_rng(cfg.seed)
+    H = _hypotheses(teach, repeat, replace(cfg, max_hypotheses=cfg.rival_hypotheses), rng)
+    if not len(H):
+        return 0
+    sc, yaw, tr = _similarity_from_two(np.stack([geo.R[H[:, 0]], geo.R[H[:, 1]]], axis=1),
+                                       np.stack([geo.T[H[:, 2]], geo.T[H[:, 3]]], axis=1))
+    lo, hi = geo.scales
+    keep = np.isfinite(sc) & (sc >= lo) & (sc <= hi)
+    keep[keep] = ~_agrees(sc[keep], yaw[keep], tr[keep], best, probe, geo.tau,
+                          cfg.distinct_yaw_rad)
+    if not keep.any():
+        return 0
+    sc, yaw, tr = sc[keep], yaw[keep], tr[keep]
+    cost, inl = _score(sc, yaw, tr, geo.R, geo.T, geo.same, geo.tau)
+    rival = 0
+    for h in np.lexsort((cost, -inl))[:8]:
+        cand, assignment = _refine((float(sc[h]), float(yaw[h]), tr[h].copy()), geo,
+                                   cfg.refine_iterations)
+        if _distinct(cand, best, probe, geo.tau, cfg.distinct_yaw_rad):
+            rival = max(rival, len(assignment))
+    return rival
+
+
 def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig | None = None,
                       prior: Similarity4 | None = None) -> RelocalizationResult:
     """The project's robust estimator (see the module docstring)."""
@@ -558,6 +638,7 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
                                     f'no hypothesis with a plausible scale (objects coincide or '
                                     f'scale outside {lo}..{hi}){note}', hypotheses=len(sc))
     sc, yaw, tr = sc[valid], yaw[valid], tr[valid]
+    geo = _Geometry(R, T, Rz, Tz, same, tau, tau_z, (lo, hi))
     cost, inl = _score(sc, yaw, tr, R, T, same, tau)
     # refine the best few distinct hypotheses, then rank them
     order = np.lexsort((cost, -inl))
@@ -574,21 +655,7 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
         cand = (float(sc[h]), float(yaw[h]), tr[h].copy())
         if any(not _distinct(cand, r[3], probe, tau, cfg.distinct_yaw_rad) for r in refined):
             continue
-        assignment: list[tuple[int, int, float]] = []
-        for _ in range(cfg.refine_iterations):
-            s_, y_, t_ = cand
-            c_, sn_ = math.cos(y_), math.sin(y_)
-            q = s_ * np.stack([c_ * R[:, 0] - sn_ * R[:, 1], sn_ * R[:, 0] + c_ * R[:, 1]],
-                              axis=1) + t_
-            assignment = _consistent_heights(_assign(q, T, same, tau), Rz, Tz, s_, tau_z)
-            if len(assignment) < 2:
-                break
-            src = R[[a[0] for a in assignment]]
-            dst = T[[a[1] for a in assignment]]
-            s_new, y_new, t_new = _umeyama_2d(src, dst)
-            if not (lo <= s_new <= hi):
-                break
-            cand = (s_new, y_new, t_new)
+        cand, assignment = _refine(cand, geo, cfg.refine_iterations)
         n_in = len(assignment)
         rss = float(np.sum([a[2] ** 2 for a in assignment])) if assignment else float('inf')
         score = n_in - rss / (tau * tau * max(1, n_in)) * 0.5 + (
@@ -646,10 +713,16 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
                                     **common_kwargs)  # type: ignore[arg-type]
     labels = sorted({teach.labels[a[1]] for a in assignment})
     if len(labels) < cfg.min_labels:
-        return RelocalizationResult(RelocState.NOT_RELOCALISED,
-                                    f'{n_in} objects agree but of {len(labels)} label(s) '
-                                    f'({", ".join(labels)}; need {cfg.min_labels}){note}',
-                                    **common_kwargs)  # type: ignore[arg-type]
+        rival = _strongest_rival(best[3], teach, repeat, geo, cfg, probe)
+        common_kwargs['second_best_inliers'] = second_inliers = max(second_inliers, rival)
+        if n_in - rival < cfg.one_label_margin or confidence < cfg.one_label_min_confidence:
+            return RelocalizationResult(
+                RelocState.NOT_RELOCALISED,
+                f'{n_in} objects agree but of {len(labels)} label(s) ({", ".join(labels)}): a '
+                f'distinct transform explains {rival} (need {cfg.one_label_margin} fewer), '
+                f'chance confidence {confidence:.2g} (need '
+                f'{cfg.one_label_min_confidence:g}){note}',
+                **common_kwargs)  # type: ignore[arg-type]
     spread = float(np.ptp(matched_t, axis=0).max())
     if spread < cfg.min_spread_rel * tau:
         return RelocalizationResult(RelocState.NOT_RELOCALISED,
