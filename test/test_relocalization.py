@@ -126,6 +126,20 @@ def test_objects_of_one_label_relocalise_only_when_no_permutation_rivals_them():
     assert abs(wrap_angle(both.transform.yaw_rad - 0.7)) < 1e-6
 
 
+@pytest.mark.parametrize('layout', ['scattered', 'rows'])
+def test_one_label_rooms_are_never_confidently_wrong(layout):
+    """Rooms of chairs alone, the 8 nearest the robot seen: scattered, most relocalise; in
+    rows (where a shifted row fits as well) the rival search refuses what it cannot tell
+    apart. No accepted fix is grossly wrong either way (the published method's is, in about
+    half the cases: bench reloc's one_label_layout sweep)."""
+    rng = np.random.default_rng(5)
+    cases = [make_case(rng, repeated_share=1.0, n_seen=8, layout=layout) for _ in range(20)]
+    results = [(c, relocalize_robust(c.teach, c.repeat)) for c in cases]
+    assert not any(evaluate(c, r)['gross_error'] for c, r in results)
+    succeeded = sum(evaluate(c, r)['success'] for c, r in results)
+    assert succeeded >= (14 if layout == 'scattered' else 2), succeeded
+
+
 def test_one_thing_under_two_labels_is_one_place():
     # a potted plant also detected as a vase, in both runs: the pair is one piece of evidence
     pos = [[0, 0, 0.4], [3, 0.5, 0.8], [1, 3, 0.3], [1.2, 3.1, 0.3], [4, 3.5, 0.4]]

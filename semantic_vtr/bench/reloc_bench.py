@@ -28,13 +28,17 @@ __all__ = ['SWEEPS', 'REAL_CELLS', 'calibration', 'real_data', 'run']
 METHODS: dict[str, Callable[[ObjectSet, ObjectSet], RelocalizationResult]] = {
     'paper': relocalize_paper, 'robust': relocalize_robust}
 
-# sweep name -> (make_case keyword, values); other parameters at their defaults: 20 objects,
-# 40 % repeated labels, 5 cm noise, nothing moved, every object seen, any heading
-SWEEPS: dict[str, tuple[str, list[Any]]] = {
+# sweep name -> (make_case keyword, values[, other keywords]); the rest at their defaults: 20
+# objects, 40 % repeated labels, 5 cm noise, nothing moved, every object seen, any heading
+SWEEPS: dict[str, tuple[str, list[Any]] | tuple[str, list[Any], dict[str, Any]]] = {
     'heading_offset_deg': ('heading_deg', [0, 30, 60, 90, 120, 150, 180]),
     'moved_fraction': ('moved_fraction', [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]),
     'noise_m': ('noise_m', [0.0, 0.05, 0.1, 0.2, 0.3]),
-    'repeated_share': ('repeated_share', [0.0, 0.3, 0.5, 0.7]),
+    'repeated_share': ('repeated_share', [0.0, 0.3, 0.5, 0.7, 1.0]),
+    # objects of one label only (chairs), the 8 nearest the robot seen: scattered, or in rows
+    # where they permute (the relocaliser's exhaustive rival search must refuse those)
+    'one_label_layout': ('layout', ['scattered', 'rows'],
+                         {'repeated_share': 1.0, 'n_seen': 8}),
     'objects_seen': ('n_seen', [2, 3, 4, 5, 6, 8, 10]),
     'false_positives': ('false_positives', [0, 1, 2, 4, 6]),
 }
@@ -103,13 +107,16 @@ def _spread(values: list[float]) -> dict[str, float] | None:
 
 
 def _sweep(key: str, values: list[Any], trials: int, seed: int,
-           pairs: list[tuple[float, bool]]) -> dict[str, Any]:
+           pairs: list[tuple[float, bool]], fixed: dict[str, Any] | None = None
+           ) -> dict[str, Any]:
     rows = []
     for v in values:
         rng = np.random.default_rng(seed)
-        rows.append({'value': v, **_cell([make_case(rng, **{key: v}) for _ in range(trials)],
+        kw = {**(fixed or {}), key: v}
+        rows.append({'value': v, **_cell([make_case(rng, **kw) for _ in range(trials)],
                                          pairs)})
-    return {'parameter': key, 'trials': trials, 'rows': rows}
+    return {'parameter': key, 'trials': trials, 'rows': rows, **({'fixed': fixed} if fixed
+                                                                  else {})}
 
 
 # the real-data cells: name -> make_real_case keywords (the objects seen: the nearest to a
@@ -170,8 +177,9 @@ def run(trials: int = 50, seed: int = 0, tum_dir: str | None = None) -> dict[str
                     'scale error < 5 %',
         'defaults': {'objects': 20, 'repeated_share': 0.4, 'noise_m': 0.05, 'moved_fraction': 0.0,
                      'room_m': [8, 6]},
-        'sweeps': {name: _sweep(key, values, trials, seed, pairs)
-                   for name, (key, values) in SWEEPS.items()},
+        'sweeps': {name: _sweep(spec[0], spec[1], trials, seed, pairs,
+                                fixed=spec[2] if len(spec) > 2 else None)  # type: ignore[misc]
+                   for name, spec in SWEEPS.items()},
         'real_data': real_data(trials, seed, tum_dir, pairs),
         'time_per_call': _timing([10, 20, 30, 40], 20, seed),
     }

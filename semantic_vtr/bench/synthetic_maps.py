@@ -34,8 +34,13 @@ class Case:
 
 
 def make_room(rng: np.random.Generator, n_objects: int, repeated_share: float,
-              room: tuple[float, float] = (8.0, 6.0)) -> tuple[list[str], NDArray[np.float64]]:
-    """Labels and metric positions; about ``repeated_share`` of the objects share their label."""
+              room: tuple[float, float] = (8.0, 6.0), layout: str = 'scattered'
+              ) -> tuple[list[str], NDArray[np.float64]]:
+    """Labels and metric positions; about ``repeated_share`` of the objects share their label.
+
+    ``layout``: 'scattered' (every object anywhere) or 'rows' (the objects of repeated labels
+    in straight rows 0.6 m apart, as chairs along a table: the layout in which objects of one
+    label permute, a row shifted by one)."""
     n_rep = int(round(repeated_share * n_objects))
     n_unique = n_objects - n_rep
     labels = [str(v) for v in rng.choice(
@@ -49,8 +54,31 @@ def make_room(rng: np.random.Generator, n_objects: int, repeated_share: float,
     pos = np.c_[rng.uniform(-room[0] / 2, room[0] / 2, n_objects),
                 rng.uniform(-room[1] / 2, room[1] / 2, n_objects),
                 rng.uniform(0.0, 1.5, n_objects)]
+    if layout == 'rows':
+        _place_in_rows(rng, pos, [i for i, lbl in enumerate(out) if out.count(lbl) > 1], room)
+    elif layout != 'scattered':
+        raise ValueError(f"layout must be 'scattered' or 'rows', not {layout!r}")
     return out, pos
 
+
+def _place_in_rows(rng: np.random.Generator, pos: NDArray[np.float64], idx: list[int],
+                   room: tuple[float, float], spacing_m: float = 0.6) -> None:
+    """Put the objects ``idx`` in rows of 3-6, ``spacing_m`` apart, along x or y (in place)."""
+    k = 0
+    while k < len(idx):
+        n = int(rng.integers(3, 7))
+        run = idx[k:k + n]
+        length = spacing_m * (len(run) - 1)
+        along = rng.integers(2)  # the row's direction: x or y
+        lo = np.array([-room[0] / 2, -room[1] / 2])
+        hi = np.array([room[0] / 2, room[1] / 2])
+        hi[along] -= length
+        start = rng.uniform(lo, hi)
+        for j, i in enumerate(run):
+            pos[i, :2] = start
+            pos[i, along] += spacing_m * j
+            pos[i, 2] = 0.45
+        k += n
 
 def random_similarity(rng: np.random.Generator, yaw: float, log_scale: float) -> Similarity4:
     """A SLAM frame's arbitrary scale ``exp(log_scale)``, heading ``yaw`` and origin."""
@@ -62,8 +90,9 @@ def random_similarity(rng: np.random.Generator, yaw: float, log_scale: float) ->
 def make_case(rng: np.random.Generator, n_objects: int = 20, heading_deg: float | None = None,
               moved_fraction: float = 0.0, noise_m: float = 0.05,
               repeated_share: float = 0.4, n_seen: int | None = None,
-              false_positives: int = 0, room: tuple[float, float] = (8.0, 6.0)) -> Case:
-    labels, world = make_room(rng, n_objects, repeated_share, room)
+              false_positives: int = 0, room: tuple[float, float] = (8.0, 6.0),
+              layout: str = 'scattered') -> Case:
+    labels, world = make_room(rng, n_objects, repeated_share, room, layout)
     # teach frame: metres -> teach units (monocular SLAM: arbitrary scale, yaw, origin)
     w2t = random_similarity(rng, rng.uniform(-math.pi, math.pi), rng.uniform(-1.0, 1.0))
     teach_pos = w2t.apply(world)
