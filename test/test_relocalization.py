@@ -99,8 +99,9 @@ def test_robust_refuses_too_little_evidence():
 
 def test_objects_of_one_label_relocalise_only_when_no_permutation_rivals_them():
     """Chairs permute among themselves. Five chairs at irregular places (no four of them a
-    parallelogram) fit under one transform that no other comes near: accepted. Five of a row of eight evenly spaced chairs fit as well
-    shifted by one chair: refused, naming the rival; one more label, also matched, makes it."""
+    parallelogram) fit under one transform that no other comes near: accepted. Five of a row
+    of eight evenly spaced chairs fit as well shifted by one chair: refused, naming the rival;
+    one more label, also matched, makes it."""
     chairs = [[0, 0, 0.4], [3, 0.5, 0.4], [1, 3, 0.4], [4.5, 2.5, 0.4], [2, 1.2, 0.4]]
     teach = objects(['chair'] * 5 + ['tv'], chairs + [[5, 1, 0.8]])
     truth = Similarity4(1.0, 0.7, (1.0, -2.0, 0.0))
