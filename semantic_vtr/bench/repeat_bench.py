@@ -242,10 +242,11 @@ def repeat_time_limit_s(sc: Scenario) -> float:
 def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
         systems: tuple[str, ...] = SYSTEMS, starts: list[str] | None = None,
         log: Any = None, graph: str | None = None, rtf: float = 1.0,
-        against: dict[str, Any] | None = None) -> dict[str, Any]:
+        against: dict[str, Any] | None = None, teach_tiles: int = 0) -> dict[str, Any]:
     """Closed-loop repeats of every system from the protocol's starts (``full``), the given
     ``starts``, or by default one forward and one backward start; each run for at most
-    ``max_time_s`` of simulated time (default :func:`repeat_time_limit_s`)."""
+    ``max_time_s`` of simulated time (default :func:`repeat_time_limit_s`); the teach map
+    built with the detector on ``teach_tiles`` crops as well (0: the whole image only)."""
     max_time_s = max_time_s or repeat_time_limit_s(sc)
     runs = plan_runs(sc)
     if starts:
@@ -261,7 +262,7 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
             record_run(sc, runs[0], bag, world=world)
         finally:
             world.close()
-        teach_run = teach_from_bag(bag, image_features_every=5)
+        teach_run = teach_from_bag(bag, image_features_every=5, detector_tiles=teach_tiles)
         teach = teach_run.teach_map
         teach_path = str(teach.save(Path(tmp) / 'teach.json'))
         if graph is not None and set(systems) - set(GRAPH_SYSTEMS):
@@ -284,7 +285,7 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
     summary = summarize(rows, systems)
     extra = {} if against is None else {'differences': differences(rows, against)}
     return {'scenario': sc.name, 'full_protocol': full, 'graph': graph or 'in-process', **extra,
-            'teach_objects': len(teach.objects),
+            'teach_objects': len(teach.objects), 'teach_tiles': teach_tiles,
             'teach_image_keyframes': len(teach_run.image_keyframes),
             'systems': {k: SYSTEM_NOTES[k] for k in systems}, 'runs': rows,
             'summary': summary, 'paper_table_i': PAPER_TABLE_I,

@@ -53,6 +53,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'world (sim generate --changes)')
     parser.add_argument('--out', default='out/worlds', metavar='DIR',
                         help='repeat --worlds: where the worlds and their plots are written')
+    parser.add_argument('--teach-tiles', type=int, default=0, metavar='N',
+                        help='repeat: build the teach map with the detector also on N square '
+                             'crops of each image (semantic-vtr teach --tiles; the repeat runs '
+                             'keep the whole image only)')
     parser.add_argument('--lockstep', action='store_true',
                         help='repeat --graph: the simulator steps a frame when the graph has '
                              'answered the last (independent of the machine)')
@@ -128,11 +132,12 @@ def _repeat(args: argparse.Namespace) -> dict[str, Any]:
         from pathlib import Path
         return repeat_bench.run_worlds(range(args.seed, args.seed + args.worlds),
                                        Path(args.out), log=log, systems=systems, graph=graph,
-                                       rtf=args.rtf or 1.0,
+                                       rtf=args.rtf or 1.0, teach_tiles=args.teach_tiles,
                                        changes=tuple(c for c in args.changes.split(',') if c))
     return repeat_bench.run(load_scenario(resolve_scenario(args.scenario)), full=args.full,
                             systems=systems, starts=args.starts, log=log, graph=graph,
-                            rtf=args.rtf or 1.0, against=_load_json(args.against))
+                            rtf=args.rtf or 1.0, against=_load_json(args.against),
+                            teach_tiles=args.teach_tiles)
 
 
 def _load_json(path: str | None) -> dict[str, Any] | None:

@@ -23,6 +23,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--lifting', choices=('robust', 'paper'), default='robust')
     parser.add_argument('--detections', choices=('detector', 'ground_truth'), default='detector',
                         help='ground_truth: the simulator bag\'s boxes (ablation)')
+    parser.add_argument('--tiles', type=int, default=0, metavar='N',
+                        help='offline: the detector also looks at N square crops of each image '
+                             '(small, far objects; N + 1 inferences an image; the detector '
+                             "node's tiles parameter)")
     parser.add_argument('--plot', metavar='PNG', help='top-down plot of the map')
     parser.add_argument('--json', action='store_true')
     add_live_arguments(parser)
@@ -111,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
     from semantic_vtr.io.offline_teach import teach_from_bag
     run_ = teach_from_bag(args.bag, args.model, MapperConfig(lifting=args.lifting,
                                                             fusion=args.lifting),
-                          detections=args.detections)
+                          detections=args.detections, detector_tiles=args.tiles)
     if run_.frames == sum(run_.refused.values()):  # nothing reached SLAM
         raise BagError(f'{args.bag}: no frame to teach on: '
                        f'{why_no_frames(run_.frames, run_.undecodable, run_.refused)}')
