@@ -541,9 +541,11 @@ def _poisson_tail(k: int, lam: float) -> float:
 
 
 def _agrees(sc: NDArray[np.float64], yaw: NDArray[np.float64], tr: NDArray[np.float64],
-            t: tuple[float, float, NDArray[np.float64]], probe: NDArray[np.float64], tau: float,
-            yaw_tol: float) -> NDArray[np.bool_]:
-    """Which hypotheses are not :func:`_distinct` from transform ``t`` (vectorised)."""
+            t: Transform, probe: NDArray[np.float64], tau: float, yaw_tol: float
+            ) -> NDArray[np.bool_]:
+    """Which hypotheses (scales, yaws, translations) put the repeat objects' centroid
+    ``probe`` within two inlier thresholds of where ``t`` puts it, at a yaw within
+    ``yaw_tol``: the same transform for the estimator's purposes."""
     c, s_ = np.cos(yaw), np.sin(yaw)
     put = sc[:, None] * np.stack([c * probe[0] - s_ * probe[1], s_ * probe[0] + c * probe[1]],
                                  axis=1) + tr
@@ -554,16 +556,11 @@ def _agrees(sc: NDArray[np.float64], yaw: NDArray[np.float64], tr: NDArray[np.fl
     return (dyaw <= yaw_tol) & (np.linalg.norm(put - ref, axis=1) <= 2.0 * tau)
 
 
-def _distinct(a: tuple[float, float, NDArray[np.float64]], b: tuple[float, float,
-              NDArray[np.float64]], probe: NDArray[np.float64], tau: float,
+def _distinct(a: Transform, b: Transform, probe: NDArray[np.float64], tau: float,
               yaw_tol: float) -> bool:
     """Whether two transforms disagree (yaw, or where they put the repeat objects' centroid)."""
-    def put(t: tuple[float, float, NDArray[np.float64]]) -> NDArray[np.float64]:
-        s, y, tr = t
-        return s * np.array([math.cos(y) * probe[0] - math.sin(y) * probe[1],
-                             math.sin(y) * probe[0] + math.cos(y) * probe[1]]) + tr
-    dyaw = abs(float(wrap_angle(a[1] - b[1])))
-    return dyaw > yaw_tol or float(np.linalg.norm(put(a) - put(b))) > 2.0 * tau
+    return not bool(_agrees(np.array([a[0]]), np.array([a[1]]), np.asarray(a[2])[None, :2],
+                            b, probe, tau, yaw_tol)[0])
 
 
 def _strongest_rival(best: Transform, teach: ObjectSet, repeat: ObjectSet, geo: _Geometry,
@@ -646,11 +643,10 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
     prior_t = None if prior is None else (prior.scale, prior.yaw_rad,
                                           np.asarray(prior.translation[:2]))
 
-    def agrees_with_prior(t: tuple[float, float, NDArray[np.float64]]) -> bool:
+    def agrees_with_prior(t: Transform) -> bool:
         return prior_t is not None and not _distinct(t, prior_t, probe, tau,
                                                      cfg.distinct_yaw_rad)
-    refined: list[tuple[float, int, float, tuple[float, float, NDArray[np.float64]],
-                        list[tuple[int, int, float]]]] = []
+    refined: list[tuple[float, int, float, Transform, Assignment]] = []
     for h in order[:40]:
         cand = (float(sc[h]), float(yaw[h]), tr[h].copy())
         if any(not _distinct(cand, r[3], probe, tau, cfg.distinct_yaw_rad) for r in refined):
@@ -665,8 +661,7 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
             break
     refined.sort(key=lambda r: -r[0])
     # merge refined results that converged onto the same transform
-    unique: list[tuple[float, int, float, tuple[float, float, NDArray[np.float64]],
-                       list[tuple[int, int, float]]]] = []
+    unique: list[tuple[float, int, float, Transform, Assignment]] = []
     for r in refined:
         if all(_distinct(r[3], u[3], probe, tau, cfg.distinct_yaw_rad) for u in unique):
             unique.append(r)
