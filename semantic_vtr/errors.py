@@ -1,4 +1,5 @@
-"""Domain exceptions. The core raises these; the nodes and the CLI translate them at the edge."""
+"""Domain exceptions. The core raises these; the nodes and the CLI translate them at the edge,
+through :func:`printable`."""
 
 
 class SemanticVtrError(Exception):
@@ -30,3 +31,12 @@ class ModelError(SemanticVtrError):
 
 class ConfigError(SemanticVtrError):
     """A configuration file or parameter is invalid."""
+
+
+def printable(text: str, limit: int = 300) -> str:
+    """An error's text for a log or terminal line: whitespace runs (newlines too) made one
+    space, cut to ``limit`` characters (the length said), and what does not encode as UTF-8
+    (lone surrogates from a message) escaped, so that printing it cannot fail."""
+    flat = ' '.join(text.split())
+    cut = flat if len(flat) <= limit else flat[:limit] + f'... ({len(flat)} chars)'
+    return cut.encode('utf-8', 'backslashreplace').decode('utf-8')

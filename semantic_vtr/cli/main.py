@@ -12,7 +12,7 @@ import sys
 import traceback
 
 from semantic_vtr import __version__
-from semantic_vtr.errors import SemanticVtrError
+from semantic_vtr.errors import printable, SemanticVtrError
 
 __all__ = ['main', 'COMMANDS']
 
@@ -63,26 +63,20 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(handler(args) or 0)
     except SemanticVtrError as err:
-        print(f'semantic-vtr {args.command}: error: {_one_line(str(err))}', file=sys.stderr)
+        print(f'semantic-vtr {args.command}: error: {printable(str(err), 500)}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         return 130
     except OSError as err:  # a file that cannot be read or written, a full disk
-        print(f'semantic-vtr {args.command}: error: {_one_line(str(err))}', file=sys.stderr)
+        print(f'semantic-vtr {args.command}: error: {printable(str(err), 500)}', file=sys.stderr)
         return 1
     except Exception as err:  # noqa: BLE001 (a bug: one line, the traceback with --verbose)
         if args.verbose:
             traceback.print_exc()
         print(f'semantic-vtr {args.command}: internal error: {type(err).__name__}: '
-              f'{_one_line(str(err))} (run with --verbose for the traceback)', file=sys.stderr)
+              f'{printable(str(err), 500)} (run with --verbose for the traceback)',
+              file=sys.stderr)
         return 1
-
-
-def _one_line(text: str, limit: int = 500) -> str:
-    """An error's text on one line, cut, printable whatever it holds."""
-    flat = ' '.join(text.split())
-    flat = flat if len(flat) <= limit else flat[:limit] + '...'
-    return flat.encode('utf-8', 'backslashreplace').decode('utf-8')
 
 
 if __name__ == '__main__':

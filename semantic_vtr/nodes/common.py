@@ -20,6 +20,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
 
+from semantic_vtr.errors import printable
+
 __all__ = ['GuardedCallbacks', 'declare_config', 'odometry_callback',
            'subscribe_image', 'sensor_qos',
            'reliable_qos', 'latched_qos',
@@ -28,14 +30,6 @@ __all__ = ['GuardedCallbacks', 'declare_config', 'odometry_callback',
 C = TypeVar('C')
 
 _LOG_EVERY_S = 2.0  # a callback that keeps failing is logged at most this often
-_LOG_CHARS = 300  # of an error's text
-
-
-def loggable(text: str, limit: int = _LOG_CHARS) -> str:
-    """``text`` cut to ``limit`` characters, with what does not encode as UTF-8 (lone
-    surrogates from a message) escaped: a log line cannot fail on it."""
-    cut = text if len(text) <= limit else text[:limit] + f'... ({len(text)} chars)'
-    return cut.encode('utf-8', 'backslashreplace').decode('utf-8')
 
 
 class _Guard:
@@ -61,7 +55,7 @@ class _Guard:
             now = time.monotonic()
             if now - self._logged_at >= _LOG_EVERY_S:
                 more = f' ({self._unlogged} since the last report)' if self._unlogged > 1 else ''
-                self.node.get_logger().error(loggable(
+                self.node.get_logger().error(printable(
                     f'{self.what}: dropped{more}: {type(err).__name__}: {err}'))
                 self._logged_at, self._unlogged = now, 0
             self.on_error()
