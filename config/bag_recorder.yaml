@@ -7,7 +7,8 @@ bag_recorder:
     # each once it has a publisher; add /camera/image_raw(/compressed) to record the images
     topics: [/tf, /tf_static, /clock, /odom, /cmd_vel, /ground_truth/pose, /camera/camera_info,
              /detections, /detections/vision, /slam/pose, /slam/keyframes, /slam/status,
-             /semantic_map, /semantic_map/markers, /vtr/relocalization, /vtr/pose,
-             /vtr/base_pose, /vtr/route, /vtr/objects, /vtr/map_markers, /vtr/goal, /vtr/status]
+             /semantic_map, /semantic_map/objects, /semantic_map/markers, /vtr/relocalization,
+             /vtr/pose, /vtr/base_pose, /vtr/route, /vtr/objects, /vtr/map_markers, /vtr/goal,
+             /vtr/status]
     discovery_period_s: 0.2     # how often to look for publishers of the topics not yet recorded
     queue_depth: 100

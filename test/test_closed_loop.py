@@ -59,7 +59,8 @@ def test_live_repeat_graph_over_dds_arrives(teach, tmp_path):
     in lockstep: the simulator steps a frame when the graph has answered the last, so the
     outcome does not depend on the machine's load. Recorded (`--record`), its bag opens in
     every reader and has the REP-105 tree map -> odom -> base_link -> camera_optical_frame,
-    the robot's TF pose at the end where its metric route (vtr/route) ends."""
+    the live map's objects as vision_msgs, the robot's TF pose at the end where its metric
+    route (vtr/route) ends."""
     import json
     import math
     import sys
@@ -90,6 +91,10 @@ def test_live_repeat_graph_over_dds_arrives(teach, tmp_path):
     assert tree.chain('camera_optical_frame') == ['map', 'odom', 'base_link',
                                                   'camera_optical_frame'], tree.format()
     assert tree.chain('slam_map') == ['map', 'slam_map'] and not tree.conflicts
+    live = [deserialize(m) for m in BagReader(tmp_path / 'run.mcap').messages(
+        ['/semantic_map/objects'])]  # the live map as vision_msgs, in SLAM units
+    assert live and live[-1].header.frame_id == 'slam_map' and len(live[-1].detections) >= 4
+    assert all(d.results[0].hypothesis.class_id for d in live[-1].detections)
     route = [deserialize(m) for m in BagReader(tmp_path / 'run.mcap').messages(['/vtr/route'])]
     end = route[-1].poses[-1].pose.position
     T = tree.lookup('map', 'base_link')

@@ -13,9 +13,9 @@ __all__ = ['RecordConfig', 'DEFAULT_TOPICS', 'subscription_qos']
 DEFAULT_TOPICS = (
     '/tf', '/tf_static', '/clock', '/odom', '/cmd_vel', '/ground_truth/pose',
     '/camera/camera_info', '/detections', '/detections/vision', '/slam/pose', '/slam/keyframes',
-    '/slam/status', '/semantic_map', '/semantic_map/markers', '/vtr/relocalization',
-    '/vtr/pose', '/vtr/base_pose', '/vtr/route', '/vtr/objects', '/vtr/map_markers',
-    '/vtr/goal', '/vtr/status')
+    '/slam/status', '/semantic_map', '/semantic_map/objects', '/semantic_map/markers',
+    '/vtr/relocalization', '/vtr/pose', '/vtr/base_pose', '/vtr/route', '/vtr/objects',
+    '/vtr/map_markers', '/vtr/goal', '/vtr/status')
 
 
 @dataclass(frozen=True)

@@ -4,10 +4,11 @@ around :class:`~semantic_vtr.core.engine.MappingStage`).
 Subscribes ``slam/map_id`` (a new one: the SLAM map was started anew, the objects are dropped),
 ``camera/camera_info``, ``slam/keyframes`` (the trajectory), ``slam/scale`` and then
 ``slam/pose``, ``slam/tracked_points`` and ``detections``, matched by image stamp in a bounded
-buffer. Publishes ``semantic_map`` (JSON, transient-local) and ``semantic_map/markers``
-(visualization_msgs/MarkerArray in ``slam_map``, SLAM units: a sphere in its class colour and a
-label per object, :func:`~semantic_vtr.standard_msgs.object_markers`) every ``publish_hz``-th of a
-second of image stamps. In teach mode (``mode: teach``) the teach map is written atomically to
+buffer. Publishes ``semantic_map`` (JSON, transient-local), ``semantic_map/objects``
+(vision_msgs/Detection3DArray of the same objects, ``id`` their map id, ``class_id`` the label)
+and ``semantic_map/markers`` (visualization_msgs/MarkerArray: a sphere in its class colour and
+a label per object, :func:`~semantic_vtr.standard_msgs.object_markers`), all in ``slam_map``,
+SLAM units, every ``publish_hz``-th of a second of image stamps. In teach mode (``mode: teach``) the teach map is written atomically to
 ``map_path`` on the ``~/save_map`` service (std_srvs/Trigger) and on shutdown, and every
 ``checkpoint_s`` of image stamps while mapping (``metadata.complete: false``: a killed run leaves
 the map up to its last checkpoint; the next teach run says what it finds there).
@@ -25,6 +26,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, PointCloud2
 from std_msgs.msg import Float64, String, UInt32
 from std_srvs.srv import Trigger
+from vision_msgs.msg import Detection3DArray
 from visualization_msgs.msg import MarkerArray
 
 from semantic_vtr import conversions as cv, standard_msgs as sm
@@ -52,6 +54,8 @@ class SemanticMapperNode(GuardedCallbacks, Node):
         group = MutuallyExclusiveCallbackGroup()
         self.pub_map = self.create_publisher(String, 'semantic_map', latched_qos())
         self.pub_markers = self.create_publisher(MarkerArray, 'semantic_map/markers',
+                                                 latched_qos())
+        self.pub_objects = self.create_publisher(Detection3DArray, 'semantic_map/objects',
                                                  latched_qos())
         # what a frame's update depends on first (one wait with all of them: this order)
         self.create_subscription(UInt32, 'slam/map_id', self._on_map_id, latched_qos(),
@@ -155,10 +159,12 @@ class SemanticMapperNode(GuardedCallbacks, Node):
         self.pub_map.publish(cv.semantic_map_to_msg(live))
         scene = float(live.extras.get('scene_depth', 1.0))
         objects = live.objects
-        arr = sm.object_markers([o.id for o in objects], [o.label for o in objects],
-                                np.array([o.position for o in objects]).reshape(-1, 3),
-                                live.stamp_ns, live.frame_id, 'objects', size=0.1 * scene)
-        self.pub_markers.publish(arr)
+        ids, labels = [o.id for o in objects], [o.label for o in objects]
+        xyz = np.array([o.position for o in objects]).reshape(-1, 3)
+        self.pub_markers.publish(sm.object_markers(ids, labels, xyz, live.stamp_ns,
+                                                   live.frame_id, 'objects', size=0.1 * scene))
+        self.pub_objects.publish(sm.objects_3d(ids, labels, xyz, live.stamp_ns, live.frame_id,
+                                               size=0.1 * scene))
 
     def teach_map(self, complete: bool = True) -> TeachMap:
         """The teach map so far (``complete``: False for a checkpoint of a run going on)."""
