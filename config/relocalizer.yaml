@@ -4,7 +4,8 @@ relocalizer:
   ros__parameters:
     teach_map: ""               # the teach-map file written by the mapper in teach mode
     method: robust              # robust | paper (the published best-pair baseline)
-    inlier_threshold_rel: 0.10  # inlier distance as a fraction of the teach map's size
+    inlier_threshold_metric_m: 0.3  # inlier distance when the teach map has a metric scale
+    inlier_threshold_rel: 0.10  # ... else as a fraction of the teach map's size
     min_inliers: 4
     min_labels: 2               # fewer labels agreeing (chairs alone, which permute): the rival search
     one_label_margin: 2         # ... must find no distinct transform within this many objects

@@ -304,7 +304,7 @@ def _line_layout(tv_height=1.0, far_chair_height=0.9):
 
 def test_object_heights_break_a_symmetry_of_the_plane():
     teach, rep = _line_layout()
-    flat = relocalize_robust(teach, rep, replace(THREE, height_threshold_rel=0.0))
+    flat = relocalize_robust(teach, rep, replace(THREE, height_threshold_tau=0.0))
     assert flat.state == RelocState.AMBIGUOUS  # in the plane the flip explains as much
     res = relocalize_robust(teach, rep, THREE)  # the flip puts the low chair on the high one
     assert res.state == RelocState.RELOCALISED, res
@@ -381,3 +381,26 @@ def test_a_fix_that_leaves_teach_objects_in_view_unseen_is_refused():
     assert reloc.last is None
     # without keyframes (or camera, or metric scale) there is no view check
     assert Relocalizer(teach).update(behind).ok
+
+
+def test_the_inlier_distance_is_metric_when_the_teach_map_is():
+    """Object positions are as accurate in a large room as in a small one: with the teach
+    map's metres per unit known the inlier distance is inlier_threshold_metric_m (0.3 m), not
+    a tenth of the map's size (0.58 m in this 16 m room), so an object 0.5 m from its taught
+    place no longer agrees; without a metric scale the relative rule stays."""
+    from semantic_vtr.core.relocalization import inlier_threshold
+    pos = [[-8, -3, 0.4], [-3, 4, 0.8], [2, -4, 0.3], [7, 3, 0.5], [0, 0, 1.0], [5, -1, 0.6]]
+    labels = ['chair', 'tv', 'couch', 'potted plant', 'clock', 'bed']
+    teach = objects(labels, pos)
+    units_per_m = 2.0  # the teach map: 0.5 m per unit
+    teach = ObjectSet(teach.ids, teach.labels, teach.positions * units_per_m)
+    assert inlier_threshold(RobustConfig(), teach) > 1.1  # relative: 0.58 m
+    assert inlier_threshold(RobustConfig(teach_m_per_unit=0.5), teach) == pytest.approx(0.6)
+    truth = Similarity4(1.0, 0.4, (1.0, -2.0, 0.0))
+    world = np.array(pos, dtype=float)
+    world[2, 0] += 0.5  # the couch moved 0.5 m
+    rep = truth.inverse().apply(world * units_per_m)
+    metric = Relocalizer(teach, teach_m_per_unit=0.5).update(objects(labels, rep, id0=10))
+    relative = Relocalizer(teach).update(objects(labels, rep, id0=10))
+    assert metric.ok and relative.ok
+    assert (metric.inliers, relative.inliers) == (5, 6)

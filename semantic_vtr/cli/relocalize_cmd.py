@@ -28,8 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--method', choices=('robust', 'paper'),
                         help="the relocalizer's method (default: its parameter file's)")
     parser.add_argument('--inlier-threshold', type=fraction, metavar='FRACTION',
-                        help="inlier distance as a fraction of the teach map's size (robust; "
-                             "default: the parameter file's)")
+                        help="inlier distance as a fraction of the teach map's size, even for "
+                             "a teach map with a metric scale (robust; default: the parameter "
+                             "file's, inlier_threshold_metric_m for a metric teach map)")
     parser.add_argument('--min-inliers', type=positive_int,
                         help="objects that must agree (default: the parameter file's)")
     parser.add_argument('--params-file', help='relocalizer parameters (default: '
@@ -66,6 +67,8 @@ def run(args: argparse.Namespace) -> int:
     from semantic_vtr.core.teach_map import TeachMap
     overrides = {k: v for k, v in (('method', args.method),
                                    ('inlier_threshold_rel', args.inlier_threshold),
+                                   ('inlier_threshold_metric_m',
+                                    None if args.inlier_threshold is None else 0.0),
                                    ('min_inliers', args.min_inliers)) if v is not None}
     config = node_config(LocalizationStageConfig, 'relocalizer', overrides, args.params_file)
     stage = LocalizationStage(TeachMap.load(args.teach_map), config)

@@ -43,7 +43,7 @@ if TYPE_CHECKING:
 
 __all__ = ['RelocState', 'Similarity4', 'RelocalizationResult', 'RobustConfig',
            'relocalize_paper', 'relocalize_robust', 'Relocalizer', 'ObjectSet',
-           'SCALE_SOURCES', 'with_scale_prior']
+           'SCALE_SOURCES', 'inlier_threshold', 'with_scale_prior']
 
 
 class RelocState(str, enum.Enum):
@@ -303,7 +303,14 @@ class RobustConfig:
     inlier_threshold_rel: float = field(default=0.10, metadata=param(
         "Inlier distance as a fraction of the teach map's size.", '', (0.001, 1.0),
         live=True))
-    inlier_threshold_m: float | None = None  # absolute [teach units], overrides the relative one
+    # object positions are as accurate in a large room as in a small one: with the teach
+    # map's metres per unit known, the inlier distance is in metres (a tenth of the map's size
+    # was 0.49 m in a 10 m room, where objects moved 0.6 m agreed with a wrong fix)
+    inlier_threshold_metric_m: float = field(default=0.3, metadata=param(
+        "Inlier distance when the teach map has a metric scale (0: inlier_threshold_rel "
+        "always).", 'm', (0.0, 5.0), live=True))
+    inlier_threshold_m: float | None = None  # absolute [teach units], overrides both
+    teach_m_per_unit: float | None = None  # the teach map's scale (Relocalizer sets it)
     min_inliers: int = field(default=4, metadata=param(
         'Objects that must agree on a fix.', '', (2, 100), live=True))
     # an agreement of fewer labels than this (chairs alone) is accepted only when no distinct
@@ -330,8 +337,8 @@ class RobustConfig:
     # a later one only delays it (the search motion keeps adding objects)
     first_fix_margin: int = 1
     # matched objects' heights must agree (after scale and a common offset) within this
-    # fraction of the teach map's size (0: no height test)
-    height_threshold_rel: float = 0.05
+    # fraction of the inlier distance (0: no height test)
+    height_threshold_tau: float = 0.5
     max_hypotheses: int = field(default=600, metadata=param(
         'Hypothesis budget: exhaustive below it, sampled above.', '', (10, 100000),
         live=True))
@@ -364,6 +371,18 @@ class RobustConfig:
 # the fitted floor plane (at once, rougher). 0.2 for odometry let a wrong 4-object fix through
 # on fwd07 (it ended 3.1 m off); 0.1 refuses it
 SCALE_SOURCES = {'odometry': 0.1, 'floor': 0.15}
+
+
+def inlier_threshold(cfg: RobustConfig, teach: ObjectSet) -> float:
+    """The inlier distance in teach units: ``inlier_threshold_m``; else
+    ``inlier_threshold_metric_m`` when the teach map's metres per unit are known; else
+    ``inlier_threshold_rel`` of the teach map's size."""
+    if cfg.inlier_threshold_m:
+        return cfg.inlier_threshold_m
+    upm = cfg.teach_m_per_unit
+    if cfg.inlier_threshold_metric_m > 0 and upm and upm > 0 and math.isfinite(upm):
+        return cfg.inlier_threshold_metric_m / upm
+    return cfg.inlier_threshold_rel * _scale_of(teach)
 
 
 def with_scale_prior(cfg: RobustConfig, repeat_m_per_unit: float | None, source: str | None,
@@ -605,14 +624,12 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
     if n_possible < 2:
         return RelocalizationResult(RelocState.NOT_RELOCALISED,
                                     f'fewer than two objects in common ({n_possible}){note}')
-    tau = cfg.inlier_threshold_m if cfg.inlier_threshold_m else \
-        cfg.inlier_threshold_rel * _scale_of(teach)
+    tau = inlier_threshold(cfg, teach)
     rng = np.random.default_rng(cfg.seed)
     H = _hypotheses(teach, repeat, cfg, rng)
     R, T = repeat.positions[:, :2], teach.positions[:, :2]
     Rz, Tz = repeat.positions[:, 2], teach.positions[:, 2]
-    tau_z = cfg.height_threshold_rel * _scale_of(teach) if cfg.height_threshold_rel > 0 \
-        else math.inf
+    tau_z = cfg.height_threshold_tau * tau if cfg.height_threshold_tau > 0 else math.inf
     rl = np.array(repeat.labels, dtype=object)
     tl = np.array(teach.labels, dtype=object)
     same = rl[:, None] == tl[None, :]
@@ -768,6 +785,8 @@ class Relocalizer:
                ) -> RelocalizationResult:
         """``keyframes``: the repeat camera poses ``(K, 4, 4)`` (optical frame in the repeat
         map) for the view check."""
+        if self.config.teach_m_per_unit != self.teach_m_per_unit:
+            self.config = replace(self.config, teach_m_per_unit=self.teach_m_per_unit)
         if self.method == 'paper':
             result = relocalize_paper(self.teach, repeat)
         else:
@@ -815,8 +834,7 @@ class Relocalizer:
         rep, _ = repeat.finite()
         if len(rep) == 0:
             return fresh
-        tau = cfg.inlier_threshold_m if cfg.inlier_threshold_m else \
-            cfg.inlier_threshold_rel * _scale_of(teach)
+        tau = inlier_threshold(cfg, teach)
         rl = np.array(rep.labels, dtype=object)
         tl = np.array(teach.labels, dtype=object)
         same = rl[:, None] == tl[None, :]
