@@ -80,6 +80,7 @@ def _place_in_rows(rng: np.random.Generator, pos: NDArray[np.float64], idx: list
             pos[i, 2] = 0.45
         k += n
 
+
 def random_similarity(rng: np.random.Generator, yaw: float, log_scale: float) -> Similarity4:
     """A SLAM frame's arbitrary scale ``exp(log_scale)``, heading ``yaw`` and origin."""
     s = float(math.exp(log_scale))

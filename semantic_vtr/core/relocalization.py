@@ -211,6 +211,21 @@ def _similarity_from_two(r: NDArray[np.float64], t: NDArray[np.float64]
     return scale, yaw, np.stack([b.real, b.imag], axis=1)
 
 
+def _pair_transforms(H: NDArray[np.int64], R: NDArray[np.float64], T: NDArray[np.float64]
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`_similarity_from_two` of hypotheses ``H`` (rows: repeat a, repeat b, teach a',
+    teach b') over the plane positions ``R`` (repeat) and ``T`` (teach); empty for none."""
+    if not len(H):
+        return np.zeros(0), np.zeros(0), np.zeros((0, 2))
+    return _similarity_from_two(np.stack([R[H[:, 0]], R[H[:, 1]]], axis=1),
+                                np.stack([T[H[:, 2]], T[H[:, 3]]], axis=1))
+
+
+def _plausible(scale: NDArray[np.float64], scales: tuple[float, float]) -> NDArray[np.bool_]:
+    """Which scales are finite and within ``scales`` (low, high)."""
+    return np.isfinite(scale) & (scale >= scales[0]) & (scale <= scales[1])
+
+
 def _umeyama_2d(src: NDArray[np.float64], dst: NDArray[np.float64]
                 ) -> tuple[float, float, NDArray[np.float64]]:
     """Least-squares 2D similarity (scale, yaw, t) with ``dst ~ s R src + t``, no reflection."""
@@ -268,8 +283,7 @@ def relocalize_paper(teach: ObjectSet, repeat: ObjectSet) -> RelocalizationResul
                                     method='paper')
     H = np.array(hyp, dtype=np.int64)
     R, T = repeat.positions[:, :2], teach.positions[:, :2]
-    scale, yaw, trans = _similarity_from_two(np.stack([R[H[:, 0]], R[H[:, 1]]], axis=1),
-                                             np.stack([T[H[:, 2]], T[H[:, 3]]], axis=1))
+    scale, yaw, trans = _pair_transforms(H, R, T)
     valid = np.isfinite(scale) & (scale > 0)
     # position error of every repeat object (with a label in the teach map) in the pair frame
     d = np.sqrt(_nearest_same_label(scale, yaw, trans, R, T, same))  # (H, Nr)
@@ -593,10 +607,8 @@ def _strongest_rival(best: Transform, teach: ObjectSet, repeat: ObjectSet, geo: 
     H = _hypotheses(teach, repeat, replace(cfg, max_hypotheses=cfg.rival_hypotheses), rng)
     if not len(H):
         return 0
-    sc, yaw, tr = _similarity_from_two(np.stack([geo.R[H[:, 0]], geo.R[H[:, 1]]], axis=1),
-                                       np.stack([geo.T[H[:, 2]], geo.T[H[:, 3]]], axis=1))
-    lo, hi = geo.scales
-    keep = np.isfinite(sc) & (sc >= lo) & (sc <= hi)
+    sc, yaw, tr = _pair_transforms(H, geo.R, geo.T)
+    keep = _plausible(sc, geo.scales)
     keep[keep] = ~_agrees(sc[keep], yaw[keep], tr[keep], best, probe, geo.tau,
                           cfg.distinct_yaw_rad)
     if not keep.any():
@@ -633,11 +645,7 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
     rl = np.array(repeat.labels, dtype=object)
     tl = np.array(teach.labels, dtype=object)
     same = rl[:, None] == tl[None, :]
-    if len(H):
-        sc, yaw, tr = _similarity_from_two(np.stack([R[H[:, 0]], R[H[:, 1]]], axis=1),
-                                           np.stack([T[H[:, 2]], T[H[:, 3]]], axis=1))
-    else:
-        sc, yaw, tr = np.zeros(0), np.zeros(0), np.zeros((0, 2))
+    sc, yaw, tr = _pair_transforms(H, R, T)
     if prior is not None:
         sc = np.append(sc, prior.scale)
         yaw = np.append(yaw, prior.yaw_rad)
@@ -646,7 +654,7 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
     if cfg.expected_scale is not None and cfg.expected_scale > 0:
         lo = max(lo, cfg.expected_scale * (1.0 - cfg.scale_tolerance))
         hi = min(hi, cfg.expected_scale * (1.0 + cfg.scale_tolerance))
-    valid = np.isfinite(sc) & (sc >= lo) & (sc <= hi)
+    valid = _plausible(sc, (lo, hi))
     if not valid.any():
         return RelocalizationResult(RelocState.NOT_RELOCALISED,
                                     f'no hypothesis with a plausible scale (objects coincide or '

@@ -8,10 +8,11 @@ buffer. Publishes ``semantic_map`` (JSON, transient-local), ``semantic_map/objec
 (vision_msgs/Detection3DArray of the same objects, ``id`` their map id, ``class_id`` the label)
 and ``semantic_map/markers`` (visualization_msgs/MarkerArray: a sphere in its class colour and
 a label per object, :func:`~semantic_vtr.standard_msgs.object_markers`), all in ``slam_map``,
-SLAM units, every ``publish_hz``-th of a second of image stamps. In teach mode (``mode: teach``) the teach map is written atomically to
-``map_path`` on the ``~/save_map`` service (std_srvs/Trigger) and on shutdown, and every
-``checkpoint_s`` of image stamps while mapping (``metadata.complete: false``: a killed run leaves
-the map up to its last checkpoint; the next teach run says what it finds there).
+SLAM units, every ``publish_hz``-th of a second of image stamps. In teach mode (``mode:
+teach``) the teach map is written atomically to ``map_path`` on the ``~/save_map`` service
+(std_srvs/Trigger) and on shutdown, and every ``checkpoint_s`` of image stamps while mapping
+(``metadata.complete: false``: a killed run leaves the map up to its last checkpoint; the next
+teach run says what it finds there).
 """
 from __future__ import annotations
 
