@@ -115,8 +115,10 @@ def _sweep(key: str, values: list[Any], trials: int, seed: int,
         kw = {**(fixed or {}), key: v}
         rows.append({'value': v, **_cell([make_case(rng, **kw) for _ in range(trials)],
                                          pairs)})
-    return {'parameter': key, 'trials': trials, 'rows': rows, **({'fixed': fixed} if fixed
-                                                                  else {})}
+    out: dict[str, Any] = {'parameter': key, 'trials': trials, 'rows': rows}
+    if fixed:
+        out['fixed'] = fixed
+    return out
 
 
 # the real-data cells: name -> make_real_case keywords (the objects seen: the nearest to a
@@ -170,6 +172,25 @@ def _timing(counts: list[int], repeats: int, seed: int) -> list[dict[str, Any]]:
     return out
 
 
+def _timing_one_label(counts: list[int], cases: int, seed: int) -> list[dict[str, Any]]:
+    """The robust method on rooms of one label (the half of the objects nearest the robot
+    seen), where its exhaustive rival search runs: median and slowest call over ``cases``
+    different rooms per count (the search's cost depends on how far a fit gets)."""
+    out = []
+    for n in counts:
+        rng = np.random.default_rng(seed)
+        ts = []
+        for _ in range(cases):
+            case = make_case(rng, n_objects=n, repeated_share=1.0, n_seen=n // 2)
+            t0 = time.perf_counter()
+            relocalize_robust(case.teach, case.repeat)
+            ts.append((time.perf_counter() - t0) * 1e3)
+        out.append({'objects': n, 'seen': n // 2, 'cases': cases,
+                    'robust_ms_median': round(statistics.median(ts), 1),
+                    'robust_ms_max': round(max(ts), 1)})
+    return out
+
+
 def run(trials: int = 50, seed: int = 0, tum_dir: str | None = None) -> dict[str, Any]:
     pairs: list[tuple[float, bool]] = []
     out = {
@@ -182,6 +203,7 @@ def run(trials: int = 50, seed: int = 0, tum_dir: str | None = None) -> dict[str
                    for name, spec in SWEEPS.items()},
         'real_data': real_data(trials, seed, tum_dir, pairs),
         'time_per_call': _timing([10, 20, 30, 40], 20, seed),
+        'time_per_call_one_label': _timing_one_label([16, 30], 10, seed),
     }
     out['confidence_calibration'] = calibration(pairs)  # all the cases above, robust
     return out
