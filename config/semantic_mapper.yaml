@@ -9,6 +9,7 @@ semantic_mapper:
     fusion: robust              # robust | paper (association by label and distance only)
     unique_labels_only: false
     promote_after: 3            # sightings before an object enters the map
+    box_edge_px: 2.5            # 1 std dev of a detected box edge: each sighting's weight in fusion
     publish_hz: 2.0             # the live map (and the relocalisation) this often, in camera time
     map_frame_id: slam_map
     # the camera on the base (the same in every node's file)

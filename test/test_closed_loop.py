@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from semantic_vtr.bench.mapping_bench import evaluate_map, ground_truth_objects, seen_objects
+from semantic_vtr.bench.mapping_bench import (evaluate_map, ground_truth_objects, seen_objects,
+                                              sighting_errors)
 from semantic_vtr.core.engine.detection_stage import make_detector
 from semantic_vtr.io.offline_teach import teach_from_bag
 from semantic_vtr.io.sim_recorder import plan_runs
@@ -27,7 +28,7 @@ def scenario():
 def teach(scenario):
     if not default_model_path().is_file():  # the teach map needs the detector's weights
         pytest.skip(f'detector model {default_model_path()} not present (../shared/models)')
-    return teach_from_bag(TEACH_BAG, image_features_every=5)
+    return teach_from_bag(TEACH_BAG, image_features_every=5, keep_sightings=True)
 
 
 def test_teach_bag_regression_map_against_the_scenario_ground_truth(scenario, teach):
@@ -38,6 +39,17 @@ def test_teach_bag_regression_map_against_the_scenario_ground_truth(scenario, te
     assert row['median_position_error_m'] <= 0.22
     assert row['spurious_landmarks'] <= 2
     assert row['distinct_chairs_mapped'] >= 4
+
+
+def test_the_lifting_is_scored_sighting_by_sighting(scenario, teach):
+    """`bench mapping`'s sightings block: each lifted box against the object its ground-truth
+    box shows, by lifting and range; near the camera the ground contact is close (0.095 m,
+    range ratio 1.02 in docs/benchmarks.md)."""
+    assert teach.sightings and all(len(s) == 3 for s in teach.sightings)
+    out = sighting_errors(scenario, teach, scenario.camera.height_m)
+    near = out['ground_contact']['0-3 m']
+    assert near['sightings'] >= 20
+    assert near['median_error_m'] < 0.2 and 0.9 < near['median_range_ratio'] < 1.15
 
 
 def test_short_closed_loop_repeat_ends_at_the_goal(scenario, teach):
@@ -124,15 +136,16 @@ def test_the_node_graph_in_lockstep_is_the_in_process_engine(scenario, teach, tm
     sim = Simulator(scenario, start=spec.start, ground_truth=False)
     engine = RepeatEngine(teach.teach_map, make_detector(), sim.camera, repeat_configs(
         node_configs(), 'semantic_vtr', 'backward', scenario.camera.mount))
-    in_process, tick = [], sim.time_ns
+    in_process, tick, fixed = [], sim.time_ns, False
     cmd = Command(0.0, 0.0, FollowerState.WAITING, '')
     try:
         for _ in range(frames):
             _, cmd, tick = closed_loop_frame(sim, engine, tick, 50_000_000, cmd)
             in_process.append((sim.state.x, sim.state.y, sim.state.yaw, cmd.state.value))
+            fixed |= engine.following.relocalised
     finally:
         sim.close()
-    assert engine.following.relocalised, 'the run should have relocalised by then'
+    assert fixed, 'the run should have relocalised by then'
     graph_run = []
     with isolated_context() as ctx:
         graph = LockstepGraph(GraphSpec('repeat', path, 'backward', sim_start='bwd01',

@@ -15,8 +15,8 @@ from std_msgs.msg import String
 from semantic_vtr import conversions as cv
 from semantic_vtr.bench.paths import read_tum_poses
 from semantic_vtr.core.camera import PinholeCamera
-from semantic_vtr.core.mapper import (Landmark, lift_paper, lift_robust, MapperConfig,
-                                      SemanticMapper, StampSync)
+from semantic_vtr.core.mapper import (fuse, Landmark, lift_paper, lift_robust, MapperConfig,
+                                      observation_information, SemanticMapper, StampSync)
 from semantic_vtr.core.schemas import BoundingBox, Detection, DetectionArray
 from semantic_vtr.core.teach_map import TeachMap
 
@@ -130,6 +130,64 @@ def test_ground_contact_keeps_the_points_of_an_object_that_stands_on_something()
     det = box_of(T, corners(tv, 0.3), 'tv', 62)
     (o,) = mapper.update(T, xyz, uv, DetectionArray(1, 'cam', 640, 360, (det,)))
     assert o.n_points > 10 and abs(o.position[0] - 1.9) < 0.05
+
+
+def test_a_ground_contact_range_error_grows_with_the_square_of_the_range():
+    """One pixel of box bottom moves the contact by range^2 / (camera height x fy): the
+    sighting's information along its ray falls with the range's fourth power, across it (its
+    bearing) with the square."""
+    T = camera_at(0, 0, 0)
+    cfg = MapperConfig(shape_sigma_along_rel=0.0, shape_sigma_across_rel=0.0)
+    infos = []
+    for r in (2.0, 4.0):
+        c = np.array([r, 0.0, 0.25])
+        info = observation_information(box_of(T, corners(c, 0.5)), c, 0, np.linalg.inv(T),
+                                       CAM, 0.45, cfg)
+        v = c - [0.0, 0.0, 0.45]  # from the camera
+        d = np.linalg.norm(v)
+        np.testing.assert_allclose(info[2:], v / d, atol=1e-9)  # the ray
+        assert 1 / np.sqrt(info[1]) == pytest.approx(cfg.box_edge_px * d * d / (0.45 * CAM.fy))
+        infos.append(info)
+    assert infos[0][1] / infos[1][1] == pytest.approx(16.0, rel=0.05)
+    assert infos[0][0] / infos[1][0] == pytest.approx(4.0, rel=0.05)
+    points = observation_information(box_of(T, corners(np.array([4.0, 0, 0.25]), 0.5)),
+                                     np.array([4.0, 0, 0.25]), 12, np.linalg.inv(T), CAM, 0.45,
+                                     cfg)
+    assert 1 / np.sqrt(points[1]) == pytest.approx(cfg.point_depth_sigma_rel * 4.0, rel=0.01)
+
+
+def test_sightings_from_two_directions_meet_where_their_bearings_cross():
+    """A chair seen from two places, every range 0.3 m too long (a detector's box bottom a
+    few pixels high): the median of the sightings is off, the information-weighted fusion
+    lands where the bearings cross; a wild sighting does not pull it."""
+    chair = np.array([3.0, 0.0, 0.4])
+    cams = [np.array([0.0, 0.0, 0.45]), np.array([3.0, -3.0, 0.45])]
+    positions, infos = [], []
+    for k in range(20):
+        c = cams[k % 2]
+        ray = (chair - c) / np.linalg.norm(chair - c)
+        positions.append(chair + 0.3 * ray)
+        infos.append(np.r_[1 / 0.03 ** 2, 1 / 0.3 ** 2, ray])
+    positions.append(chair + [2.0, 2.0, 0.0])  # an outlier
+    infos.append(np.r_[1 / 0.03 ** 2, 1 / 0.3 ** 2, 1.0, 0.0, 0.0])
+    P, W = np.array(positions), np.array(infos)
+    assert np.linalg.norm(np.median(P, axis=0)[:2] - chair[:2]) > 0.15
+    assert np.linalg.norm(fuse(P, W)[:2] - chair[:2]) < 0.03
+
+
+def test_a_landmark_keeps_its_most_informative_sightings():
+    """Full, a landmark swaps its least informative sighting for a better one and refuses a
+    worse one: a near view is not pushed out by the many far ones that follow it."""
+    lm = Landmark(0, 'chair', 56, deque(maxlen=3))
+    for i, b in enumerate((1.0, 9.0, 4.0)):
+        lm.add(np.array([float(i), 0.0, 0.0]), np.array([1.0, b, 1.0, 0.0, 0.0]))
+    lm.add(np.array([3.0, 0.0, 0.0]), np.array([1.0, 0.5, 1.0, 0.0, 0.0]))  # worse: refused
+    assert [p[0] for p in lm.positions] == [0.0, 1.0, 2.0]
+    lm.add(np.array([4.0, 0.0, 0.0]), np.array([1.0, 16.0, 1.0, 0.0, 0.0]))  # replaces b = 1
+    assert sorted(p[0] for p in lm.positions) == [1.0, 2.0, 4.0]
+    assert len(lm.informations) == 3
+    lm.add(np.array([5.0, 0.0, 0.0]))  # an unweighted sighting: the median of the newest
+    assert not lm.informations and len(lm.positions) == 3
 
 
 def test_paper_lifting_uses_the_upper_middle_point():

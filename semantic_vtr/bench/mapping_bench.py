@@ -11,10 +11,10 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from semantic_vtr.core.geometry import umeyama_alignment
 from semantic_vtr.core.mapper import MapperConfig
 from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.io.bag_sources import BagStreams
+from semantic_vtr.io.evaluation import slam_alignment
 from semantic_vtr.io.offline_teach import teach_from_bag
 from semantic_vtr.share import config_path
 from semantic_vtr.sim.assets import ensure_assets, load_model_specs
@@ -114,6 +114,66 @@ def detector_hits(sc: Scenario, bag: Path, gt: list[tuple[str, str, np.ndarray]]
     return hits
 
 
+RANGE_BANDS_M = (0.0, 3.0, 4.5, 100.0)  # the sightings' error by the true range of the object
+
+
+def sighting_errors(sc: Scenario, run: Any, camera_height_m: float) -> dict[str, Any]:
+    """Each lifted sighting of ``run`` (``teach_from_bag(..., keep_sightings=True)``) against
+    the true centre of the object whose ground-truth box (the frame rendered again from its
+    true pose) overlaps its box most: the error in the floor plane and the ratio of lifted to
+    true range, by lifting (ground contact, tracked points) and by the true range. Tells the
+    lifting's own error from the fusion's."""
+    from semantic_vtr.sim.world import SimWorld
+    s, R, t = slam_alignment(run, camera_height_m)
+    rows: dict[tuple[str, int], list[tuple[float, float]]] = {}
+    world = SimWorld(sc, segmentation=True)
+    try:
+        centres = {o.name: world.object_centre(i) for i, o in enumerate(world.objects)}
+        for T, true_pose, sightings in run.sightings:
+            if true_pose is None:
+                continue
+            world.set_robot_pose(*true_pose)
+            boxes = world.ground_truth_boxes()
+            cam = s * R @ T[:3, 3] + t
+            for o in sightings:
+                g = _best_overlap(o, boxes)
+                if g is None:
+                    continue
+                c, p = centres[g.name][:2], (s * R @ o.position + t)[:2]
+                true_range = float(np.linalg.norm(c - cam[:2]))
+                band = int(np.searchsorted(RANGE_BANDS_M, true_range, side='right')) - 1
+                kind = 'ground_contact' if o.n_points == 0 else 'points'
+                rows.setdefault((kind, band), []).append(
+                    (float(np.linalg.norm(p - c)), float(np.linalg.norm(p - cam[:2])) /
+                     true_range))
+    finally:
+        world.close()
+    out: dict[str, Any] = {}
+    for (kind, band), v in sorted(rows.items()):
+        e = np.array(v)
+        lo, hi = RANGE_BANDS_M[band], RANGE_BANDS_M[band + 1]
+        out.setdefault(kind, {})[f'{lo:g}-{hi:g} m'] = {
+            'sightings': len(e), 'median_error_m': round(float(np.median(e[:, 0])), 3),
+            'over_0_3_m': round(float(np.mean(e[:, 0] > 0.3)), 3),
+            'median_range_ratio': round(float(np.median(e[:, 1])), 3)}
+    return out
+
+
+def _best_overlap(o: Any, boxes: list[Any]) -> Any:
+    """The ground-truth box of ``o``'s label that overlaps its box most (IoU), None if none."""
+    x1, y1, x2, y2 = o.box
+    best, best_iou = None, 0.0
+    for g in boxes:
+        if g.label != o.label:
+            continue
+        iw = max(0.0, min(x2, g.x_max) - max(x1, g.x_min))
+        ih = max(0.0, min(y2, g.y_max) - max(y1, g.y_min))
+        union = (x2 - x1) * (y2 - y1) + (g.x_max - g.x_min) * (g.y_max - g.y_min) - iw * ih
+        if union > 0 and iw * ih / union > best_iou:
+            best, best_iou = g, iw * ih / union
+    return best
+
+
 def evaluate_map(run: Any, gt: list[tuple[str, str, np.ndarray]], seen: set[str],
                  max_match_m: float = 0.6, hits: dict[str, int] | None = None,
                  min_hits: int = 5, clean: set[str] | None = None,
@@ -123,9 +183,7 @@ def evaluate_map(run: Any, gt: list[tuple[str, str, np.ndarray]], seen: set[str]
     frames; ``clean``: objects in clean view (unoccluded, not truncated, large enough) in
     enough frames -- with it, *detectable* (the issue's "classes the detector recognises, seen
     unoccluded") means in both, and the in-view-only figure is kept as ``in_view_*``."""
-    est = np.array(run.camera_positions)
-    truth = np.array([[x, y, camera_height_m] for x, y in run.true_camera_xy])
-    s, R, t = umeyama_alignment(est, truth)
+    s, R, t = slam_alignment(run, camera_height_m)
     objs = run.teach_map.objects
     pos = np.array([s * R @ np.array(o.position) + t for o in objs]).reshape(-1, 3)
     cost = np.full((len(objs), len(gt)), 1e6)
@@ -203,9 +261,13 @@ def run(scenario: str = 'lab', bag: Path | None = None) -> dict[str, Any]:
             (f'robust_{TEACH_TILES}_tiles', MapperConfig(), 'detector', TEACH_TILES),
             ('paper', MapperConfig(lifting='paper', fusion='paper'), 'detector', 0),
             ('robust_ground_truth_boxes', MapperConfig(), 'ground_truth', 0)):
-        r = teach_from_bag(bag, mapper_config=cfg, detections=dets, detector_tiles=tiles)
+        r = teach_from_bag(bag, mapper_config=cfg, detections=dets, detector_tiles=tiles,
+                           keep_sightings=name == 'robust')
         row = evaluate_map(r, gt, seen, hits=hits[tiles] if dets == 'detector' else None,
-                           clean=clean, unoccluded=unoccluded)
+                           clean=clean, unoccluded=unoccluded,
+                           camera_height_m=sc.camera.height_m)
+        if r.sightings:  # the default's lifting itself, sighting by sighting
+            row['sightings'] = sighting_errors(sc, r, sc.camera.height_m)
         with tempfile.TemporaryDirectory() as tmp:
             row['map_file_bytes'] = r.teach_map.save(Path(tmp) / 'm.json').stat().st_size
         out['methods'][name] = row

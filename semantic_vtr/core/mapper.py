@@ -16,9 +16,14 @@ Two ways of lifting a box (``lifting``):
   bottom edge meets it where the object stands. That depth bounds the object's: points farther
   than it are background (the wall behind a chair, seen through it), and an object whose points
   are clearly nearer stands on something (a TV on a cabinet) and keeps its point estimate.
-  Observations are fused into landmarks (running median, count, spread), associated by
-  label + 3D distance relative to the scene depth + reprojection into the box, several instances
-  per label, promoted after N sightings, culled when seen once or inconsistent.
+  Observations are associated to landmarks by label + 3D distance relative to the scene depth
+  + reprojection into the box (several instances per label), promoted after N sightings, culled
+  when seen once or inconsistent, and fused by their uncertainty: a ground contact's range
+  error grows with the square of the range (a pixel of box bottom is 0.13 m at 4 m for a 0.45 m
+  camera with fy 265), its bearing's only linearly, so each sighting pulls along its ray with
+  the weight of its range and across it with that of its bearing (:func:`fuse`, robust to
+  outliers): sightings from several places meet where their bearings cross, and a near view
+  outweighs many far ones (the paper fusion keeps the first position).
 
 Distances are in map units; the gate is relative to the median depth of the tracked points (a
 map statistic), so the mapper works at any monocular scale.
@@ -38,7 +43,7 @@ from semantic_vtr.core.params import param
 from semantic_vtr.core.schemas import Detection, DetectionArray, MapObject
 
 __all__ = ['MapperConfig', 'Observation', 'Landmark', 'SemanticMapper', 'StampSync',
-           'lift_paper', 'lift_robust']
+           'lift_paper', 'lift_robust', 'observation_information', 'fuse']
 
 LOG = logging.getLogger(__name__)
 
@@ -76,8 +81,25 @@ class MapperConfig:
     floor_min_points: int = 15
     floor_max_iqr_rel: float = 0.15  # floor heights must agree within this fraction (IQR / median)
     min_contact_rows_px: float = 8.0  # box bottom at least this far below the horizon
+    # a ground contact whose range error (box_edge_px / its rows below the horizon) would be
+    # larger than this fraction of its range is not used: 10 % puts the limit at 10.6 camera
+    # heights for fy 265 (4.8 m for a 0.45 m camera); beyond it the points or nothing
+    contact_max_range_error_rel: float = 0.1
     elevated_ratio: float = 0.85  # points nearer than this x the contact depth: object not on floor
     contact_centre_factor: float = 0.5  # centre behind the front contact: x min(box w, h) [map]
+    # fusion (robust): each sighting weighted by its own uncertainty, along its ray (range) and
+    # across it (bearing); a landmark is their robust information-weighted mean
+    box_edge_px: float = field(default=2.5, metadata=param(
+        "One standard deviation of a detected box's edge: the ground contact's range error grows "
+        "with it as range^2 / (camera height x focal length), the bearing's as range / focal "
+        'length.', 'px', (0.1, 50.0)))
+    # the object's own extent, x min(box w, h): how far its centre may lie behind the front the
+    # range found (the contact's centre offset is a guess at the object's depth), and beside
+    # the ray through the box's centre (small: a box is centred on the object)
+    shape_sigma_along_rel: float = 0.25
+    shape_sigma_across_rel: float = 0.05
+    point_depth_sigma_rel: float = 0.1  # range error of a depth from tracked points: x range
+    fusion_outlier_sigmas: float = 2.0  # Cauchy scale of the fusion's residuals [std devs]
 
 
 @dataclass(frozen=True)
@@ -89,6 +111,8 @@ class Observation:
     stamp_ns: int
     score: float
     box: tuple[float, float, float, float]
+    # information along and across the ray (:func:`observation_information`); None: unweighted
+    information: NDArray[np.float64] | None = None
 
 
 @dataclass
@@ -101,17 +125,39 @@ class Landmark:
     first_frame: int = 0
     last_frame: int = 0
     frames: set[int] = field(default_factory=set)
-    # the median of positions, computed once per change (add, absorb): the mapper asks for it
-    # for every pair of landmarks on every frame
+    # per position, its sighting's information (a, b, ray): kept while every one has it
+    informations: list[NDArray[np.float64]] = field(default_factory=list)
+    outlier_sigmas: float = 2.0
+    # the fused position, computed once per change (add, absorb): the mapper asks for it for
+    # every pair of landmarks on every frame
     _estimate: NDArray[np.float64] | None = field(default=None, repr=False, compare=False)
 
-    def add(self, position: NDArray[np.float64]) -> None:
+    def add(self, position: NDArray[np.float64],
+            information: NDArray[np.float64] | None = None) -> None:
+        """One sighting; once ``positions`` is full, weighted sightings replace the least
+        informative one (a near view is not pushed out by later far ones), unweighted ones the
+        oldest."""
+        weighted = information is not None and len(self.informations) == len(self.positions)
+        full = self.positions.maxlen is not None and len(self.positions) == self.positions.maxlen
+        if weighted and full:
+            worst = int(np.argmin([i[1] for i in self.informations]))
+            if self.informations[worst][1] >= information[1]:
+                return
+            del self.positions[worst]
+            del self.informations[worst]
         self.positions.append(position)
+        if weighted:
+            self.informations.append(information)
+        else:
+            self.informations.clear()
         self._estimate = None
 
     def absorb(self, other: Landmark) -> None:
         """``other`` (the same object) becomes part of this landmark."""
-        self.positions.extend(other.positions)
+        both = len(self.informations) == len(self.positions) and \
+            len(other.informations) == len(other.positions)
+        for k, p in enumerate(other.positions):
+            self.add(p, other.informations[k] if both else None)
         self.count += other.count
         self.frames |= other.frames
         self.first_frame = min(self.first_frame, other.first_frame)
@@ -120,7 +166,11 @@ class Landmark:
     @property
     def estimate(self) -> NDArray[np.float64]:
         if self._estimate is None:
-            self._estimate = np.median(np.array(self.positions), axis=0)
+            p = np.array(self.positions)
+            if self.informations and len(self.informations) == len(p):
+                self._estimate = fuse(p, np.array(self.informations), self.outlier_sigmas)
+            else:
+                self._estimate = np.median(p, axis=0)
         return self._estimate
 
     @property
@@ -128,6 +178,57 @@ class Landmark:
         p = np.array(self.positions)
         return float(np.sqrt(((p - self.estimate) ** 2).sum(axis=1).mean())) \
             if len(p) > 1 else 0.0
+
+
+def observation_information(det: Detection, position: NDArray[np.float64], n_points: int,
+                            T_cam_map: NDArray[np.float64], camera: PinholeCamera,
+                            camera_height: float | None, cfg: MapperConfig
+                            ) -> NDArray[np.float64] | None:
+    """How much a lifted sighting says, along its ray and across it: ``(a, b, rx, ry, rz)``
+    with ``a`` = 1 / sigma_across^2, ``b`` = 1 / sigma_along^2 (map units^-2) and ``r`` the
+    ray's unit vector (map frame). From the ground contact (``n_points`` 0) a box edge of
+    ``box_edge_px`` moves the range by range^2 / (camera height x fy) of it: the error grows
+    with the square of the range (0.13 m a pixel at 4 m for a 0.45 m camera and fy 265);
+    from tracked points by ``point_depth_sigma_rel`` of it; both plus the object's own extent
+    (the centre's offset from the box's ray). None where it cannot be told (no depth)."""
+    pc = T_cam_map[:3, :3] @ position + T_cam_map[:3, 3]
+    d = float(np.linalg.norm(pc))
+    if not d > 0 or not np.isfinite(d):
+        return None
+    x1, y1, x2, y2 = det.bbox.corners
+    size = min((x2 - x1) / camera.fx, (y2 - y1) / camera.fy) * d  # the box's smaller side
+    if n_points == 0 and camera_height is not None and camera_height > 0:
+        along = cfg.box_edge_px * d * d / (camera_height * camera.fy)
+    else:
+        along = cfg.point_depth_sigma_rel * d
+    across = cfg.box_edge_px * d / camera.fx
+    ray = T_cam_map[:3, :3].T @ (pc / d)
+    return np.array([1.0 / (across ** 2 + (cfg.shape_sigma_across_rel * size) ** 2),
+                     1.0 / (along ** 2 + (cfg.shape_sigma_along_rel * size) ** 2), *ray])
+
+
+def fuse(positions: NDArray[np.float64], informations: NDArray[np.float64],
+         outlier_sigmas: float = 2.0, iterations: int = 4) -> NDArray[np.float64]:
+    """The robust information-weighted mean of sightings ``(K, 3)`` with their
+    :func:`observation_information` ``(K, 5)``: each pulls along its ray with its range's
+    weight and across it with its bearing's, so that sightings from several directions meet
+    where their bearings cross (a range bias of the ground contact cancels out); Cauchy
+    weights on the Mahalanobis residuals (scale ``outlier_sigmas``), from the median."""
+    a, b, r = informations[:, 0], informations[:, 1], informations[:, 2:5]
+    # per sighting W = a I + (b - a) r r^T
+    W = a[:, None, None] * np.eye(3) + (b - a)[:, None, None] * r[:, :, None] * r[:, None, :]
+    p = np.median(positions, axis=0)
+    for _ in range(iterations):
+        e = positions - p
+        m2 = np.einsum('ki,kij,kj->k', e, W, e)
+        w = 1.0 / (1.0 + m2 / outlier_sigmas ** 2)
+        H = np.einsum('k,kij->ij', w, W)
+        g = np.einsum('k,kij,kj->i', w, W, positions)
+        try:
+            p = np.linalg.solve(H, g)
+        except np.linalg.LinAlgError:
+            break
+    return p
 
 
 def _inside(uv: NDArray[np.float64], box: tuple[float, float, float, float]) -> NDArray[np.bool_]:
@@ -186,7 +287,8 @@ def lift_robust(det: Detection, xyz: NDArray[np.float64], uv: NDArray[np.float64
     contact = None
     if cfg.ground_contact and floor is not None:
         contact = ground_contact_depth(det, T_cam_map, floor, camera,
-                                       cfg.min_contact_rows_px)
+                                       max(cfg.min_contact_rows_px, cfg.box_edge_px /
+                                           cfg.contact_max_range_error_rel))
     front, n = _front_depth(det, xyz, uv, T_cam_map, cfg, cfg.box_shrink, cfg.upper_fraction)
     if contact is not None and (front is None or front > cfg.elevated_ratio * contact):
         front, n = contact, 0  # on the floor: its points, if any, are no nearer than its foot
@@ -266,6 +368,7 @@ class SemanticMapper:
         self.floor: NDArray[np.float64] | None = None  # (nx, ny, nz, o): n.X + o = 0, n up
         self.camera_height: float | None = None  # the camera above that floor [map units]
         self._floor_rejected = 0
+        self.last_sightings: list[Observation] = []  # the last frame's (update's answer)
 
     # ------------------------------------------------------------------ per frame
     def update(self, T_map_cam: NDArray[np.float64], xyz: NDArray[np.float64],
@@ -274,6 +377,7 @@ class SemanticMapper:
         cfg = self.cfg
         self.frame += 1
         self.stats['frames'] += 1
+        self.last_sightings = []
         T = np.asarray(T_map_cam, dtype=np.float64)
         if T.shape != (4, 4) or not np.isfinite(T).all():
             self.stats['dropped_bad_input'] += 1
@@ -318,11 +422,14 @@ class SemanticMapper:
                 self.stats['dropped_no_points'] += 1
                 continue
             self.stats['lifted'] += 1
+            info = None if cfg.fusion != 'robust' else observation_information(
+                d, p, n, T_cam_map, self.camera, self.camera_height, cfg)
             obs.append(Observation(d.label, d.class_id, p, n, detections.stamp_ns, d.score,
-                                   d.bbox.corners))
+                                   d.bbox.corners, info))
         for o in obs:
             self._associate(o, T_cam_map)
         self._cull()
+        self.last_sightings = obs
         return obs
 
     def _update_floor(self, T_map_cam: NDArray[np.float64], xyz: NDArray[np.float64],
@@ -404,7 +511,8 @@ class SemanticMapper:
                 best, best_d = lm, d
         if best is None:
             lm = Landmark(self._next_id, o.label, o.class_id,
-                          deque(maxlen=cfg.max_observations), first_frame=self.frame)
+                          deque(maxlen=cfg.max_observations), first_frame=self.frame,
+                          outlier_sigmas=cfg.fusion_outlier_sigmas)
             self._next_id += 1
             self.landmarks.append(lm)
             best = lm
@@ -414,7 +522,7 @@ class SemanticMapper:
         if cfg.fusion == 'paper' and best.positions:
             best.last_frame = self.frame
             return  # the paper keeps the first position of an object
-        best.add(o.position)
+        best.add(o.position, o.information)
         best.last_frame = self.frame
 
     def _cull(self) -> None:

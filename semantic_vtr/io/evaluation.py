@@ -6,19 +6,27 @@ import math
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from semantic_vtr.core.geometry import umeyama_alignment, wrap_angle
 from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.core.relocalization import RelocalizationResult, Similarity4
 
-__all__ = ['slam_to_world', 'true_repeat_to_teach', 'relocalisation_errors']
+__all__ = ['slam_alignment', 'slam_to_world', 'true_repeat_to_teach', 'relocalisation_errors']
+
+
+def slam_alignment(run: Any, camera_height_m: float = CameraMount().height_m
+                   ) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
+    """Scale, rotation and translation slam_map -> world of an offline run in the simulator
+    (Sim(3): its camera positions aligned to the true ones)."""
+    est = np.array(run.camera_positions)
+    truth = np.array([[x, y, camera_height_m] for x, y in run.true_camera_xy])
+    return umeyama_alignment(est, truth)
 
 
 def slam_to_world(run: Any, camera_height_m: float = CameraMount().height_m) -> Similarity4:
     """The similarity slam_map -> world of an offline run (camera positions vs ground truth)."""
-    est = np.array(run.camera_positions)
-    truth = np.array([[x, y, camera_height_m] for x, y in run.true_camera_xy])
-    s, R, t = umeyama_alignment(est, truth)
+    s, R, t = slam_alignment(run, camera_height_m)
     return Similarity4(float(s), math.atan2(R[1, 0], R[0, 0]),
                        (float(t[0]), float(t[1]), float(t[2])))
 

@@ -10,13 +10,14 @@ from typing import Any
 
 import cv2
 import numpy as np
+from numpy.typing import NDArray
 
 from semantic_vtr.core.engine.detection_stage import make_detector
 from semantic_vtr.core.engine.mapping_stage import MappingStage, MappingStageConfig
 from semantic_vtr.core.engine.slam_stage import SlamStage, SlamStageConfig
 from semantic_vtr.core.geometry import camera_position_from_base, pose_as_sent
 from semantic_vtr.core.image_relocalization import keyframe_features
-from semantic_vtr.core.mapper import MapperConfig, SemanticMapper
+from semantic_vtr.core.mapper import MapperConfig, Observation, SemanticMapper
 from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.core.schemas import DetectionArray
 from semantic_vtr.core.slam import MonoSlam, SlamConfig
@@ -41,6 +42,10 @@ class TeachRun:
     undecodable: int = 0  # images of the bag that could not be decoded
     refused: Counter[str] = field(default_factory=Counter)  # SLAM's reasons, images refused
     image_keyframes: list[Any] = field(default_factory=list)  # KeyframeFeatures (baseline)
+    # keep_sightings: per mapped frame T_map_cam, the true base pose (None: unknown) and the
+    # mapper's sightings
+    sightings: list[tuple[NDArray[np.float64], tuple[float, float, float] | None,
+                          list[Observation]]] = field(default_factory=list)
 
 
 def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
@@ -48,7 +53,8 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
                    slam_config: SlamConfig | None = None, detections: str = 'detector',
                    camera_forward_m: float = CameraMount().forward_m,
                    max_frames: int | None = None,
-                   image_features_every: int = 0, detector_tiles: int = 0) -> TeachRun:
+                   image_features_every: int = 0, detector_tiles: int = 0,
+                   keep_sightings: bool = False) -> TeachRun:
     """Build the teach map of a bag.
 
     Args:
@@ -58,6 +64,8 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
             (``run.image_keyframes``, for the image-relocalisation baseline).
         detector_tiles: > 1: the detector also looks at that many crops of each image (small
             and far objects; ``DetectorConfig.tiles``).
+        keep_sightings: keep every frame's lifted sightings in ``run.sightings`` (to score the
+            lifting itself, ``bench mapping``).
     """
     from semantic_vtr import conversions as cv
     from semantic_vtr.core.detector import default_model_path
@@ -110,9 +118,11 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
         dets = det.detect(fr.image_bgr, fr.stamp_ns) if det is not None else \
             gt_dets.get(fr.stamp_ns, DetectionArray(fr.stamp_ns, '', 1, 1))
         t0 = time.perf_counter()
-        mapping.update(fr.stamp_ns, pose_as_sent(out.T_map_cam), out.points_xyz, out.points_uv,
-                       dets)
+        T = pose_as_sent(out.T_map_cam)
+        mapping.update(fr.stamp_ns, T, out.points_xyz, out.points_uv, dets)
         run.mapping_ms.append((time.perf_counter() - t0) * 1e3)
+        if keep_sightings and mapping.mapper.last_sightings:
+            run.sightings.append((T, fr.true_pose, mapping.mapper.last_sightings))
     run.undecodable = streams.undecodable
     meta: dict[str, Any] = {'bag': str(bag), 'frames': run.frames, 'tracked_frames': run.tracked,
                             'lifting': run.mapper.cfg.lifting, 'mapper_stats': run.mapper.stats}
