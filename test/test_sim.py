@@ -201,6 +201,10 @@ def test_the_base_cannot_drive_through_a_wall_and_its_bumper_says_where():
         x_stop = sim.state.x
         assert hx - 0.175 - 0.01 < x_stop < hx - 0.175 and pressed == BUMPER_CENTRE
         assert sim.contact_events == 1 and sim.min_clearance_m > 0.17
+        # where it began: 0.42 m from the start, so "near the start" at 0.5 m, not at 0.4 m
+        assert sim.contact_xy[0][0] == pytest.approx(x_stop, abs=0.01)
+        assert sim.contacts_beyond((hx - 0.6, 1.2), 0.5) == 0
+        assert sim.contacts_beyond((hx - 0.6, 1.2), 0.4) == 1
         assert sim.odom.x < hx - 0.6 + 0.45 * 1.05  # it measured the 0.42 m it drove, no more
         for _ in range(3):
             sim.command(0.0, 1.0)

@@ -24,7 +24,7 @@ from semantic_vtr.bringup.replay import isolated_context
 from semantic_vtr.core.engine import REPEAT_SYSTEMS
 from semantic_vtr.core.geometry import wrap_angle
 from semantic_vtr.io.sim_recorder import RunSpec
-from semantic_vtr.pipeline.repeat import RepeatResult
+from semantic_vtr.pipeline.repeat import NEAR_START_M, RepeatResult
 
 __all__ = ['GRAPH_SYSTEMS', 'graph_spec', 'lockstep_repeat', 'realtime_repeat',
            'use_large_data_profile']
@@ -53,7 +53,9 @@ def _result(spec: RunSpec, goal: tuple[float, float, float], state: str, reason:
                         math.hypot(s.x - goal[0], s.y - goal[1]),
                         abs(math.degrees(float(wrap_angle(s.yaw - goal[2])))),
                         sim.time_s - t0_s, reloc_t, objects, relocalisation, traj, [],
-                        frame_ms, sim.contact_events, closest)
+                        frame_ms, sim.contact_events, closest,
+                        contacts_away_from_start=sim.contacts_beyond(spec.start[:2],
+                                                                     NEAR_START_M))
 
 
 def lockstep_repeat(teach_path: str, spec: RunSpec, system: str, goal: tuple[float, float, float],

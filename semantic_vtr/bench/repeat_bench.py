@@ -65,6 +65,8 @@ def _group_summary(g: list[dict[str, Any]]) -> dict[str, Any]:
             'closest_object_m': min((r['closest_object_m'] for r in g
                                      if 'closest_object_m' in r), default=None),
             'runs_with_contacts': sum(1 for r in g if r.get('contacts')),
+            'runs_with_contacts_away_from_start': sum(1 for r in g
+                                                      if r.get('contacts_away_from_start')),
             'frame_ms_median': round(float(np.median(ms)), 1) if ms else None,
             'frame_ms_p90': round(float(np.percentile(
                 [r['p90_frame_ms'] for r in g if r['p90_frame_ms']], 90)), 1) if ms else None}

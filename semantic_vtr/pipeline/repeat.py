@@ -32,8 +32,8 @@ from semantic_vtr.sim.scenario import Scenario
 from semantic_vtr.sim.simulator import SensorFrame, Simulator
 from semantic_vtr.sim.world import SimWorld
 
-__all__ = ['RepeatResult', 'SYSTEMS', 'run_repeat', 'closed_loop_frame', 'node_configs',
-           'OdometryLocaliser', 'ImageLocaliser']
+__all__ = ['RepeatResult', 'SYSTEMS', 'NEAR_START_M', 'run_repeat', 'closed_loop_frame',
+           'node_configs', 'OdometryLocaliser', 'ImageLocaliser']
 
 
 @dataclass
@@ -57,6 +57,9 @@ class RepeatResult:
     contacts: int = 0  # times the base touched a wall, a prop or an object (the simulator's)
     closest_m: dict[str, float] = field(default_factory=dict)  # wall, prop, object [m]
     graph: dict[str, Any] | None = None  # the node graph's figures (bench repeat --graph --rtf)
+    # contacts that began beyond NEAR_START_M of the start (a start is only checked free of the
+    # base: the first blind arc may graze what stands beside it)
+    contacts_away_from_start: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return {'start': [round(v, 3) for v in self.start], 'direction': self.direction,
@@ -69,6 +72,7 @@ class RepeatResult:
                 'median_frame_ms': round(float(np.median(self.frame_ms)), 1) if self.frame_ms
                 else None, 'repeat_objects': self.repeat_objects,
                 'relocalisation': self.relocalisation, 'contacts': self.contacts,
+                'contacts_away_from_start': self.contacts_away_from_start,
                 **{f'closest_{k}_m': round(v, 3) for k, v in self.closest_m.items()}}
 
 
@@ -186,6 +190,7 @@ class _BaselineDriver:
 
 
 SYSTEMS = ('semantic_vtr', 'paper', 'odometry', 'orb_images')
+NEAR_START_M = 0.5  # contacts within this of a run's start are counted apart
 
 
 class Loop(Protocol):
@@ -281,4 +286,5 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
                         goal_pose, math.hypot(s.x - goal_pose[0], s.y - goal_pose[1]),
                         abs(math.degrees(float(wrap_angle(s.yaw - goal_pose[2])))),
                         sim.time_s - t0, reloc_t, loop.objects, loop.status, traj, estimates,
-                        frame_ms, sim.contact_events, closest)
+                        frame_ms, sim.contact_events, closest,
+                        contacts_away_from_start=sim.contacts_beyond(start[:2], NEAR_START_M))

@@ -140,6 +140,7 @@ class Simulator:
         self.clearance_m = math.inf if self.footprints is None else \
             self.footprints.clearance(s.x, s.y)
         self.contact_events = 0  # times the base came into contact with something
+        self.contact_xy: list[tuple[float, float]] = []  # where the base was at each
         self.min_clearance_m = self.clearance_m
         self._touching = False
         self._bumper = 0
@@ -184,7 +185,9 @@ class Simulator:
         touching = d < radius
         if touching:  # the bumper on that side (none behind) is pressed
             self._bumper |= self.footprints.bumper(s.x, s.y, s.yaw, radius)
-            self.contact_events += not self._touching
+            if not self._touching:
+                self.contact_events += 1
+                self.contact_xy.append((s.x, s.y))
             if d < self.clearance_m:  # deeper into it: the obstacle holds the base
                 s.x, s.y, s.v = x0, y0, 0.0
                 d = self.clearance_m
@@ -192,6 +195,11 @@ class Simulator:
         self._touching = touching or (self._touching and d < radius + 0.005)
         self.clearance_m = d
         self.min_clearance_m = min(self.min_clearance_m, d)
+
+    def contacts_beyond(self, xy: tuple[float, float], distance_m: float) -> int:
+        """The contacts that began farther than ``distance_m`` from ``xy`` (a run's start)."""
+        return sum(1 for x, y in self.contact_xy
+                   if math.hypot(x - xy[0], y - xy[1]) > distance_m)
 
     @property
     def next_frame_ns(self) -> int:
