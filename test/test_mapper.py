@@ -119,6 +119,26 @@ def test_ground_contact_places_a_floor_object_whose_points_are_all_background():
     assert np.linalg.norm(w.position[:2] - chair[:2]) > 0.4  # on the wall, as before
 
 
+def test_with_the_mount_the_floor_tilts_with_the_camera_and_only_its_distance_is_fitted():
+    """Noisy floor points (3 cm of depth noise): a fitted plane tilts, the floor under a camera
+    whose mount is known has the camera's up as its normal exactly, at the points' median
+    height; a far ground contact then lands where the object stands."""
+    from semantic_vtr.core.mount import CameraMount
+    rng = np.random.default_rng(7)
+    T = camera_at(0, 0, 0)
+    floor = floor_points(rng, 40) + np.c_[np.zeros((40, 2)), rng.normal(0, 0.03, 40)]
+    xyz, uv = observe(T, floor)
+    fitted = SemanticMapper(CAM)
+    mounted = SemanticMapper(CAM, up_in_camera=CameraMount().up_in_camera)
+    for m in (fitted, mounted):
+        m.update(T, xyz, uv, DetectionArray(1, 'cam', 640, 360))
+    np.testing.assert_allclose(mounted.floor[:3], [0, 0, 1], atol=1e-12)
+    assert mounted.camera_height == pytest.approx(0.45, abs=0.02)
+    assert np.degrees(np.arccos(fitted.floor[2])) > 0.2  # one frame's noisy fit tilts
+    pitched = CameraMount(pitch_rad=np.radians(20.0)).up_in_camera  # looking down 20 deg
+    np.testing.assert_allclose(pitched, [0, -np.cos(np.radians(20)), -np.sin(np.radians(20))])
+
+
 def test_ground_contact_keeps_the_points_of_an_object_that_stands_on_something():
     rng = np.random.default_rng(4)
     T = camera_at(0, 0, 0)

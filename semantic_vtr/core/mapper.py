@@ -81,10 +81,12 @@ class MapperConfig:
     floor_min_points: int = 15
     floor_max_iqr_rel: float = 0.15  # floor heights must agree within this fraction (IQR / median)
     min_contact_rows_px: float = 8.0  # box bottom at least this far below the horizon
-    # a ground contact whose range error (box_edge_px / its rows below the horizon) would be
-    # larger than this fraction of its range is not used: 10 % puts the limit at 10.6 camera
-    # heights for fy 265 (4.8 m for a 0.45 m camera); beyond it the points or nothing
-    contact_max_range_error_rel: float = 0.1
+    # no ground contact beyond the range where its error (box_edge_px / its rows below the
+    # horizon) reaches this fraction of the range: 10 % is 10.6 camera heights for fy 265 (4.8 m
+    # for a 0.45 m camera), nor a sighting from tracked points beyond that range (triangulated
+    # from the short baselines of a search, far points are no better; off until the floor is
+    # known)
+    max_range_error_rel: float = 0.1
     elevated_ratio: float = 0.85  # points nearer than this x the contact depth: object not on floor
     contact_centre_factor: float = 0.5  # centre behind the front contact: x min(box w, h) [map]
     # fusion (robust): each sighting weighted by its own uncertainty, along its ray (range) and
@@ -286,9 +288,8 @@ def lift_robust(det: Detection, xyz: NDArray[np.float64], uv: NDArray[np.float64
         return None
     contact = None
     if cfg.ground_contact and floor is not None:
-        contact = ground_contact_depth(det, T_cam_map, floor, camera,
-                                       max(cfg.min_contact_rows_px, cfg.box_edge_px /
-                                           cfg.contact_max_range_error_rel))
+        contact = ground_contact_depth(det, T_cam_map, floor, camera, max(
+            cfg.min_contact_rows_px, cfg.box_edge_px / cfg.max_range_error_rel))
     front, n = _front_depth(det, xyz, uv, T_cam_map, cfg, cfg.box_shrink, cfg.upper_fraction)
     if contact is not None and (front is None or front > cfg.elevated_ratio * contact):
         front, n = contact, 0  # on the floor: its points, if any, are no nearer than its foot
@@ -344,15 +345,24 @@ def _front_depth(det: Detection, xyz: NDArray[np.float64], uv: NDArray[np.float6
 class SemanticMapper:
     """Fuses per-frame detections into object landmarks (see the module docstring)."""
 
-    def __init__(self, camera: PinholeCamera, config: MapperConfig | None = None) -> None:
+    def __init__(self, camera: PinholeCamera, config: MapperConfig | None = None,
+                 up_in_camera: NDArray[np.float64] | None = None) -> None:
+        """``up_in_camera``: the floor's normal in the camera's optical frame, where the camera
+        is fixed on a base that stands on the floor (``CameraMount.up_in_camera``): the floor's
+        orientation is then the camera's and only its distance is fitted to the points (a plane
+        fitted to one frame's few floor points tilts by 0.5-3 deg, and at 10 camera heights a
+        degree of tilt moves a ground contact by 17 % of its range). None (a hand-held camera):
+        the whole plane is fitted."""
         self.cfg = config or MapperConfig()
+        self.up_in_camera = None if up_in_camera is None else \
+            np.asarray(up_in_camera, dtype=np.float64) / np.linalg.norm(up_in_camera)
         if self.cfg.lifting not in ('robust', 'paper') or self.cfg.fusion not in ('robust',
                                                                                   'paper'):
             raise ValueError('lifting and fusion must be robust or paper')
         self.camera = camera
         self.stats = {'frames': 0, 'detections': 0, 'lifted': 0, 'dropped_truncated': 0,
-                      'dropped_no_points': 0, 'dropped_bad_input': 0, 'culled': 0,
-                      'resets': 0}
+                      'dropped_no_points': 0, 'dropped_far': 0, 'dropped_bad_input': 0,
+                      'culled': 0, 'resets': 0}
         self._clear()
 
     def reset(self) -> None:
@@ -421,6 +431,9 @@ class SemanticMapper:
             if p is None:
                 self.stats['dropped_no_points'] += 1
                 continue
+            if cfg.lifting == 'robust' and n > 0 and self._too_far(p, T):
+                self.stats['dropped_far'] += 1
+                continue
             self.stats['lifted'] += 1
             info = None if cfg.fusion != 'robust' else observation_information(
                 d, p, n, T_cam_map, self.camera, self.camera_height, cfg)
@@ -432,12 +445,26 @@ class SemanticMapper:
         self.last_sightings = obs
         return obs
 
+    def max_range(self) -> float | None:
+        """The farthest a sighting may be (map units, in the floor plane;
+        ``max_range_error_rel``), None while the floor is unknown."""
+        if self.camera_height is None or not self.camera_height > 0:
+            return None
+        cfg = self.cfg
+        return cfg.max_range_error_rel * self.camera.fy * self.camera_height / cfg.box_edge_px
+
+    def _too_far(self, position: NDArray[np.float64], T_map_cam: NDArray[np.float64]) -> bool:
+        limit = self.max_range()
+        return limit is not None and \
+            float(np.linalg.norm(position[:2] - T_map_cam[:2, 3])) > limit
+
     def _update_floor(self, T_map_cam: NDArray[np.float64], xyz: NDArray[np.float64],
                       uv: NDArray[np.float64]) -> None:
         """Track the floor plane (map frame) from the tracked points well below the horizon: a
         least-squares plane through those that agree on one height, accepted when it is near
-        horizontal. A slow filter: it follows the slow scale and tilt drift of monocular SLAM,
-        not one frame's outliers."""
+        horizontal (with ``up_in_camera``: only its distance, :meth:`_floor_below_camera`). A
+        slow filter: it follows the slow scale and tilt drift of monocular SLAM, not one
+        frame's outliers."""
         cfg = self.cfg
         if not cfg.ground_contact:
             return
@@ -456,6 +483,9 @@ class SemanticMapper:
         if band.sum() < cfg.floor_min_points:
             return
         q = pts[band]
+        if self.up_in_camera is not None:
+            self._floor_below_camera(T_map_cam, q)
+            return
         c = q.mean(axis=0)
         _, sv, vt = np.linalg.svd(q - c, full_matrices=False)
         n = vt[2] if vt[2, 2] > 0 else -vt[2]
@@ -471,6 +501,26 @@ class SemanticMapper:
         self.floor = plane if self.floor is None else 0.8 * self.floor + 0.2 * plane
         self.floor /= np.linalg.norm(self.floor[:3])
         self.camera_height = float(self.floor[:3] @ T_map_cam[:3, 3] + self.floor[3])
+
+    def _floor_below_camera(self, T_map_cam: NDArray[np.float64], q: NDArray[np.float64]
+                            ) -> None:
+        """The floor at the camera's orientation (``up_in_camera``), its distance the median
+        of the floor points' ``q`` heights below the camera along that normal, filtered as the
+        fitted plane's."""
+        n = T_map_cam[:3, :3] @ self.up_in_camera
+        centre = T_map_cam[:3, 3]
+        height = float(np.median((centre - q) @ n))
+        if not height > 0:
+            return
+        if self.camera_height is not None and abs(height / self.camera_height - 1.0) > 0.3:
+            self._floor_rejected += 1  # one frame's odd floor; many in a row: start again
+            if self._floor_rejected < 20:
+                return
+            self.camera_height = None
+        self._floor_rejected = 0
+        self.camera_height = height if self.camera_height is None else \
+            0.8 * self.camera_height + 0.2 * height
+        self.floor = np.append(n, self.camera_height - float(n @ centre))
 
     def metric_scale(self, camera_height_m: float) -> float | None:
         """Metres per map unit near the camera, from its known mounting height above the floor

@@ -48,6 +48,12 @@ class CameraMount:
         'Camera pitch, positive looking down.', 'deg', (-89.0, 89.0), name='camera_pitch_deg',
         scale=math.pi / 180.0))
 
+    @property
+    def up_in_camera(self) -> NDArray[np.float64]:
+        """The floor's normal (up) in the camera's optical frame (x right, y down, z ahead):
+        fixed by the mount on a base that stands on the floor."""
+        return np.array([0.0, -math.cos(self.pitch_rad), -math.sin(self.pitch_rad)])
+
     def base_pose(self, T_map_cam: NDArray[np.float64], metres_per_unit: float | None
                   ) -> tuple[float, float, float]:
         """The base (x, y, yaw) in the map of a camera pose, the offset in that map's units

@@ -73,7 +73,8 @@ class MappingStage:
         """The camera's intrinsics (the first one given is kept)."""
         if self.camera is None:
             self.camera = camera
-            self.mapper = SemanticMapper(camera, self.config.mapper)
+            self.mapper = SemanticMapper(camera, self.config.mapper,
+                                         self.config.mount.up_in_camera)
 
     def set_config(self, config: MappingStageConfig) -> None:
         """Live parameters (the mapper's promotion count, the cadence)."""
