@@ -262,7 +262,7 @@ def run(scenario: str = 'lab', bag: Path | None = None) -> dict[str, Any]:
             ('paper', MapperConfig(lifting='paper', fusion='paper'), 'detector', 0),
             ('robust_ground_truth_boxes', MapperConfig(), 'ground_truth', 0)):
         r = teach_from_bag(bag, mapper_config=cfg, detections=dets, detector_tiles=tiles,
-                           keep_sightings=name == 'robust')
+                           mount=sc.camera.mount, keep_sightings=name == 'robust')
         row = evaluate_map(r, gt, seen, hits=hits[tiles] if dets == 'detector' else None,
                            clean=clean, unoccluded=unoccluded,
                            camera_height_m=sc.camera.height_m)

@@ -264,7 +264,8 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
             record_run(sc, runs[0], bag, world=world)
         finally:
             world.close()
-        teach_run = teach_from_bag(bag, image_features_every=5, detector_tiles=teach_tiles)
+        teach_run = teach_from_bag(bag, image_features_every=5, detector_tiles=teach_tiles,
+                                   mount=sc.camera.mount)
         teach = teach_run.teach_map
         teach_path = str(teach.save(Path(tmp) / 'teach.json'))
         if graph is not None and set(systems) - set(GRAPH_SYSTEMS):

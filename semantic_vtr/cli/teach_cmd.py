@@ -51,7 +51,8 @@ def add_live_arguments(parser: argparse.ArgumentParser) -> None:
                       help='topic remappings for every node (e.g. camera/image_raw:=/zed/rgb)')
     live.add_argument('--params-file', default='', metavar='YAML',
                       help="a ROS 2 parameters file (sections per node, or /**) used instead "
-                           "of config/<node>.yaml; what it leaves out keeps its default")
+                           "of config/<node>.yaml; what it leaves out keeps its default (teach "
+                           "--bag: the camera_* mount of its semantic_mapper section)")
     live.add_argument('--record', default='', metavar='BAG.mcap',
                       help="record the graph's topics (/tf, poses, maps, markers, status; "
                            'config/bag_recorder.yaml) into this MCAP bag')
@@ -109,13 +110,18 @@ def run(args: argparse.Namespace) -> int:
     if args.bag is None:
         return run_live(args, {'mode': 'teach', 'map_path': args.out,
                                'sim_start': 'teach' if args.sim else None})
+    from semantic_vtr.core.engine.mapping_stage import MappingStageConfig
     from semantic_vtr.core.mapper import MapperConfig
+    from semantic_vtr.core.params import node_config
     from semantic_vtr.errors import BagError
     from semantic_vtr.io.offline_slam import why_no_frames
     from semantic_vtr.io.offline_teach import teach_from_bag
-    run_ = teach_from_bag(args.bag, args.model, MapperConfig(lifting=args.lifting,
-                                                            fusion=args.lifting),
-                          detections=args.detections, detector_tiles=args.tiles)
+    # the camera mount as the semantic_mapper node gets it (config/ or --params-file)
+    mount = node_config(MappingStageConfig, 'semantic_mapper',
+                        params_file=args.params_file or None).mount
+    mapper = MapperConfig(lifting=args.lifting, fusion=args.lifting)
+    run_ = teach_from_bag(args.bag, args.model, mapper, detections=args.detections,
+                          detector_tiles=args.tiles, mount=mount)
     if run_.frames == sum(run_.refused.values()):  # nothing reached SLAM
         raise BagError(f'{args.bag}: no frame to teach on: '
                        f'{why_no_frames(run_.frames, run_.undecodable, run_.refused)}')

@@ -51,7 +51,7 @@ class TeachRun:
 def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
                    mapper_config: MapperConfig | None = None,
                    slam_config: SlamConfig | None = None, detections: str = 'detector',
-                   camera_forward_m: float = CameraMount().forward_m,
+                   mount: CameraMount | None = None,
                    max_frames: int | None = None,
                    image_features_every: int = 0, detector_tiles: int = 0,
                    keep_sightings: bool = False) -> TeachRun:
@@ -64,6 +64,8 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
             (``run.image_keyframes``, for the image-relocalisation baseline).
         detector_tiles: > 1: the detector also looks at that many crops of each image (small
             and far objects; ``DetectorConfig.tiles``).
+        mount: the camera on the base (default: ``CameraMount()``, config/<node>.yaml's): the
+            floor's orientation, the metric scale, the true camera positions of a simulation.
         keep_sightings: keep every frame's lifted sightings in ``run.sightings`` (to score the
             lifting itself, ``bench mapping``).
     """
@@ -73,9 +75,11 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
     streams = BagStreams(bag)
     assert streams.camera is not None
     # the teach graph's stages (slam_frontend, semantic_mapper in teach mode), in its order
-    slam = SlamStage(SlamStageConfig(slam=slam_config or SlamConfig()), streams.camera)
+    mount = mount or CameraMount()
+    slam = SlamStage(SlamStageConfig(slam=replace(slam_config or SlamConfig(), mount=mount)),
+                     streams.camera)
     mapping = MappingStage(MappingStageConfig(mapper=mapper_config or MapperConfig(),
-                                              mode='teach'), streams.camera)
+                                              mount=mount, mode='teach'), streams.camera)
     det = None
     gt_dets: dict[int, DetectionArray] = {}
     if detections == 'ground_truth':
@@ -114,7 +118,7 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
                 run.image_keyframes.append(kf)
         run.camera_positions.append(out.T_map_cam[:3, 3].copy())
         run.true_camera_xy.append(None if fr.true_pose is None else
-                                  camera_position_from_base(fr.true_pose, camera_forward_m))
+                                  camera_position_from_base(fr.true_pose, mount.forward_m))
         dets = det.detect(fr.image_bgr, fr.stamp_ns) if det is not None else \
             gt_dets.get(fr.stamp_ns, DetectionArray(fr.stamp_ns, '', 1, 1))
         t0 = time.perf_counter()
