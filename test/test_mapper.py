@@ -137,6 +137,13 @@ def test_with_the_mount_the_floor_tilts_with_the_camera_and_only_its_distance_is
     assert np.degrees(np.arccos(fitted.floor[2])) > 0.2  # one frame's noisy fit tilts
     pitched = CameraMount(pitch_rad=np.radians(20.0)).up_in_camera  # looking down 20 deg
     np.testing.assert_allclose(pitched, [0, -np.cos(np.radians(20)), -np.sin(np.radians(20))])
+    wrong = SemanticMapper(CAM, up_in_camera=CameraMount(pitch_rad=np.radians(12)).up_in_camera)
+    for k in range(50):  # the mount says 12 deg down, the camera is level: it says so
+        wrong.update(T, xyz, uv, DetectionArray(k, 'cam', 640, 360))
+    assert wrong.stats['floor_vs_mount_deg'] == pytest.approx(12.0, abs=2.0)
+    for k in range(50):
+        mounted.update(T, xyz, uv, DetectionArray(k, 'cam', 640, 360))
+    assert mounted.stats['floor_vs_mount_deg'] < 5.0
 
 
 def test_ground_contact_keeps_the_points_of_an_object_that_stands_on_something():

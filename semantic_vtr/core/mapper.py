@@ -356,6 +356,8 @@ class SemanticMapper:
         self.cfg = config or MapperConfig()
         self.up_in_camera = None if up_in_camera is None else \
             np.asarray(up_in_camera, dtype=np.float64) / np.linalg.norm(up_in_camera)
+        self._mount_angles: deque[float] = deque(maxlen=50)
+        self._mount_warned = False
         if self.cfg.lifting not in ('robust', 'paper') or self.cfg.fusion not in ('robust',
                                                                                   'paper'):
             raise ValueError('lifting and fusion must be robust or paper')
@@ -508,6 +510,7 @@ class SemanticMapper:
         of the floor points' ``q`` heights below the camera along that normal, filtered as the
         fitted plane's."""
         n = T_map_cam[:3, :3] @ self.up_in_camera
+        self._check_mount(n, q)
         centre = T_map_cam[:3, 3]
         height = float(np.median((centre - q) @ n))
         if not height > 0:
@@ -521,6 +524,22 @@ class SemanticMapper:
         self.camera_height = height if self.camera_height is None else \
             0.8 * self.camera_height + 0.2 * height
         self.floor = np.append(n, self.camera_height - float(n @ centre))
+
+    def _check_mount(self, n: NDArray[np.float64], q: NDArray[np.float64]) -> None:
+        """Compare the mount's floor normal with a plane fitted to the floor points: over 50
+        frames, a median of more than 5 deg apart (one frame's fit scatters 0.5-3 deg) says the
+        mount is wrong (camera_pitch_deg): logged once, kept in ``stats``."""
+        _, sv, vt = np.linalg.svd(q - q.mean(axis=0), full_matrices=False)
+        if sv[1] < 1e-9:
+            return
+        self._mount_angles.append(math.degrees(math.acos(min(1.0, abs(float(vt[2] @ n))))))
+        if len(self._mount_angles) == self._mount_angles.maxlen:
+            off = float(np.median(self._mount_angles))
+            self.stats['floor_vs_mount_deg'] = round(off, 2)
+            if off > 5.0 and not self._mount_warned:
+                self._mount_warned = True
+                LOG.warning('mapper: the floor seen is %.1f deg off the one the camera mount '
+                            'gives: check camera_pitch_deg (ground contacts use the mount)', off)
 
     def metric_scale(self, camera_height_m: float) -> float | None:
         """Metres per map unit near the camera, from its known mounting height above the floor
