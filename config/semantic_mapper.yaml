@@ -15,4 +15,4 @@ semantic_mapper:
     # the camera on the base (the same in every node's file)
     camera_forward_m: 0.10      # optical centre ahead of base_link
     camera_height_m: 0.45       # > 0: live-map scale from the floor until slam/scale (odometry)
-    camera_pitch_deg: 0.0       # positive: looking down
+    camera_pitch_deg: 0.0       # positive: looking down (the floor under the camera follows it)
