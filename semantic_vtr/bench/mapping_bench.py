@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from semantic_vtr.bench.matching import iou_matrix
 from semantic_vtr.core.mapper import MapperConfig
 from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.io.bag_sources import BagStreams
@@ -161,17 +162,13 @@ def sighting_errors(sc: Scenario, run: Any, camera_height_m: float) -> dict[str,
 
 def _best_overlap(o: Any, boxes: list[Any]) -> Any:
     """The ground-truth box of ``o``'s label that overlaps its box most (IoU), None if none."""
-    x1, y1, x2, y2 = o.box
-    best, best_iou = None, 0.0
-    for g in boxes:
-        if g.label != o.label:
-            continue
-        iw = max(0.0, min(x2, g.x_max) - max(x1, g.x_min))
-        ih = max(0.0, min(y2, g.y_max) - max(y1, g.y_min))
-        union = (x2 - x1) * (y2 - y1) + (g.x_max - g.x_min) * (g.y_max - g.y_min) - iw * ih
-        if union > 0 and iw * ih / union > best_iou:
-            best, best_iou = g, iw * ih / union
-    return best
+    same = [g for g in boxes if g.label == o.label]
+    if not same:
+        return None
+    iou = iou_matrix(np.array(o.box), np.array([[g.x_min, g.y_min, g.x_max, g.y_max]
+                                               for g in same]))[0]
+    best = int(np.argmax(iou))
+    return same[best] if iou[best] > 0 else None
 
 
 def evaluate_map(run: Any, gt: list[tuple[str, str, np.ndarray]], seen: set[str],

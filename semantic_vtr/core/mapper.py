@@ -139,7 +139,7 @@ class Landmark:
         """One sighting; once ``positions`` is full, weighted sightings replace the least
         informative one (a near view is not pushed out by later far ones), unweighted ones the
         oldest."""
-        weighted = information is not None and len(self.informations) == len(self.positions)
+        weighted = information is not None and self.weighted
         full = self.positions.maxlen is not None and len(self.positions) == self.positions.maxlen
         if weighted and full:
             worst = int(np.argmin([i[1] for i in self.informations]))
@@ -156,8 +156,7 @@ class Landmark:
 
     def absorb(self, other: Landmark) -> None:
         """``other`` (the same object) becomes part of this landmark."""
-        both = len(self.informations) == len(self.positions) and \
-            len(other.informations) == len(other.positions)
+        both = self.weighted and other.weighted
         for k, p in enumerate(other.positions):
             self.add(p, other.informations[k] if both else None)
         self.count += other.count
@@ -166,10 +165,15 @@ class Landmark:
         self._estimate = None
 
     @property
+    def weighted(self) -> bool:
+        """Every sighting so far came with its information."""
+        return len(self.informations) == len(self.positions)
+
+    @property
     def estimate(self) -> NDArray[np.float64]:
         if self._estimate is None:
             p = np.array(self.positions)
-            if self.informations and len(self.informations) == len(p):
+            if self.informations and self.weighted:
                 self._estimate = fuse(p, np.array(self.informations), self.outlier_sigmas)
             else:
                 self._estimate = np.median(p, axis=0)
@@ -231,6 +235,15 @@ def fuse(positions: NDArray[np.float64], informations: NDArray[np.float64],
         except np.linalg.LinAlgError:
             break
     return p
+
+
+def _plane_normal(points: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """The unit normal (z >= 0) of the least-squares plane through ``points`` (K, 3), None
+    when they lie on a line."""
+    _, sv, vt = np.linalg.svd(points - points.mean(axis=0), full_matrices=False)
+    if sv[1] < 1e-9:
+        return None
+    return vt[2] if vt[2, 2] > 0 else -vt[2]
 
 
 def _inside(uv: NDArray[np.float64], box: tuple[float, float, float, float]) -> NDArray[np.bool_]:
@@ -488,18 +501,13 @@ class SemanticMapper:
         if self.up_in_camera is not None:
             self._floor_below_camera(T_map_cam, q)
             return
-        c = q.mean(axis=0)
-        _, sv, vt = np.linalg.svd(q - c, full_matrices=False)
-        n = vt[2] if vt[2, 2] > 0 else -vt[2]
-        if n[2] < math.cos(math.radians(10.0)) or sv[1] < 1e-9:
+        n = _plane_normal(q)
+        if n is None or n[2] < math.cos(math.radians(10.0)):
             return
-        plane = np.append(n, -float(n @ c))  # n . X + o = 0 on the floor, n up
+        plane = np.append(n, -float(n @ q.mean(axis=0)))  # n . X + o = 0 on the floor, n up
         height = float(n @ T_map_cam[:3, 3] + plane[3])
-        if self.camera_height is not None and abs(height / self.camera_height - 1.0) > 0.3:
-            self._floor_rejected += 1  # one frame's odd plane; many in a row: start again
-            if self._floor_rejected < 20:
-                return
-        self._floor_rejected = 0
+        if self._odd_height(height) == 'skip':
+            return
         self.floor = plane if self.floor is None else 0.8 * self.floor + 0.2 * plane
         self.floor /= np.linalg.norm(self.floor[:3])
         self.camera_height = float(self.floor[:3] @ T_map_cam[:3, 3] + self.floor[3])
@@ -515,24 +523,35 @@ class SemanticMapper:
         height = float(np.median((centre - q) @ n))
         if not height > 0:
             return
-        if self.camera_height is not None and abs(height / self.camera_height - 1.0) > 0.3:
-            self._floor_rejected += 1  # one frame's odd floor; many in a row: start again
-            if self._floor_rejected < 20:
-                return
+        odd = self._odd_height(height)
+        if odd == 'skip':
+            return
+        if odd == 'restart':
             self.camera_height = None
-        self._floor_rejected = 0
         self.camera_height = height if self.camera_height is None else \
             0.8 * self.camera_height + 0.2 * height
         self.floor = np.append(n, self.camera_height - float(n @ centre))
+
+    def _odd_height(self, height: float) -> str:
+        """One frame's camera height against the filtered one: 'skip' (more than 30 % off,
+        one frame's odd floor), 'restart' (so for 20 frames in a row: start again) or 'ok'."""
+        if self.camera_height is not None and abs(height / self.camera_height - 1.0) > 0.3:
+            self._floor_rejected += 1
+            if self._floor_rejected < 20:
+                return 'skip'
+            self._floor_rejected = 0
+            return 'restart'
+        self._floor_rejected = 0
+        return 'ok'
 
     def _check_mount(self, n: NDArray[np.float64], q: NDArray[np.float64]) -> None:
         """Compare the mount's floor normal with a plane fitted to the floor points: over 50
         frames, a median of more than 5 deg apart (one frame's fit scatters 0.5-3 deg) says the
         mount is wrong (camera_pitch_deg): logged once, kept in ``stats``."""
-        _, sv, vt = np.linalg.svd(q - q.mean(axis=0), full_matrices=False)
-        if sv[1] < 1e-9:
+        fitted = _plane_normal(q)
+        if fitted is None:
             return
-        self._mount_angles.append(math.degrees(math.acos(min(1.0, abs(float(vt[2] @ n))))))
+        self._mount_angles.append(math.degrees(math.acos(min(1.0, abs(float(fitted @ n))))))
         if len(self._mount_angles) == self._mount_angles.maxlen:
             off = float(np.median(self._mount_angles))
             self.stats['floor_vs_mount_deg'] = round(off, 2)

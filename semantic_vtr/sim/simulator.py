@@ -139,8 +139,8 @@ class Simulator:
         s = self.base.state
         self.clearance_m = math.inf if self.footprints is None else \
             self.footprints.clearance(s.x, s.y)
-        self.contact_events = 0  # times the base came into contact with something
-        self.contact_xy: list[tuple[float, float]] = []  # where the base was at each
+        # where the base was each time it came into contact with something
+        self.contact_xy: list[tuple[float, float]] = []
         self.min_clearance_m = self.clearance_m
         self._touching = False
         self._bumper = 0
@@ -186,7 +186,6 @@ class Simulator:
         if touching:  # the bumper on that side (none behind) is pressed
             self._bumper |= self.footprints.bumper(s.x, s.y, s.yaw, radius)
             if not self._touching:
-                self.contact_events += 1
                 self.contact_xy.append((s.x, s.y))
             if d < self.clearance_m:  # deeper into it: the obstacle holds the base
                 s.x, s.y, s.v = x0, y0, 0.0
@@ -195,6 +194,11 @@ class Simulator:
         self._touching = touching or (self._touching and d < radius + 0.005)
         self.clearance_m = d
         self.min_clearance_m = min(self.min_clearance_m, d)
+
+    @property
+    def contact_events(self) -> int:
+        """Times the base came into contact with something."""
+        return len(self.contact_xy)
 
     def contacts_beyond(self, xy: tuple[float, float], distance_m: float) -> int:
         """The contacts that began farther than ``distance_m`` from ``xy`` (a run's start)."""
