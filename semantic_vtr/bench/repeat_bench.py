@@ -15,6 +15,7 @@ from typing import Any, Iterable, Iterator
 
 import numpy as np
 
+from semantic_vtr.core.coverage import route_coverage
 from semantic_vtr.core.detector import default_model_path
 from semantic_vtr.core.image_relocalization import ImageRelocalizer
 from semantic_vtr.io.bag_sources import BagStreams
@@ -202,7 +203,9 @@ def run_worlds(seeds: Iterable[int], out_dir: Path, log: Any = None,
         worlds.append({'seed': seed, 'scenario': str(path), 'room_m': list(sc.room_size),
                        'shape': _generated(path).get('shape'), 'objects': len(sc.objects),
                        'route_m': round(sc.teach_path_length, 2),
-                       'teach_objects': res['teach_objects'], 'summary': res['summary'],
+                       'teach_objects': res['teach_objects'],
+                       'teach_route_coverage': res['teach_route_coverage'],
+                       'summary': res['summary'],
                        'plot': str(plot_world_runs(sc, res['runs'], out_dir /
                                                    f'world{seed}.png'))})
     return {'worlds': worlds, 'changes': list(changes), 'full_protocol': True,
@@ -268,6 +271,9 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
                                    mount=sc.camera.mount)
         teach = teach_run.teach_map
         teach_path = str(teach.save(Path(tmp) / 'teach.json'))
+        coverage = route_coverage(teach)
+        if log is not None and coverage is not None:
+            log(f'teach map: {len(teach.objects)} objects, {coverage.summary()}')
         if graph is not None and set(systems) - set(GRAPH_SYSTEMS):
             raise ConfigError(f'the node graph runs {GRAPH_SYSTEMS}, not '
                               f'{sorted(set(systems) - set(GRAPH_SYSTEMS))}')
@@ -289,6 +295,7 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
     extra = {} if against is None else {'differences': differences(rows, against)}
     return {'scenario': sc.name, 'full_protocol': full, 'graph': graph or 'in-process', **extra,
             'teach_objects': len(teach.objects), 'teach_tiles': teach_tiles,
+            'teach_route_coverage': None if coverage is None else coverage.to_dict(),
             'teach_image_keyframes': len(teach_run.image_keyframes),
             'systems': {k: SYSTEM_NOTES[k] for k in systems}, 'runs': rows,
             'summary': summary, 'paper_table_i': PAPER_TABLE_I,

@@ -25,6 +25,7 @@ from rclpy.parameter import Parameter
 from semantic_vtr.core.engine import (DetectionStageConfig, FollowingStageConfig,
                                       LocalizationStageConfig, MappingStageConfig,
                                       SlamStageConfig)
+from semantic_vtr.core.coverage import coverage_warning, route_coverage
 from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.core.params import node_config, param_specs, ros_values
 from semantic_vtr.core.teach_map import TeachMap
@@ -306,6 +307,13 @@ def teach_summary(map_path: str, sim: Any = None) -> dict[str, Any]:
             m = replace(m, metadata={**m.metadata, 'ground_truth_route': {
                 'start': list(traj[0]), 'end': list(traj[-1])}})
             m.save(map_path)
-        return {'map': map_path, 'objects': len(m.objects), 'keyframes': len(m.keyframes)}
+        cov = route_coverage(m)
+        out: dict[str, Any] = {'map': map_path, 'objects': len(m.objects),
+                               'keyframes': len(m.keyframes),
+                               'route_coverage': None if cov is None else cov.to_dict()}
+        warning = coverage_warning(m)
+        if warning:
+            out['warning'] = warning
+        return out
     except MapFormatError as err:
         return {'map_error': str(err)}

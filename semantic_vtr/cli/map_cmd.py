@@ -20,16 +20,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _validate(args: argparse.Namespace) -> int:
+    from semantic_vtr.core.coverage import coverage_warning
     from semantic_vtr.core.teach_map import TeachMap
     m = TeachMap.load(args.map)
     sys.stdout.write(f'{args.map}: valid teach map (version {m.version}, {len(m.objects)} '
                      f'objects, {len(m.keyframes)} keyframes)\n')
+    warning = coverage_warning(m)  # valid, but a repeat may not relocalise on it
+    if warning:
+        sys.stderr.write(f'WARNING: {warning}\n')
     return 0
 
 
 def _show(args: argparse.Namespace) -> int:
+    from semantic_vtr.core.coverage import route_coverage
     from semantic_vtr.core.teach_map import TeachMap
     m = TeachMap.load(args.map)
+    cov = route_coverage(m)
     summary = {
         'map': args.map, 'version': m.version, 'created': m.created, 'frame_id': m.frame_id,
         'objects': len(m.objects), 'labels': dict(Counter(o.label for o in m.objects)),
@@ -37,8 +43,10 @@ def _show(args: argparse.Namespace) -> int:
         'keyframe_spacing': round(m.keyframe_spacing, 4), 'metric_scale': m.metric_scale,
         'path_length_m': round(m.path_length * m.metric_scale, 3) if m.metric_scale else None,
         'detector': m.detector_model,
+        'route_coverage': None if cov is None else cov.summary(),
     }
     if args.json:
+        summary['route_coverage'] = None if cov is None else cov.to_dict()
         summary['object_list'] = [o.to_dict() for o in m.objects]
         json.dump(summary, sys.stdout, indent=1)
         sys.stdout.write('\n')

@@ -116,6 +116,7 @@ def run(args: argparse.Namespace) -> int:
     from semantic_vtr.errors import BagError
     from semantic_vtr.io.offline_slam import why_no_frames
     from semantic_vtr.io.offline_teach import teach_from_bag
+    from semantic_vtr.core.coverage import coverage_warning, route_coverage
     # the camera mount as the semantic_mapper node gets it (config/ or --params-file)
     mount = node_config(MappingStageConfig, 'semantic_mapper',
                         params_file=args.params_file or None).mount
@@ -127,11 +128,16 @@ def run(args: argparse.Namespace) -> int:
                        f'{why_no_frames(run_.frames, run_.undecodable, run_.refused)}')
     m = run_.teach_map
     path = m.save(args.out)
+    cov = route_coverage(m)
     summary = {'map': str(path), 'objects': len(m.objects),
                'labels': dict(Counter(o.label for o in m.objects)),
                'keyframes': len(m.keyframes), 'metric_scale_m_per_unit': m.metric_scale,
                'frames': run_.frames, 'tracked_frames': run_.tracked,
-               'mapper': run_.mapper.stats}
+               'mapper': run_.mapper.stats,
+               'route_coverage': None if cov is None else cov.to_dict()}
+    warning = coverage_warning(m)
+    if warning:
+        sys.stderr.write(f'WARNING: {warning}\n')
     if args.plot:
         from semantic_vtr.plotting import plot_teach_map
         summary['plot'] = str(plot_teach_map(m, args.plot))

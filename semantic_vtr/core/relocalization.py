@@ -43,7 +43,7 @@ if TYPE_CHECKING:
 
 __all__ = ['RelocState', 'Similarity4', 'RelocalizationResult', 'RobustConfig',
            'relocalize_paper', 'relocalize_robust', 'Relocalizer', 'ObjectSet',
-           'SCALE_SOURCES', 'inlier_threshold', 'with_scale_prior']
+           'SCALE_SOURCES', 'inlier_threshold', 'with_scale_prior', 'distinct_places']
 
 
 class RelocState(str, enum.Enum):
@@ -480,7 +480,7 @@ def _assign(q: NDArray[np.float64], T: NDArray[np.float64], same: NDArray[np.boo
     return [(int(r), int(c), float(d[r, c])) for r, c in zip(rows, cols) if cost[r, c] < big]
 
 
-def _places(points: NDArray[np.float64], radius: float) -> int:
+def distinct_places(points: NDArray[np.float64], radius: float) -> int:
     """How many groups the points ``(N, 2)`` form when those within ``radius`` of each other
     (transitively) are one group."""
     from scipy.sparse import csr_matrix
@@ -725,7 +725,7 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
         return RelocalizationResult(RelocState.NOT_RELOCALISED,
                                     f'only {n_in} consistent objects (need {cfg.min_inliers})'
                                     f'{note}', **common_kwargs)  # type: ignore
-    places = _places(matched_t, cfg.same_place_rel * tau)
+    places = distinct_places(matched_t, cfg.same_place_rel * tau)
     if places < cfg.min_inliers:
         return RelocalizationResult(RelocState.NOT_RELOCALISED,
                                     f'{n_in} objects agree but at only {places} distinct places '

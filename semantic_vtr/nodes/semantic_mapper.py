@@ -31,6 +31,7 @@ from vision_msgs.msg import Detection3DArray
 from visualization_msgs.msg import MarkerArray
 
 from semantic_vtr import conversions as cv, standard_msgs as sm
+from semantic_vtr.core.coverage import coverage_warning
 from semantic_vtr.core.engine import MappingStage, MappingStageConfig
 from semantic_vtr.core.mapper import StampSync
 from semantic_vtr.core.schemas import SemanticMapMessage
@@ -175,6 +176,10 @@ class SemanticMapperNode(GuardedCallbacks, Node):
     def save(self, complete: bool = True) -> str:
         m = self.teach_map(complete)
         path = m.save(self.config.map_path)
+        if complete:
+            warning = coverage_warning(m)  # the relocaliser's defaults (relocalizer.yaml's)
+            if warning:
+                self.get_logger().warning(warning)
         return f'wrote {path}: {len(m.objects)} objects, {len(m.keyframes)} keyframes'
 
     def _checkpoint(self) -> None:
