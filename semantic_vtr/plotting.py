@@ -86,12 +86,22 @@ def plot_top_down(out: str | os.PathLike[str], *, objects: Sequence[tuple[str, N
 
 
 def plot_teach_map(teach_map: TeachMap, out: str | os.PathLike[str], title: str = '') -> Path:
-    """Top-down view of a teach map: labelled objects and the keyframe path."""
+    """Top-down view of a teach map: labelled objects, the keyframe path and, with a metric
+    scale, the stretches of it where a repeat can relocalise (:mod:`~semantic_vtr.core.
+    coverage`)."""
+    from semantic_vtr.core.coverage import route_coverage
     units = 'm' if teach_map.metric_scale else 'map units'
     scale = teach_map.metric_scale or 1.0
     objects = [(o.label, o.xyz[:2] * scale) for o in teach_map.objects]
     path = teach_map.keyframe_positions[:, :2] * scale
-    return plot_top_down(out, objects=objects, paths=[('teach keyframes', path, 'tab:blue')],
+    paths = [('teach keyframes', path, 'tab:blue')]
+    cov = route_coverage(teach_map)
+    if cov is not None:  # each run of covered keyframes, one legend entry for all
+        edges = np.flatnonzero(np.diff(np.r_[0, cov.covered.astype(int), 0]))
+        for k, (a, b) in enumerate(zip(edges[::2], edges[1::2])):
+            paths.append((f'relocalisable ({100 * cov.fraction:.0f} %)' if k == 0 else
+                          '_nolegend_', path[a:b], 'tab:green'))
+    return plot_top_down(out, objects=objects, paths=paths,
                          title=title or f'teach map: {len(teach_map.objects)} objects, '
                                         f'{len(teach_map.keyframes)} keyframes', units=units)
 

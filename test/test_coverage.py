@@ -67,6 +67,8 @@ def test_the_map_commands_report_the_coverage(tmp_path, capsys):
     out = capsys.readouterr()
     assert 'valid teach map' in out.out and 'WARNING' in out.err and 'relocalisable along' \
         in out.err
-    assert cli_main(['map', 'show', '--json', str(sparse)]) == 0
-    cov = json.loads(capsys.readouterr().out)['route_coverage']
+    png = tmp_path / 'sparse.png'
+    assert cli_main(['map', 'show', '--json', str(sparse), '--plot', str(png)]) == 0
+    assert png.stat().st_size > 0  # the covered stretch drawn over the route
+    cov = json.loads(capsys.readouterr().out.split('\nplot:')[0])['route_coverage']
     assert 0.25 < cov['fraction'] < 0.45 and cov['min_places'] == RobustConfig().min_inliers
