@@ -189,6 +189,10 @@ def test_the_follower_stops_on_every_bad_pose_or_relocalisation(ros_context, tmp
             node.tick()
             assert moving(sent[-1]) and node.stage.state in following, \
                 f'not following the route on a good pose before {what}: {node.stage.state}'
+            if what.endswith(' s from now'):  # from the clock's now, not the loop's start
+                ahead_ns = int(float(what.split()[1]) * 1e9)  # (a loaded machine is slow)
+                msg.header.stamp = cv.ns_to_stamp(node.get_clock().now().nanoseconds +
+                                                  ahead_ns)
             fuzz.send(topic, what, msg)
             node.tick()
             if not moving(sent[-1]):
