@@ -116,3 +116,17 @@ def test_live_parameters_apply_and_fixed_ones_are_refused(ros_context):
         assert node.stage.follower.config.max_linear_mps == 0.15
     finally:
         node.destroy_node()
+
+
+def test_the_in_process_repeat_detects_as_the_detector_node(tmp_path):
+    """``bench repeat`` in process makes its detector from the detector node's parameters
+    (config/detector.yaml, or a params file), as the graph's detector node does."""
+    from semantic_vtr.bench.repeat_bench import repeat_detector
+    from semantic_vtr.core.engine import DetectionStageConfig
+    default = repeat_detector().config
+    assert default == DetectionStageConfig().detector_config()
+    params = tmp_path / 'detector.yaml'
+    params.write_text('detector:\n  ros__parameters:\n    tiles: 3\n    score_threshold: 0.4\n')
+    tiled = repeat_detector(str(params)).config
+    assert tiled.tiles == 3 and tiled.score_threshold == 0.4
+    assert tiled.class_filter == default.class_filter  # the rest as the node's defaults

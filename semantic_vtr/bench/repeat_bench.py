@@ -16,10 +16,11 @@ from typing import Any, Iterable, Iterator
 import numpy as np
 
 from semantic_vtr.core.coverage import route_coverage
-from semantic_vtr.core.detector import default_model_path
+from semantic_vtr.core.detector import Detector
 from semantic_vtr.core.image_relocalization import ImageRelocalizer
 from semantic_vtr.io.bag_sources import BagStreams
-from semantic_vtr.core.engine.detection_stage import make_detector
+from semantic_vtr.core.engine.detection_stage import DetectionStageConfig
+from semantic_vtr.core.params import node_config
 from semantic_vtr.io.offline_teach import teach_from_bag, TeachRun
 from semantic_vtr.io.sim_recorder import plan_runs, record_run, RunSpec
 from semantic_vtr.bench.graph_repeat import GRAPH_SYSTEMS, lockstep_repeat, realtime_repeat
@@ -116,6 +117,14 @@ def _graph_summary(blocks: list[dict[str, Any]]) -> dict[str, Any]:
                                       if b['graph_peak_rss_mb'] is not None), default=None)}
 
 
+def repeat_detector(params_file: str | None = None) -> Detector:
+    """The repeat's detector as the ``detector`` node gets it (``config/detector.yaml`` or
+    ``params_file``: its model, threshold, class filter and tiles), so that the in-process
+    repeat detects as the graph does."""
+    return Detector(node_config(DetectionStageConfig, 'detector',
+                                params_file=params_file).detector_config())
+
+
 def repeat_systems(sc: Scenario, teach_run: TeachRun, teach_bag: Path,
                    specs: Iterable[RunSpec], systems: Iterable[str], max_time_s: float,
                    graph: str | None = None, teach_path: str = '', rtf: float = 1.0
@@ -132,7 +141,7 @@ def repeat_systems(sc: Scenario, teach_run: TeachRun, teach_bag: Path,
     camera = BagStreams(teach_bag).camera
     assert camera is not None
     image_reloc = ImageRelocalizer(camera, teach_run.image_keyframes)
-    detector = make_detector(default_model_path())
+    detector = repeat_detector()
     # one rendered world for every run (the objects moved into each run's places): a world
     # per run left ~80 MB more resident after each of the first runs
     sc = sc.for_repeat()  # the changes between teach and repeat (light, pictures, people)
