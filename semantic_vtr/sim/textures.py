@@ -6,6 +6,7 @@ SLAM front-end does not confuse places.
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import cv2
@@ -126,7 +127,9 @@ def write_textures(out_dir: Path, seed: int) -> dict[str, Path]:
     for name, make in makers.items():
         path = out_dir / f'{name}_{seed}.png'
         if not path.is_file():
-            tmp = path.with_suffix('.tmp.png')
+            # a name of this process's own: two processes filling one cache (two benchmarks
+            # started together) must not rename each other's file away
+            tmp = path.with_name(f'.{path.stem}.{os.getpid()}.tmp.png')
             cv2.imwrite(str(tmp), make())
             tmp.replace(path)
         paths[name] = path
