@@ -25,7 +25,7 @@ from rclpy.parameter import Parameter
 from semantic_vtr.core.engine import (DetectionStageConfig, FollowingStageConfig,
                                       LocalizationStageConfig, MappingStageConfig,
                                       SlamStageConfig)
-from semantic_vtr.core.coverage import coverage_warning, route_coverage
+from semantic_vtr.core.coverage import route_coverage
 from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.core.params import node_config, param_specs, ros_values
 from semantic_vtr.core.teach_map import TeachMap
@@ -311,7 +311,7 @@ def teach_summary(map_path: str, sim: Any = None) -> dict[str, Any]:
         out: dict[str, Any] = {'map': map_path, 'objects': len(m.objects),
                                'keyframes': len(m.keyframes),
                                'route_coverage': None if cov is None else cov.to_dict()}
-        warning = coverage_warning(m)
+        warning = None if cov is None else cov.warning()
         if warning:
             out['warning'] = warning
         return out

@@ -116,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     from semantic_vtr.errors import BagError
     from semantic_vtr.io.offline_slam import why_no_frames
     from semantic_vtr.io.offline_teach import teach_from_bag
-    from semantic_vtr.core.coverage import coverage_warning, route_coverage
+    from semantic_vtr.core.coverage import route_coverage
     # the camera mount as the semantic_mapper node gets it (config/ or --params-file)
     mount = node_config(MappingStageConfig, 'semantic_mapper',
                         params_file=args.params_file or None).mount
@@ -135,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
                'frames': run_.frames, 'tracked_frames': run_.tracked,
                'mapper': run_.mapper.stats,
                'route_coverage': None if cov is None else cov.to_dict()}
-    warning = coverage_warning(m)
+    warning = None if cov is None else cov.warning()
     if warning:
         sys.stderr.write(f'WARNING: {warning}\n')
     if args.plot:

@@ -47,6 +47,13 @@ class RouteCoverage:
                 f'({self.min_places}+ objects at distinct places, of {self.min_labels}+ labels, '
                 f'within {self.radius_m:g} m)')
 
+    def warning(self) -> str | None:
+        """What the teach tools warn of below ``WARN_BELOW`` of the route, else None."""
+        if self.fraction >= WARN_BELOW:
+            return None
+        return (f'teach map {self.summary()}: a repeat that starts away from those stretches '
+                'will not relocalise; teach where more objects are in view, or drive past them')
+
 
 def route_coverage(teach: TeachMap, config: RobustConfig | None = None
                    ) -> RouteCoverage | None:
@@ -81,7 +88,4 @@ def route_coverage(teach: TeachMap, config: RobustConfig | None = None
 def coverage_warning(teach: TeachMap, config: RobustConfig | None = None) -> str | None:
     """A warning for a teach map relocalisable along less than half its route, else None."""
     cov = route_coverage(teach, config)
-    if cov is None or cov.fraction >= WARN_BELOW:
-        return None
-    return (f'teach map {cov.summary()}: a repeat that starts away from those stretches will '
-            'not relocalise; teach where more objects are in view, or drive past them')
+    return None if cov is None else cov.warning()
