@@ -57,7 +57,7 @@ def test_short_closed_loop_repeat_ends_at_the_goal(scenario, teach):
     mapper -> relocaliser -> follower -> the simulated Kobuki, bounded to 60 s of sim time."""
     goal = taught_route_goals(teach.teach_map.metadata)
     spec = {r.name: r for r in plan_runs(scenario)}['fwd04']
-    res = run_repeat(scenario, teach.teach_map, make_detector(default_model_path()), spec.start,
+    res = run_repeat(scenario, teach.teach_map, make_detector(), spec.start,
                      goal['forward'], 'forward', max_time_s=60.0)
     assert res.final_state == 'ARRIVED', res.to_dict()
     assert res.end_error_m < 0.3 and res.heading_error_deg < 10.0, res.to_dict()

@@ -39,7 +39,7 @@ def test_generated_world_teach_map_and_a_forward_repeat(world):
     row = evaluate_map(teach, gt, seen_objects(sc, bag, gt))
     assert row['matched'] >= 4 and row['median_position_error_m'] <= 0.15, row
     goal = taught_route_goals(teach.teach_map.metadata)
-    res = run_repeat(sc.for_repeat(), teach.teach_map, make_detector(default_model_path()),
+    res = run_repeat(sc.for_repeat(), teach.teach_map, make_detector(),
                      runs['fwd01'].start, goal['forward'], 'forward')
     assert res.final_state == 'ARRIVED', res.to_dict()
     assert res.end_error_m < 0.3 and res.heading_error_deg < 10.0, res.to_dict()

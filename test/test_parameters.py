@@ -13,6 +13,7 @@ import yaml
 
 from semantic_vtr.bringup.graph import NODE_CONFIGS, node_parameters
 from semantic_vtr.core.params import config_from, param_specs, ros_values
+from semantic_vtr.errors import ConfigError
 from semantic_vtr.core.schemas import MapObject
 from semantic_vtr.core.teach_map import Keyframe, TeachMap
 
@@ -118,15 +119,18 @@ def test_live_parameters_apply_and_fixed_ones_are_refused(ros_context):
         node.destroy_node()
 
 
-def test_the_in_process_repeat_detects_as_the_detector_node(tmp_path):
-    """``bench repeat`` in process makes its detector from the detector node's parameters
-    (config/detector.yaml, or a params file), as the graph's detector node does."""
-    from semantic_vtr.bench.repeat_bench import repeat_detector
-    from semantic_vtr.core.engine import DetectionStageConfig
-    default = repeat_detector().config
+def test_what_detects_in_process_detects_as_the_detector_node(tmp_path):
+    """The offline teach, ``bench repeat`` in process and the benchmarks make their detector
+    from the detector node's parameters (config/detector.yaml, or a params file), as the
+    graph's detector node does; a command's own flags (``teach --tiles``) go over them."""
+    from semantic_vtr.core.engine import DetectionStageConfig, make_detector
+    default = make_detector().config
     assert default == DetectionStageConfig().detector_config()
     params = tmp_path / 'detector.yaml'
     params.write_text('detector:\n  ros__parameters:\n    tiles: 3\n    score_threshold: 0.4\n')
-    tiled = repeat_detector(str(params)).config
+    tiled = make_detector(str(params)).config
     assert tiled.tiles == 3 and tiled.score_threshold == 0.4
     assert tiled.class_filter == default.class_filter  # the rest as the node's defaults
+    assert make_detector(str(params), tiles=0).config.tiles == 0
+    with pytest.raises(ConfigError, match='tiles'):
+        make_detector(tiles=99)  # out of the parameter's range

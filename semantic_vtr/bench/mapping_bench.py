@@ -12,6 +12,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from semantic_vtr.bench.matching import iou_matrix
+from semantic_vtr.core.engine.detection_stage import make_detector
 from semantic_vtr.core.mapper import MapperConfig
 from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.io.bag_sources import BagStreams
@@ -90,9 +91,7 @@ def detector_hits(sc: Scenario, bag: Path, gt: list[tuple[str, str, np.ndarray]]
     """Per object: the frames in which the real detector fires on it, i.e. a box of its
     label holds the projection of its centre (at any range in the room). Tells the mapper's
     misses from the detector's."""
-    from semantic_vtr.core.detector import default_model_path
-    from semantic_vtr.core.engine.detection_stage import make_detector
-    det = make_detector(default_model_path(), tiles=tiles)
+    det = make_detector(tiles=tiles)
     cam = camera_model(sc)
     fwd_m, height_m = sc.camera.forward_m, sc.camera.height_m  # the optical centre on base_link
     hits = {n: 0 for n, _, _ in gt}
@@ -258,8 +257,9 @@ def run(scenario: str = 'lab', bag: Path | None = None) -> dict[str, Any]:
             (f'robust_{TEACH_TILES}_tiles', MapperConfig(), 'detector', TEACH_TILES),
             ('paper', MapperConfig(lifting='paper', fusion='paper'), 'detector', 0),
             ('robust_ground_truth_boxes', MapperConfig(), 'ground_truth', 0)):
-        r = teach_from_bag(bag, mapper_config=cfg, detections=dets, detector_tiles=tiles,
-                           mount=sc.camera.mount, keep_sightings=name == 'robust')
+        r = teach_from_bag(bag, make_detector(tiles=tiles) if dets == 'detector' else None,
+                           mapper_config=cfg, detections=dets, mount=sc.camera.mount,
+                           keep_sightings=name == 'robust')
         row = evaluate_map(r, gt, seen, hits=hits[tiles] if dets == 'detector' else None,
                            clean=clean, unoccluded=unoccluded,
                            camera_height_m=sc.camera.height_m)

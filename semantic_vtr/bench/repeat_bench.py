@@ -16,11 +16,9 @@ from typing import Any, Iterable, Iterator
 import numpy as np
 
 from semantic_vtr.core.coverage import route_coverage
-from semantic_vtr.core.detector import Detector
 from semantic_vtr.core.image_relocalization import ImageRelocalizer
 from semantic_vtr.io.bag_sources import BagStreams
-from semantic_vtr.core.engine.detection_stage import DetectionStageConfig
-from semantic_vtr.core.params import node_config
+from semantic_vtr.core.engine.detection_stage import make_detector
 from semantic_vtr.io.offline_teach import teach_from_bag, TeachRun
 from semantic_vtr.io.sim_recorder import plan_runs, record_run, RunSpec
 from semantic_vtr.bench.graph_repeat import GRAPH_SYSTEMS, lockstep_repeat, realtime_repeat
@@ -117,14 +115,6 @@ def _graph_summary(blocks: list[dict[str, Any]]) -> dict[str, Any]:
                                       if b['graph_peak_rss_mb'] is not None), default=None)}
 
 
-def repeat_detector(params_file: str | None = None) -> Detector:
-    """The repeat's detector as the ``detector`` node gets it (``config/detector.yaml`` or
-    ``params_file``: its model, threshold, class filter and tiles), so that the in-process
-    repeat detects as the graph does."""
-    return Detector(node_config(DetectionStageConfig, 'detector',
-                                params_file=params_file).detector_config())
-
-
 def repeat_systems(sc: Scenario, teach_run: TeachRun, teach_bag: Path,
                    specs: Iterable[RunSpec], systems: Iterable[str], max_time_s: float,
                    graph: str | None = None, teach_path: str = '', rtf: float = 1.0
@@ -141,7 +131,7 @@ def repeat_systems(sc: Scenario, teach_run: TeachRun, teach_bag: Path,
     camera = BagStreams(teach_bag).camera
     assert camera is not None
     image_reloc = ImageRelocalizer(camera, teach_run.image_keyframes)
-    detector = repeat_detector()
+    detector = make_detector()  # as the detector node makes it
     # one rendered world for every run (the objects moved into each run's places): a world
     # per run left ~80 MB more resident after each of the first runs
     sc = sc.for_repeat()  # the changes between teach and repeat (light, pictures, people)
@@ -256,11 +246,13 @@ def repeat_time_limit_s(sc: Scenario) -> float:
 def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
         systems: tuple[str, ...] = SYSTEMS, starts: list[str] | None = None,
         log: Any = None, graph: str | None = None, rtf: float = 1.0,
-        against: dict[str, Any] | None = None, teach_tiles: int = 0) -> dict[str, Any]:
+        against: dict[str, Any] | None = None, teach_tiles: int | None = None
+        ) -> dict[str, Any]:
     """Closed-loop repeats of every system from the protocol's starts (``full``), the given
     ``starts``, or by default one forward and one backward start; each run for at most
     ``max_time_s`` of simulated time (default :func:`repeat_time_limit_s`); the teach map
-    built with the detector on ``teach_tiles`` crops as well (0: the whole image only)."""
+    built by the detector as the ``detector`` node makes it, or on ``teach_tiles`` crops as
+    well if given (0: the whole image only)."""
     max_time_s = max_time_s or repeat_time_limit_s(sc)
     runs = plan_runs(sc)
     if starts:
@@ -276,7 +268,9 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
             record_run(sc, runs[0], bag, world=world)
         finally:
             world.close()
-        teach_run = teach_from_bag(bag, image_features_every=5, detector_tiles=teach_tiles,
+        teach_detector = make_detector(**({} if teach_tiles is None else
+                                          {'tiles': teach_tiles}))
+        teach_run = teach_from_bag(bag, teach_detector, image_features_every=5,
                                    mount=sc.camera.mount)
         teach = teach_run.teach_map
         teach_path = str(teach.save(Path(tmp) / 'teach.json'))
@@ -303,7 +297,7 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
     summary = summarize(rows, systems)
     extra = {} if against is None else {'differences': differences(rows, against)}
     return {'scenario': sc.name, 'full_protocol': full, 'graph': graph or 'in-process', **extra,
-            'teach_objects': len(teach.objects), 'teach_tiles': teach_tiles,
+            'teach_objects': len(teach.objects), 'teach_tiles': teach_detector.config.tiles,
             'teach_route_coverage': None if coverage is None else coverage.to_dict(),
             'teach_image_keyframes': len(teach_run.image_keyframes),
             'systems': {k: SYSTEM_NOTES[k] for k in systems}, 'runs': rows,

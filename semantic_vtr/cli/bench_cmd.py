@@ -53,10 +53,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'world (sim generate --changes)')
     parser.add_argument('--out', default='out/worlds', metavar='DIR',
                         help='repeat --worlds: where the worlds and their plots are written')
-    parser.add_argument('--teach-tiles', type=int, default=0, metavar='N',
+    parser.add_argument('--teach-tiles', type=int, default=None, metavar='N',
                         help='repeat: build the teach map with the detector also on N square '
-                             'crops of each image (semantic-vtr teach --tiles; the repeat runs '
-                             'keep the whole image only)')
+                             'crops of each image (semantic-vtr teach --tiles; default: the '
+                             "detector node's tiles, config/detector.yaml, as the repeat's)")
     parser.add_argument('--lockstep', action='store_true',
                         help='repeat --graph: the simulator steps a frame when the graph has '
                              'answered the last (independent of the machine)')

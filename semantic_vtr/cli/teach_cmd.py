@@ -23,10 +23,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--lifting', choices=('robust', 'paper'), default='robust')
     parser.add_argument('--detections', choices=('detector', 'ground_truth'), default='detector',
                         help='ground_truth: the simulator bag\'s boxes (ablation)')
-    parser.add_argument('--tiles', type=int, default=0, metavar='N',
+    parser.add_argument('--tiles', type=int, default=None, metavar='N',
                         help='offline: the detector also looks at N square crops of each image '
-                             '(small, far objects; N + 1 inferences an image; the detector '
-                             "node's tiles parameter)")
+                             '(small, far objects; N + 1 inferences an image; default: the '
+                             "detector node's tiles parameter, config/detector.yaml or "
+                             '--params-file)')
     parser.add_argument('--plot', metavar='PNG', help='top-down plot of the map')
     parser.add_argument('--json', action='store_true')
     add_live_arguments(parser)
@@ -110,6 +111,7 @@ def run(args: argparse.Namespace) -> int:
     if args.bag is None:
         return run_live(args, {'mode': 'teach', 'map_path': args.out,
                                'sim_start': 'teach' if args.sim else None})
+    from semantic_vtr.core.engine.detection_stage import make_detector
     from semantic_vtr.core.engine.mapping_stage import MappingStageConfig
     from semantic_vtr.core.mapper import MapperConfig
     from semantic_vtr.core.params import node_config
@@ -121,8 +123,12 @@ def run(args: argparse.Namespace) -> int:
     mount = node_config(MappingStageConfig, 'semantic_mapper',
                         params_file=args.params_file or None).mount
     mapper = MapperConfig(lifting=args.lifting, fusion=args.lifting)
-    run_ = teach_from_bag(args.bag, args.model, mapper, detections=args.detections,
-                          detector_tiles=args.tiles, mount=mount)
+    # the detector as the detector node gets it, --model and --tiles over its parameters
+    overrides = {k: v for k, v in (('model_path', args.model), ('tiles', args.tiles))
+                 if v is not None}
+    detector = make_detector(args.params_file or None, **overrides) \
+        if args.detections == 'detector' else None
+    run_ = teach_from_bag(args.bag, detector, mapper, detections=args.detections, mount=mount)
     if run_.frames == sum(run_.refused.values()):  # nothing reached SLAM
         raise BagError(f'{args.bag}: no frame to teach on: '
                        f'{why_no_frames(run_.frames, run_.undecodable, run_.refused)}')

@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from semantic_vtr.core.detector import Detector
 from semantic_vtr.core.engine.detection_stage import make_detector
 from semantic_vtr.core.engine.mapping_stage import MappingStage, MappingStageConfig
 from semantic_vtr.core.engine.slam_stage import SlamStage, SlamStageConfig
@@ -48,29 +49,28 @@ class TeachRun:
                           list[Observation]]] = field(default_factory=list)
 
 
-def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
+def teach_from_bag(bag: str | Path, detector: Detector | None = None,
                    mapper_config: MapperConfig | None = None,
                    slam_config: SlamConfig | None = None, detections: str = 'detector',
                    mount: CameraMount | None = None,
                    max_frames: int | None = None,
-                   image_features_every: int = 0, detector_tiles: int = 0,
+                   image_features_every: int = 0,
                    keep_sightings: bool = False) -> TeachRun:
     """Build the teach map of a bag.
 
     Args:
+        detector: what detects the objects (default: :func:`make_detector`, the ``detector``
+            node's as config/detector.yaml sets it: its model, threshold, classes and tiles).
         detections: ``'detector'`` (run the ONNX model) or ``'ground_truth'`` (the bag's
             ``/ground_truth/detections``, for ablations in the simulator).
         image_features_every: > 0: keep ORB features of every n-th tracked frame's map points
             (``run.image_keyframes``, for the image-relocalisation baseline).
-        detector_tiles: > 1: the detector also looks at that many crops of each image (small
-            and far objects; ``DetectorConfig.tiles``).
         mount: the camera on the base (default: ``CameraMount()``, config/<node>.yaml's): the
             floor's orientation, the metric scale, the true camera positions of a simulation.
         keep_sightings: keep every frame's lifted sightings in ``run.sightings`` (to score the
             lifting itself, ``bench mapping``).
     """
     from semantic_vtr import conversions as cv
-    from semantic_vtr.core.detector import default_model_path
     from semantic_vtr.io.bag import deserialize
     streams = BagStreams(bag)
     assert streams.camera is not None
@@ -87,7 +87,7 @@ def teach_from_bag(bag: str | Path, model_path: str | Path | None = None,
             d = cv.msg_to_detections(deserialize(m))
             gt_dets[d.stamp_ns] = d
     else:
-        det = make_detector(model_path or default_model_path(), tiles=detector_tiles)
+        det = detector or make_detector()
     assert slam.slam is not None and mapping.mapper is not None
     run = TeachRun(TeachMap((), ()), mapping.mapper, slam.slam)
     orb = cv2.ORB_create() if image_features_every > 0 else None

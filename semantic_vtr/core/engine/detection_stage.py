@@ -7,7 +7,7 @@ import os
 
 from semantic_vtr.core.detector import (default_model_path, Detector, DetectorConfig, LAYOUTS,
                                         load_class_filter, load_class_names)
-from semantic_vtr.core.params import param
+from semantic_vtr.core.params import node_config, param
 
 __all__ = ['DetectionStageConfig', 'make_detector']
 
@@ -61,9 +61,11 @@ class DetectionStageConfig:
                                   nms_iou=self.nms_iou)
 
 
-def make_detector(model_path: str | os.PathLike[str] = '',
-                  class_filter: tuple[str, ...] | None = None, tiles: int = 0) -> Detector:
-    """The detector as the ``detector`` node makes it with its defaults (YOLOX-Nano, COCO-80
-    names, the indoor classes), with another model, class filter or tiles if given."""
-    cfg = DetectionStageConfig(model_path=str(model_path), tiles=tiles).detector_config()
-    return Detector(cfg if class_filter is None else replace(cfg, class_filter=class_filter))
+def make_detector(params_file: str | os.PathLike[str] | None = None,
+                  **overrides: object) -> Detector:
+    """The detector as the ``detector`` node makes it: its parameters from
+    ``config/detector.yaml`` (or ``params_file``) with ``overrides`` (``model_path``, ``tiles``,
+    ...), so that whatever detects in process (offline teach, the in-process repeat, the
+    benchmarks) detects as the graph does. ConfigError for a parameter gone wrong."""
+    return Detector(node_config(DetectionStageConfig, 'detector', overrides,
+                                params_file).detector_config())
