@@ -271,3 +271,32 @@ def test_a_teach_drive_that_does_not_finish_is_an_error_and_leaves_no_bag(short,
     with pytest.raises(ConfigError, match='did not reach the end of its route'):
         record_run(short, teach, out, max_duration_s=2.0)
     assert not out.exists()
+
+
+def test_a_furniture_model_is_converted_whole_or_not_at_all(tmp_path, caplog):
+    """The asset cache holds complete conversions only: a half-written one (an interrupted
+    run) is converted again, the conversion is renamed in when complete (no temporary left),
+    and a conversion another process installed meanwhile is kept (ours dropped)."""
+    import logging
+    from semantic_vtr.share import config_path
+    from semantic_vtr.sim import assets
+    if not (assets.FURNITURE_DIR / 'BlendSwap-CC-0.sh3f').is_file():
+        pytest.skip('sweethome3d-furniture not installed (make setup installs it)')
+    specs = assets.load_model_specs(config_path('sim_models.yaml'))
+    half = tmp_path / 'assets' / 'chair'
+    half.mkdir(parents=True)
+    (half / 'part0.obj').write_text('v 0 0')  # interrupted: no manifest
+    with caplog.at_level(logging.INFO, logger='semantic_vtr.sim.assets'):
+        got = assets.ensure_assets(specs, tmp_path, ['chair'])['chair']
+    assert 'converting furniture model chair' in caplog.text
+    assert got.directory == half and (half / 'manifest.json').is_file()
+    assert all((half / p['mesh']).stat().st_size > 1000 for p in got.parts)
+    assert sorted(p.name for p in (tmp_path / 'assets').iterdir()) == ['chair']
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger='semantic_vtr.sim.assets'):
+        assert assets.ensure_assets(specs, tmp_path, ['chair'])['chair'] == got
+    assert 'converting' not in caplog.text  # read from the cache
+    theirs = tmp_path / 'assets' / '.chair.other.tmp'
+    assets.convert_model(specs['chair'], theirs)
+    assets._install(theirs, half)  # a complete conversion is already there: ours is dropped
+    assert not theirs.exists() and assets._cached(half) is not None

@@ -9,12 +9,15 @@ PNG files (MuJoCo reads PNG only). The result is cached under ``<cache>/assets/<
 """
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 import io
 import json
 import logging
+import os
 from pathlib import Path
 import re
+import shutil
 from typing import Any
 import zipfile
 
@@ -293,27 +296,53 @@ def _from_manifest(directory: Path, manifest: dict[str, Any]) -> ConvertedModel:
                           manifest['name'])  # type: ignore[arg-type]
 
 
+def _cached(directory: Path) -> dict[str, Any] | None:
+    """The manifest of a complete conversion in ``directory`` (None: none, stale or partial)."""
+    try:
+        manifest = json.loads((directory / 'manifest.json').read_text())
+        if manifest.get('format') == _ASSET_FORMAT and all(
+                (directory / p['mesh']).is_file() for p in manifest['parts']):
+            return manifest
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        pass
+    return None
+
+
+def _install(tmp: Path, directory: Path) -> None:
+    """Move a finished conversion in ``tmp`` to ``directory`` in one rename, a stale one there
+    moved aside first; if another process installed its own meanwhile, ours is dropped."""
+    if directory.exists() and _cached(directory) is None:
+        old = directory.with_name(f'.{directory.name}.{os.getpid()}.old')
+        with contextlib.suppress(OSError):
+            directory.rename(old)
+        shutil.rmtree(old, ignore_errors=True)
+    try:
+        tmp.rename(directory)
+    except OSError:  # another process's complete conversion is there now
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def ensure_assets(specs: dict[str, ModelSpec], cache_dir: Path, keys: list[str] | None = None,
                   furniture_dir: Path = FURNITURE_DIR) -> dict[str, ConvertedModel]:
-    """Converted models for ``keys`` (default all), converting only those not yet cached."""
+    """Converted models for ``keys`` (default all), converting only those not yet cached. A
+    conversion is written to a directory of its own and renamed into the cache when complete,
+    so that an interrupted one or two benchmarks started together never leave a model half
+    written."""
     out = {}
     for key in keys if keys is not None else list(specs):
         if key not in specs:
             raise ConfigError(f'unknown furniture model {key!r} (see config/sim_models.yaml)')
         directory = cache_dir / 'assets' / key
-        manifest_path = directory / 'manifest.json'
-        manifest = None
-        if manifest_path.is_file():
-            try:
-                manifest = json.loads(manifest_path.read_text())
-                if manifest.get('format') != _ASSET_FORMAT or not all(
-                        (directory / p['mesh']).is_file() for p in manifest['parts']):
-                    manifest = None
-            except (OSError, ValueError, KeyError):
-                manifest = None
+        manifest = _cached(directory)
         if manifest is None:
             LOG.info('converting furniture model %s', key)
-            out[key] = convert_model(specs[key], directory, furniture_dir)
-        else:
-            out[key] = _from_manifest(directory, manifest)
+            tmp = directory.with_name(f'.{key}.{os.getpid()}.tmp')
+            shutil.rmtree(tmp, ignore_errors=True)
+            convert_model(specs[key], tmp, furniture_dir)
+            _install(tmp, directory)
+            manifest = _cached(directory)
+            if manifest is None:
+                raise ConfigError(f'furniture model {key!r}: the conversion in {directory} '
+                                  f'is incomplete')
+        out[key] = _from_manifest(directory, manifest)
     return out
