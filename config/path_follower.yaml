@@ -11,6 +11,7 @@ path_follower:
     heading_tolerance_deg: 2.0  # then aligned to the final heading within this
     stale_timeout_s: 0.5        # stop when the pose is older than this
     max_future_s: 0.2           # ... or stamped more than this ahead of the node clock
+    align_on_odometry_s: 15.0   # the final turn on the spot goes on on the wheel odometry this long after the last pose while SLAM or the fix is lost (0: stop and search)
     recovery_after_s: 2.0       # relocalisation or SLAM tracking lost this long: search with the slow arc (< 0: stay stopped)
     recovery_max_s: 30.0        # then give up (zero velocity, GAVE_UP on vtr/status)
     initial_motion_max_s: 80.0  # the search motion before the first fix: a slow arc (radius 0.4 m),

@@ -76,6 +76,10 @@ def test_a_new_slam_map_drops_the_prior_and_what_was_mapped():
     empty = SemanticMapMessage(2, 'slam_map', (), extras={'slam_map_id': 1})
     assert not stage.on_map(empty).ok
     assert stage.relocalizer.last is None and stage.locate(camera_at(0.0), 3) is None
+    # told by SLAM's map id before a live map of the new map comes: nothing placed either
+    assert stage.on_map(live_map(teach, 4)).ok and stage.locate(camera_at(0.0), 5) is not None
+    assert stage.new_map(1) and not stage.new_map(1)
+    assert stage.locate(camera_at(0.0), 5) is None and stage.result is None
     mapping = MappingStage(MappingStageConfig(), CAM)
     assert not mapping.new_map(0) and mapping.new_map(1) and mapping.slam_map_id == 1
 
@@ -161,6 +165,28 @@ def test_a_pose_is_carried_by_the_odometry_to_the_control_step():
     assert stage.pose_at(5.0) == base  # nothing to carry
     stage.on_pose(camera_at(1.0, 0.2), 4.0)  # older than any sample
     assert stage.pose_at(5.3) == stage.pose
+
+
+def test_a_pose_is_carried_longer_than_the_odometry_history_spans():
+    """The odometry at a pose's instant is kept with the pose once samples bracket it, so the
+    final turn on the spot can go on on the odometry for longer than the history's 3 s; the
+    step tells the follower that the pose was carried."""
+    stage = following()
+    stage.set_teach_scale(1.0)
+    stage.on_pose(camera_at(1.0, 0.2), 5.0)
+    base = stage.pose
+    assert base is not None
+    stage.on_odometry(4_950_000_000, 0.0, 0.0, 0.0)
+    assert stage.carried_pose(5.2) == (base, False)  # nothing at 5.2 s yet
+    stage.on_odometry(5_050_000_000, 0.0, 0.0, 0.0)
+    for k in range(1, 101):  # 10 s turning on the spot at 0.1 rad/s
+        stage.on_odometry(5_050_000_000 + k * 100_000_000, 0.0, 0.0, 0.01 * k)
+        pose, carried = stage.carried_pose(5.05 + 0.1 * k)
+        assert carried and pose == pytest.approx((base[0], base[1], base[2] + 0.01 * k))
+    stage.on_pose(camera_at(1.0, 0.2), 15.0)  # a new pose: carried from its own instant
+    p = stage.pose
+    assert p is not None  # 15.0 s is half way from 0.99 to 1.0 rad: 0.005 rad to 15.05 s
+    assert stage.carried_pose(15.05) == (pytest.approx((p[0], p[1], p[2] + 0.005)), True)
 
 
 def test_repeat_configs_pick_the_system_and_the_mount_everywhere():

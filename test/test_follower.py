@@ -434,3 +434,50 @@ def test_a_corrected_fix_while_aligning_sends_it_back_to_the_end_point():
     state, _ = drive(f, (end[0], end[1] - 0.5, 0.4))
     assert f.state == FollowerState.ARRIVED
     assert math.hypot(state.x - end[0], state.y - end[1]) < 0.04
+
+
+def test_the_final_turn_goes_on_on_the_wheel_odometry_when_slam_or_the_fix_is_lost():
+    """At the end point, turning on the spot to the final heading, SLAM loses track (as a
+    monocular SLAM does turning in place, facing what the teach run never saw): the turn goes
+    on on the pose the wheel odometry carries from the last fix and arrives, where it used to
+    stop and search away from the end; without odometry, or too long after the last pose, it
+    stops and searches as elsewhere."""
+    end = (3.0, 2.0)
+    cfg = FollowerConfig(recovery_after_s=1.0)
+    f = GoalFollower(l_path(), cfg)
+    assert f.step(0.0, (*end, 0.0), 0.0, relocalised=True).state == FollowerState.ALIGNING
+    base = KobukiBase(RobotConfig(), *end, 0.0)
+    t, c = 0.0, None
+    for _ in range(200):  # the last pose at t = 0, carried by the odometry from then on
+        t += 0.05
+        s = base.state
+        c = f.step(t, (s.x, s.y, s.yaw), 0.0, relocalised=True, slam_ok=False,
+                   pose_on_odometry=True)
+        if c.state != FollowerState.ALIGNING:
+            break
+        assert c.linear_mps == 0.0 and c.angular_rps > 0  # turning left, on the spot
+        assert 'on the wheel odometry: SLAM tracking lost' in c.reason
+        base.command(c.linear_mps, c.angular_rps, t)
+        for _ in range(5):
+            base.step(0.01, t)
+    assert c is not None and c.state == FollowerState.ARRIVED
+    assert abs(math.remainder(base.state.yaw - math.pi / 2, 2 * math.pi)) < math.radians(3)
+    assert math.hypot(base.state.x - end[0], base.state.y - end[1]) < 1e-6
+    # no odometry to carry the pose: a stop at once, then the search
+    g = GoalFollower(l_path(), cfg)
+    g.step(0.0, (*end, 0.0), 0.0, relocalised=True)
+    lost = [g.step(0.05 * k, (*end, 0.0), 0.0, relocalised=False) for k in range(1, 40)]
+    assert lost[0].state == FollowerState.STOPPED and lost[0].angular_rps == 0.0
+    assert lost[-1].state == FollowerState.RECOVERING
+    # carried too long (align_on_odometry_s after its pose): stop
+    h = GoalFollower(l_path(), FollowerConfig(align_on_odometry_s=1.0))
+    h.step(0.0, (*end, 0.0), 0.0, relocalised=True)
+    c = h.step(0.5, (*end, 0.1), 0.0, relocalised=False, pose_on_odometry=True)
+    assert c.state == FollowerState.ALIGNING and 'no fix' in c.reason
+    c = h.step(1.5, (*end, 0.2), 0.0, relocalised=False, pose_on_odometry=True)
+    assert c.state == FollowerState.STOPPED and c.angular_rps == 0.0
+    # not aligning yet (driving): a lost fix stops as before, odometry or not
+    d = GoalFollower(l_path(), cfg)
+    d.step(0.0, (0.0, 0.0, 0.0), 0.0, relocalised=True)
+    c = d.step(0.05, (0.0, 0.0, 0.0), 0.0, relocalised=False, pose_on_odometry=True)
+    assert c.state == FollowerState.STOPPED and c.linear_mps == 0.0

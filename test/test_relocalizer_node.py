@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from std_msgs.msg import String
+from std_msgs.msg import String, UInt32
 from geometry_msgs.msg import PoseStamped
 
 from semantic_vtr import conversions as cv
@@ -78,7 +78,13 @@ def test_relocalizer_node_drops_the_prior_on_a_new_slam_map(ros_context, tmp_pat
             case.repeat.ids, case.repeat.labels, case.repeat.positions))
         node._on_map(cv.semantic_map_to_msg(SemanticMapMessage(1, 'slam_map', objs)))
         assert node.result.ok and node.stage.relocalizer.last is not None
-        # SLAM started map 1: the mapper's map is empty, the old prior must not survive
+        assert node.stage.locate(np.eye(4), 10**12) is not None
+        # slam/map_id: SLAM started map 1; before any live map of it, no pose of the new
+        # map's frame is placed with the old map's estimate
+        node._on_map_id(UInt32(data=1))
+        assert node.stage.slam_map_id == 1 and node.stage.locate(np.eye(4), 10**12) is None
+        assert node.stage.relocalizer.last is None and node.stage.result is None
+        # the mapper's map of it is empty; the old prior must not survive
         node._on_map(cv.semantic_map_to_msg(SemanticMapMessage(
             2, 'slam_map', (), extras={'slam_map_id': 1, 'scale_source': 'floor'})))
         assert node.stage.slam_map_id == 1 and node.stage.relocalizer.last is None

@@ -68,6 +68,15 @@ class FollowerConfig:
     rotate_in_place_rad: float = math.radians(60.0)
     stale_timeout_s: float = field(default=0.5, metadata=param(
         'Stop when the pose is older than this.', 's', (0.05, 10.0), live=True))
+    # the final turn on the spot: monocular SLAM loses track turning in place, most of all at
+    # a backward repeat's end where the camera faces what the teach run never saw, and the
+    # search that followed drove the robot off the end point again and again (generated world
+    # 4: 0.07 m from the end, still turning at the time limit); the wheel odometry's heading
+    # over a turn on the spot is good to about a degree
+    align_on_odometry_s: float = field(default=15.0, metadata=param(
+        'Aligning to the final heading, the turn on the spot goes on on the wheel odometry from '
+        'the last pose while SLAM tracking or the fix is lost, up to this long after that pose '
+        '(0: stop and search as elsewhere).', 's', (0.0, 60.0), live=True))
     # a pose stamped further than this ahead of the node's clock is not trusted (stale)
     max_future_s: float = field(default=0.2, metadata=param(
         "Stop when the pose is stamped more than this ahead of the node's clock.", 's',
@@ -279,7 +288,8 @@ class GoalFollower:
     def step(self, now_s: float, pose: tuple[float, float, float] | None,
              pose_stamp_s: float | None, relocalised: bool, slam_ok: bool = True,
              external_stop: bool = False, free_ahead_m: float | None = None,
-             feature_balance: float | None = None, bumper: int = 0) -> Command:
+             feature_balance: float | None = None, bumper: int = 0,
+             pose_on_odometry: bool = False) -> Command:
         """One control step.
 
         Args:
@@ -295,6 +305,8 @@ class GoalFollower:
             feature_balance: (left - right) / all of the image features SLAM tracks, if
                 known: the search's first turn goes toward the side with more of them.
             bumper: the bumper bits pressed since the last step (0: none, or no bumper).
+            pose_on_odometry: ``pose`` was carried from its stamp to ``now_s`` by the wheel
+                odometry (the final turn may go on on it, ``align_on_odometry_s``).
         """
         dt = 0.05 if self._last_t is None else max(1e-3, min(0.5, now_s - self._last_t))
         self._last_t = now_s
@@ -318,6 +330,10 @@ class GoalFollower:
             return bumped
         if not self.ever_relocalised and not relocalised:
             return self._initial_motion(now_s, dt, slam_ok, feature_balance)
+        aligning = self._align_on_odometry(now_s, pose, pose_stamp_s, relocalised, slam_ok,
+                                           pose_on_odometry, dt)
+        if aligning is not None:
+            return aligning
         if not relocalised or not slam_ok:
             # a stop at once, then the slow search: standing, SLAM could not initialise
             # again (it needs parallax) nor the relocaliser see anything new
@@ -509,6 +525,39 @@ class GoalFollower:
                          (f' ({hold}: turning in place)' if hold else '') +
                          ('' if slam_ok else ' (SLAM not tracking)'), dt)
 
+    def _align_on_odometry(self, now_s: float, pose: tuple[float, float, float] | None,
+                           pose_stamp_s: float | None, relocalised: bool, slam_ok: bool,
+                           on_odometry: bool, dt: float) -> Command | None:
+        """Aligning to the final heading with SLAM tracking or the fix lost (or the pose
+        stale): the turn on the spot on the pose the wheel odometry carried from the last fix,
+        within ``align_on_odometry_s`` of it; None when that does not apply."""
+        cfg = self.config
+        fresh = pose_stamp_s is not None and now_s - pose_stamp_s <= cfg.stale_timeout_s
+        if self.state != FollowerState.ALIGNING or (relocalised and slam_ok and fresh) or \
+                not on_odometry or pose is None or pose_stamp_s is None or \
+                not all(math.isfinite(v) for v in pose) or \
+                not 0.0 <= now_s - pose_stamp_s <= cfg.align_on_odometry_s:
+            return None
+        self._lost_since = None
+        dist_end_m = self._to_m(float(np.linalg.norm(self.route.xy[-1] - np.array(pose[:2]))))
+        return self._align(float(pose[2]), dist_end_m, dt, ' (on the wheel odometry: ' + (
+            'SLAM tracking lost' if not slam_ok else 'no fix' if not relocalised else
+            'pose stale') + ')')
+
+    def _align(self, yaw: float, dist_end_m: float, dt: float, note: str = '') -> Command:
+        """The turn on the spot to the final heading, ARRIVED within its tolerance."""
+        cfg = self.config
+        err = float(wrap_angle(self.final_heading - yaw))
+        if abs(err) < cfg.heading_tolerance_rad:
+            self.state = FollowerState.ARRIVED
+            return self._out(0.0, 0.0, 'arrived' + note, dt, dist_end=dist_end_m)
+        self.state = FollowerState.ALIGNING
+        w = float(np.clip(2.0 * err, -cfg.max_angular_rps, cfg.max_angular_rps))
+        if abs(w) < 0.15:
+            w = math.copysign(0.15, err)
+        return self._out(0.0, w, 'aligning to the final heading' + note, dt,
+                         dist_end=dist_end_m)
+
     def _drive(self, xy: NDArray[np.float64], yaw: float, dt: float) -> Command:
         cfg, route = self.config, self.route
         s_here = route.project(xy[None])
@@ -527,15 +576,7 @@ class GoalFollower:
         if (self.state == FollowerState.ALIGNING and dist_end_m < cfg.realign_distance_m) or (
                 (dist_end_m < cfg.arrival_tolerance_m or passed) and
                 self.progress > route.along[-1] - self._spacing_units()):
-            err = float(wrap_angle(self.final_heading - yaw))
-            if abs(err) < cfg.heading_tolerance_rad:
-                self.state = FollowerState.ARRIVED
-                return self._out(0.0, 0.0, 'arrived', dt, dist_end=dist_end_m)
-            self.state = FollowerState.ALIGNING
-            w = float(np.clip(2.0 * err, -cfg.max_angular_rps, cfg.max_angular_rps))
-            if abs(w) < 0.15:
-                w = math.copysign(0.15, err)
-            return self._out(0.0, w, 'aligning to the final heading', dt, dist_end=dist_end_m)
+            return self._align(yaw, dist_end_m, dt)
         self.state = FollowerState.DRIVING
         # the goal point: about one spacing ahead of the progress along the route
         assert self.goal_s is not None

@@ -83,6 +83,11 @@ class OdometryHistory:
             self._poses.popleft()
         return True
 
+    @property
+    def newest_ns(self) -> int | None:
+        """The newest sample's stamp (None: no sample)."""
+        return self._stamps[-1] if self._stamps else None
+
     def at(self, stamp_ns: int) -> tuple[float, float, float] | None:
         """The base pose at ``stamp_ns`` (:func:`odometry_at`), None where unknown."""
         if not self._stamps:

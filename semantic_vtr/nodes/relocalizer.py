@@ -2,8 +2,11 @@
 thin adapter around :class:`~semantic_vtr.core.engine.LocalizationStage`).
 
 Subscribes ``slam/keyframes`` (the repeat keyframes, for the view check: a fix is refused when
-too many teach objects it puts in view were not seen), ``slam/pose`` (PoseStamped in
-``slam_map``) and ``semantic_map`` (the mapper's live repeat map, JSON, transient-local).
+too many teach objects it puts in view were not seen), ``slam/map_id`` (std_msgs/UInt32,
+latched: a new one voids the estimates so far, no pose is placed until a live map of the new
+SLAM map is relocalised, and ``vtr/relocalization`` says NOT_RELOCALISED at once),
+``slam/pose`` (PoseStamped in ``slam_map``) and ``semantic_map`` (the mapper's live repeat map,
+JSON, transient-local).
 Publishes ``vtr/relocalization`` (JSON: state, reason, transform, matches, inliers, residual,
 confidence; transient-local) on each live map, ``vtr/pose`` (the camera pose in ``teach_map``,
 stamped with the SLAM pose stamp; only while RELOCALISED: placed with the newest estimate from a
@@ -33,7 +36,7 @@ from nav_msgs.msg import Odometry, Path
 import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-from std_msgs.msg import Float64, String
+from std_msgs.msg import Float64, String, UInt32
 from tf2_msgs.msg import TFMessage
 from vision_msgs.msg import Detection3DArray
 from visualization_msgs.msg import MarkerArray
@@ -82,6 +85,8 @@ class RelocalizerNode(GuardedCallbacks, Node):
         # the keyframes before a live map of the same frame (one wait with both: this order)
         group = MutuallyExclusiveCallbackGroup()
         self.create_subscription(Path, 'slam/keyframes', self._on_keyframes, latched_qos(),
+                                 callback_group=group)
+        self.create_subscription(UInt32, 'slam/map_id', self._on_map_id, latched_qos(),
                                  callback_group=group)
         self.create_subscription(PoseStamped, 'slam/pose', self._on_pose, reliable_qos(),
                                  callback_group=group)
@@ -180,6 +185,15 @@ class RelocalizerNode(GuardedCallbacks, Node):
         if result.state != RelocState.RELOCALISED:
             self.get_logger().info(f'{result.state.value}: {result.reason}',
                                    throttle_duration_sec=2.0)
+
+    def _on_map_id(self, msg: UInt32) -> None:
+        if not self.stage.new_map(int(msg.data)):
+            return
+        why = f'SLAM started map {msg.data}: relocalising anew (the fix was in the old frame)'
+        self.get_logger().warning(why)
+        self.pub_result.publish(String(data=RelocalizationResult(
+            RelocState.NOT_RELOCALISED, why, method=self.config.method).to_message(
+                self.get_clock().now().nanoseconds).to_json()))
 
     def _on_keyframes(self, msg: Path) -> None:
         try:

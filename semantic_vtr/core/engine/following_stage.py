@@ -7,7 +7,10 @@ mount's ``forward_m`` behind each, in teach-map units once the teach map's metri
 image's instant, which at real time is 0.1-0.5 s behind the control step (SLAM and the
 relocaliser take that long): the step carries it to its own instant by the wheel odometry since
 (:meth:`FollowingStage.pose_at`), so that the robot does not turn past the route's heading by
-what it turned meanwhile. Every input keeps its newest value; bumper presses are held until the
+what it turned meanwhile. The odometry at a pose's instant is kept with it, so that a pose
+can be carried for longer than the odometry history spans (the final turn on the spot goes on
+on the wheel odometry when SLAM or the relocaliser lose it: ``FollowerConfig.
+align_on_odometry_s``). Every input keeps its newest value; bumper presses are held until the
 next step takes them. A step at a time no later than the last one returns the last command (a
 clock that did not move, as at a timer's first tick on simulated time).
 """
@@ -66,6 +69,7 @@ class FollowingStage:
         self.objects_xy: NDArray[np.float64] | None = None
         self.pose: tuple[float, float, float] | None = None  # the base, teach map
         self.pose_stamp_s: float | None = None
+        self._pose_odom: tuple[float, float, float] | None = None  # the odometry at its stamp
         self.relocalised = False
         self.tracking = True
         self.free_ahead_m: float | None = None
@@ -126,6 +130,7 @@ class FollowingStage:
         else:
             self.pose = self.config.mount.base_pose(T_teach_cam, self.metric_scale)
         self.pose_stamp_s = float(stamp_s)
+        self._pose_odom = None
 
     def on_relocalization(self, state: str, confidence: float = 1.0) -> None:
         """The relocaliser's state and confidence (a baseline without one: 1)."""
@@ -158,15 +163,23 @@ class FollowingStage:
         two instants (the newest sample up to ``now_s``); the pose as it came where the
         odometry does not reach both instants, the teach map has no metric scale, or the pose
         is not finite or not older than ``now_s``."""
+        return self.carried_pose(now_s)[0]
+
+    def carried_pose(self, now_s: float) -> tuple[tuple[float, float, float] | None, bool]:
+        """:meth:`pose_at`, and whether the odometry carried it to ``now_s``."""
         p, t, upm = self.pose, self.pose_stamp_s, self.metric_scale
         if p is None or t is None or upm is None or not now_s > t or \
                 not all(math.isfinite(v) for v in p):
-            return p
-        a = self.odometry.at(int(round(t * 1e9)))
+            return p, False
+        t_ns = int(round(t * 1e9))
+        a = self._pose_odom or self.odometry.at(t_ns)
+        newest = self.odometry.newest_ns
+        if self._pose_odom is None and a is not None and newest is not None and newest >= t_ns:
+            self._pose_odom = a  # bracketed by samples: it will not change, keep it
         b = self.odometry.at(int(round(now_s * 1e9)))
         if a is None or b is None:
-            return p
-        return carry(p, a, b, 1.0 / upm)
+            return p, False
+        return carry(p, a, b, 1.0 / upm), True
 
     def step(self, now_s: float) -> Command:
         """One control step at the node clock's ``now_s``."""
@@ -176,9 +189,11 @@ class FollowingStage:
             cmd = Command(0.0, 0.0, FollowerState.WAITING, 'no taught path yet')
         else:
             bumper, self.bumper = self.bumper, 0
-            cmd = self.follower.step(now_s, self.pose_at(now_s), self.pose_stamp_s,
+            pose, on_odometry = self.carried_pose(now_s)
+            cmd = self.follower.step(now_s, pose, self.pose_stamp_s,
                                      self.relocalised, self.tracking, self.stop,
-                                     self.free_ahead_m, self.feature_balance, bumper)
+                                     self.free_ahead_m, self.feature_balance, bumper,
+                                     on_odometry)
         if not (math.isfinite(cmd.linear_mps) and math.isfinite(cmd.angular_rps)):
             cmd = Command(0.0, 0.0, FollowerState.STOPPED, 'non-finite command: stopped')
         self._last = (now_s, cmd)

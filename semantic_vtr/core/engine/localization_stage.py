@@ -102,18 +102,22 @@ class LocalizationStage:
         self.keyframes = None if keyframes is None else \
             np.asarray(keyframes, dtype=np.float64).reshape(-1, 4, 4)
 
-    def _new_map(self, map_id: int) -> None:
+    def new_map(self, map_id: int) -> bool:
+        """SLAM's map id (``slam/map_id``, or a live map's); a new one voids the estimates so
+        far (they place poses of the old map's frame): no pose is located until a live map of
+        the new one is relocalised. True if it was new."""
+        if map_id == self.slam_map_id:
+            return False
         self.slam_map_id = map_id
         self.relocalizer.reset()
         self.result = None
         self._results.clear()
         self.keyframes = None  # the old map's; the new ones follow
+        return True
 
     def on_map(self, live: SemanticMapMessage) -> RelocalizationResult:
         """Relocalise the live map (and keep the result for the poses of later frames)."""
-        map_id = live.extras.get('slam_map_id', 0)
-        if map_id != self.slam_map_id:  # the repeat map was started anew: the prior is void
-            self._new_map(map_id)
+        self.new_map(live.extras.get('slam_map_id', 0))  # started anew: the prior is void
         source, scale = live.extras.get('scale_source') or 'odometry', live.metric_scale
         self.warning = ''
         if source not in SCALE_SOURCES:

@@ -106,6 +106,7 @@ class RepeatEngine:
         f.on_feature_balance(step.feature_balance)
         if self.mapping.new_map(step.map_id):
             self.result = None
+        self.localization.new_map(step.map_id)  # as the relocalizer node hears slam/map_id
         if step.keyframes is not None:
             self.mapping.set_keyframes(step.keyframes)
             self.localization.set_keyframes(keyframe_matrices(step.keyframes))
