@@ -124,6 +124,44 @@ def test_with_odometry_a_long_loss_is_bridged_in_the_same_map():
     assert rmse < 0.06
 
 
+def test_a_bridge_on_a_search_arc_turns_and_moves_as_the_wheels_do():
+    """The repeat's search arc (0.12 m/s, 0.3 rad/s: radius 0.4 m) with the camera covered for
+    3 s: the map goes on from the dead-reckoned pose, and the new segment's motion agrees with
+    the wheel odometry's. (In the lab the essential matrix's relative pose, used before, did
+    as well; in generated world 4, facing a wall at a backward end, it turned 10 % too far,
+    its steps a third of the wheels': docs/benchmarks.md, session 15.)"""
+    import math
+    from semantic_vtr.core.engine import SlamStage, SlamStageConfig
+    from semantic_vtr.io.sim_recorder import plan_runs
+    from semantic_vtr.sim.scenario import load_scenario, resolve_scenario
+    from semantic_vtr.sim.simulator import Simulator
+    sc = load_scenario(resolve_scenario('lab')).for_repeat()
+    sim = Simulator(sc, start=plan_runs(sc, ['fwd01'])[0].start, seed=0, ground_truth=False)
+    stage = SlamStage(SlamStageConfig(), sim.camera)
+    after = []
+    try:
+        sim.command(0.12, 0.3)
+        for k in range(110):
+            frame = sim.advance_to_next_frame()
+            for o in sim.pop_odometry():
+                stage.on_odometry(o.stamp_ns, *o.pose)
+            sim.command(0.12, 0.3)
+            gray = cv2.cvtColor(frame.image_bgr, cv2.COLOR_BGR2GRAY)
+            step = stage.process(np.zeros_like(gray) if 40 <= k < 70 else gray, frame.stamp_ns)
+            T, odo = step.frame.T_map_cam, stage.odometry.at(frame.stamp_ns)
+            if k >= 70 and T is not None and stage.slam.bridges and odo is not None:
+                after.append((math.atan2(T[1, 2], T[0, 2]), T[:2, 3] * step.metric_scale,
+                              odo[2], np.array(camera_position_from_base(odo, 0.10))))
+    finally:
+        sim.close()
+    assert stage.slam.bridges == 1 and stage.slam.map_id == 0 and len(after) >= 20
+    (ya, pa, oya, opa), (yb, pb, oyb, opb) = after[0], after[-1]
+    turned_slam = math.degrees(math.remainder(yb - ya, 2 * math.pi))
+    turned_odom = math.degrees(math.remainder(oyb - oya, 2 * math.pi))
+    assert turned_slam == pytest.approx(turned_odom, abs=2.0)
+    assert np.linalg.norm(pb - pa) == pytest.approx(np.linalg.norm(opb - opa), rel=0.15)
+
+
 def test_without_a_usable_essential_matrix_odometry_gives_the_initial_pose(monkeypatch):
     """On a turning arc the homography often explains the image motion and two-view
     initialisation waits; with wheel odometry the relative pose comes from the wheels once the

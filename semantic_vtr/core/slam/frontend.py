@@ -425,10 +425,14 @@ class MonoSlam:
         # the relative pose in map units: the map's when bridged, metres for a new map
         metres_per_unit = self.metric_scale if bridged and self.metric_scale else 1.0
         source = 'E'
-        if why:  # the relative pose from wheel odometry instead, once the camera moved enough
+        # bridged, the relative pose from the wheel odometry too (where the reference frame
+        # is came from it): on a search arc the essential matrix of a 0.1 m baseline turned
+        # 10 % too far and the segment's depths with it (its steps a third of the odometry's)
+        if why or bridged:  # from the odometry, once the camera moved enough
             if self.ref_base_odom is None or self.last_base_odom is None or \
                     baseline_m < cfg.odometry_min_baseline_m:
-                return self._empty(stamp_ns, f'initialising: {why}, waiting for parallax')
+                return self._empty(stamp_ns, f'initialising: {why or "bridged"}, waiting for '
+                                             'parallax')
             rel = _moved(np.eye(4), self.ref_base_odom, self.last_base_odom, metres_per_unit,
                          self.T_map_c0, cfg.mount.forward_m)
             inl = np.ones(len(p0), bool)
@@ -437,8 +441,6 @@ class MonoSlam:
             n_good, R, t, pmask = cv2.recoverPose(E, p0, p1, self.K, mask=emask.copy())
             rel = np.eye(4)
             rel[:3, :3], rel[:3, 3] = R, t.reshape(3)
-            if bridged:
-                rel[:3, 3] *= baseline_m / metres_per_unit
             inl = pmask.reshape(-1) > 0
         T2 = rel @ T1
         X, good = self._triangulate(T1, T2, p0, p1)
