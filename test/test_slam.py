@@ -162,6 +162,36 @@ def test_a_bridge_on_a_search_arc_turns_and_moves_as_the_wheels_do():
     assert np.linalg.norm(pb - pa) == pytest.approx(np.linalg.norm(opb - opa), rel=0.15)
 
 
+def test_a_map_that_stops_moving_as_the_wheels_do_is_continued_from_the_odometry():
+    """Healthy tracking on the lab's teach drive agrees with the wheel odometry all the way (no
+    check fires); when the two part -- here the wheels report 1.6 x the distance from frame 150
+    on, as a SLAM segment with wrong depths moved a third of the wheels' -- the map is
+    continued from the odometry (a bridge from the last keyframe that agreed), in the same map.
+    """
+    s = BagStreams(BAGS / 'lab_teach.mcap')
+    for stretch in (1.0, 1.6):
+        slam = MonoSlam(s.camera)
+        messages, origin = [], None
+        for k, fr in enumerate(s.frames()):
+            if k >= 260:
+                break
+            odom = fr.odom
+            if k >= 150:
+                origin = origin or odom
+                odom = (origin[0] + stretch * (odom[0] - origin[0]),
+                        origin[1] + stretch * (odom[1] - origin[1]), odom[2])
+            out = slam.process(cv2.cvtColor(fr.image_bgr, cv2.COLOR_BGR2GRAY), fr.stamp_ns,
+                               odom)
+            messages.append(out.message)
+        parted = [m for m in messages if 'wheel odometry' in m]
+        assert slam.map_id == 0 and slam.state == SlamState.TRACKING
+        if stretch == 1.0:
+            assert not parted and slam.bridges == 0
+        else:
+            assert parted and slam.bridges >= 1, messages[150:]
+            assert 'from where the wheels put it' in parted[0]
+
+
 def test_without_a_usable_essential_matrix_odometry_gives_the_initial_pose(monkeypatch):
     """On a turning arc the homography often explains the image motion and two-view
     initialisation waits; with wheel odometry the relative pose comes from the wheels once the

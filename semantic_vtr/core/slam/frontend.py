@@ -84,6 +84,19 @@ class SlamConfig:
     odometry_bridge_after_frames: int = field(default=20, metadata=param(
         'Lost this many frames with odometry: continue the map from the dead-reckoned pose '
         'instead of starting a new one (0: never).', 'frames', (0, 100000)))
+    # with a metric scale and the odometry heading: over the last odometry_check_m of the
+    # wheels' travel (or odometry_check_turn_rad of turning) the keyframes must have moved as
+    # the wheels say, within odometry_check_tol_m + odometry_check_rel of the distance and
+    # odometry_check_tol_rad + odometry_check_rel of the turn; else the map is continued from
+    # the odometry (a bridge from the last keyframe that agreed). A segment whose depths were
+    # wrong tracked on steadily -- steps a third of the wheels' -- and the relocalised pose
+    # drifted 0.9 m in 7 s (generated world 4); healthy tracking agrees to < 1 deg and a few
+    # mm a keyframe. 0: no check.
+    odometry_check_m: float = 0.3
+    odometry_check_turn_rad: float = math.radians(30.0)
+    odometry_check_tol_m: float = 0.04
+    odometry_check_tol_rad: float = math.radians(4.0)
+    odometry_check_rel: float = 0.15
     relocalisation_keyframes: int = 30
     # a pose from PnP must be plausible for a camera on a ground robot: the inlier points in
     # front of it, the camera level like the keyframes (it turns about the vertical only), near
@@ -159,6 +172,7 @@ class _Keyframe:
     kp_ids: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
     descriptors: NDArray[np.uint8] | None = None
     odom_xy: tuple[float, float] | None = None
+    base_odom: tuple[float, float, float] | None = None  # the base (x, y, yaw) then
 
 
 def _inv(T: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -461,8 +475,10 @@ class MonoSlam:
         self._segment_start = n
         ids = self._new_points(X[good])
         self.keyframes += [
-            _Keyframe(n, self.ref_stamp, T1, ids.copy(), p0[good].copy(), odom_xy=self.ref_odom),
-            _Keyframe(n + 1, stamp_ns, T2, ids.copy(), p1[good].copy(), odom_xy=self.last_odom)]
+            _Keyframe(n, self.ref_stamp, T1, ids.copy(), p0[good].copy(), odom_xy=self.ref_odom,
+                      base_odom=self.ref_base_odom),
+            _Keyframe(n + 1, stamp_ns, T2, ids.copy(), p1[good].copy(), odom_xy=self.last_odom,
+                      base_odom=self.last_base_odom)]
         self.mp[:] = -1
         self.mp[np.flatnonzero(good)] = ids
         self.kf_of[:] = n + 1
@@ -534,6 +550,13 @@ class MonoSlam:
         kf = self._need_keyframe(n_in)
         if kf:
             self._insert_keyframe(gray, stamp_ns)
+            why = self._disagrees_with_odometry()
+            if why:
+                LOG.warning('the map disagrees with the wheel odometry (%s): continuing it '
+                            'from the odometry', why)
+                self._start_bridge()
+                return self._empty(stamp_ns, f'tracking lost: {why}, bridging from the '
+                                             'wheel odometry')
         state = self.state
         out = self._output(stamp_ns, n_in, kf, f'tracking: {n_in} inliers')
         if state == SlamState.RELOCALISED:
@@ -555,7 +578,8 @@ class MonoSlam:
         kf_index = len(self.keyframes)
         tracked = np.flatnonzero(self.mp >= 0)
         kf = _Keyframe(kf_index, stamp_ns, self.T_cw.copy(), self.mp[tracked].copy(),
-                       self.pts[tracked].astype(np.float64).copy(), odom_xy=self.last_odom)
+                       self.pts[tracked].astype(np.float64).copy(), odom_xy=self.last_odom,
+                       base_odom=self.last_base_odom)
         self.map_nobs[self.mp[tracked]] += 1
         # triangulate tracks without a map point against the keyframe where they started
         cand = np.flatnonzero((self.mp < 0) & (self.kf_of >= 0) & (self.kf_of < kf_index))
@@ -786,6 +810,43 @@ class MonoSlam:
         T_a, odom_a = self._anchor
         return _moved(T_a, odom_a, self.last_base_odom, self.metric_scale, self.T_map_c0,
                       self.cfg.mount.forward_m)
+
+    def _disagrees_with_odometry(self) -> str:
+        """Why the current segment's newest keyframe is not where the wheel odometry puts it
+        from the latest keyframe ``odometry_check_m`` (or ``odometry_check_turn_rad``) of
+        travel before it ('' when it agrees or cannot be checked). On a disagreement the
+        dead reckoning's anchor is that earlier keyframe."""
+        cfg = self.cfg
+        seg = self.keyframes[self._segment_start:]
+        if cfg.odometry_check_m <= 0 or not self.metric_scale or len(seg) < 2 or \
+                seg[-1].base_odom is None:
+            return ''
+        b = seg[-1]
+        assert b.base_odom is not None
+        fwd = cfg.mount.forward_m
+        pb = np.array(camera_position_from_base(b.base_odom, fwd))
+        for a in reversed(seg[:-1]):
+            if a.base_odom is None:
+                return ''
+            travel = float(np.linalg.norm(pb - camera_position_from_base(a.base_odom, fwd)))
+            turn = abs(float(wrap_angle(b.base_odom[2] - a.base_odom[2])))
+            if travel >= cfg.odometry_check_m or turn >= cfg.odometry_check_turn_rad:
+                break
+        else:
+            return ''
+        assert a.base_odom is not None
+        expected = self.T_map_c0 @ _inv(_moved(a.T_cw, a.base_odom, b.base_odom,
+                                               self.metric_scale, self.T_map_c0, fwd))
+        got = self.T_map_c0 @ _inv(b.T_cw)
+        off_m = float(np.linalg.norm(got[:2, 3] - expected[:2, 3])) * self.metric_scale
+        off_rad = abs(float(wrap_angle(math.atan2(got[1, 2], got[0, 2]) -
+                                       math.atan2(expected[1, 2], expected[0, 2]))))
+        if off_m <= cfg.odometry_check_tol_m + cfg.odometry_check_rel * travel and \
+                off_rad <= cfg.odometry_check_tol_rad + cfg.odometry_check_rel * turn:
+            return ''
+        self._anchor = (a.T_cw.copy(), a.base_odom)
+        return (f'{off_m:.2f} m and {math.degrees(off_rad):.1f} deg from where the wheels put '
+                f'it after {travel:.2f} m and {math.degrees(turn):.0f} deg')
 
     def _start_bridge(self) -> None:
         """Initialise anew from the dead-reckoned pose, keeping the map, its keyframes and
