@@ -7,8 +7,9 @@ detector:
     score_threshold: 0.3
     nms_iou: 0.45
     num_threads: 1
-    tiles: 0                   # > 1: also detect in that many crops (far objects, but more false
-                               # ones: docs/benchmarks.md, bench mapping); tiles + 1 inferences
+    tiles: 3                   # > 1: also detect in that many crops (far objects, but more false
+                               # ones: docs/benchmarks.md, bench mapping); tiles + 1 inferences;
+                               # 0: the whole image only (teach and repeat alike)
     class_names_file: ""       # empty: config/coco80.txt
     class_filter_file: ""      # empty: config/indoor_classes.yaml; "none": keep every class
     image_transport: auto      # auto (the first of camera/image_raw, .../compressed to deliver) | raw | compressed

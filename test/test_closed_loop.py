@@ -32,13 +32,20 @@ def teach(scenario):
 
 
 def test_teach_bag_regression_map_against_the_scenario_ground_truth(scenario, teach):
-    """docs/benchmarks.md (`bench mapping`): median 0.16 m, 10 matched, 1 spurious, 5 chairs."""
+    """The default detector (3 tiles besides the whole image): 12 matched, median 0.062 m, 5
+    chairs, 9 spurious landmarks (a bed, paintings taken for TVs, vases, a cup, two chairs of 3
+    sightings: what tiles cost, docs/benchmarks.md session 15); the whole image alone (the
+    mapper with few false boxes): 11 matched, median 0.084 m, 1 spurious."""
     gt = ground_truth_objects(scenario)
-    row = evaluate_map(teach, gt, seen_objects(scenario, TEACH_BAG, gt))
-    assert row['matched'] >= 8
-    assert row['median_position_error_m'] <= 0.22
-    assert row['spurious_landmarks'] <= 2
+    seen = seen_objects(scenario, TEACH_BAG, gt)
+    row = evaluate_map(teach, gt, seen)
+    assert row['matched'] >= 9
+    assert row['median_position_error_m'] <= 0.15
+    assert row['spurious_landmarks'] <= 12
     assert row['distinct_chairs_mapped'] >= 4
+    whole = evaluate_map(teach_from_bag(TEACH_BAG, make_detector(tiles=0)), gt, seen)
+    assert whole['matched'] >= 8 and whole['median_position_error_m'] <= 0.22
+    assert whole['spurious_landmarks'] <= 2
 
 
 def test_the_lifting_is_scored_sighting_by_sighting(scenario, teach):

@@ -52,9 +52,9 @@ class RouteCoverage:
         if self.fraction >= WARN_BELOW:
             return None
         return (f'teach map {self.summary()}: a repeat that starts away from those stretches '
-                'will not relocalise; teach where more objects are in view, or drive past them, '
-                'or let the detector look at tiles of each image too (tiles: 3 in '
-                'config/detector.yaml, teach and repeat: it finds small and far objects)')
+                'will not relocalise; teach where more objects are in view, or drive past them '
+                '(and keep the detector on tiles for teach and repeat, config/detector.yaml: '
+                'they find small and far objects)')
 
 
 def route_coverage(teach: TeachMap, config: RobustConfig | None = None

@@ -27,7 +27,7 @@ class DetectionStageConfig:
         'IoU threshold of the class-aware NMS.', '', (0.01, 1.0), live=True))
     num_threads: int = field(default=1, metadata=param(
         'onnxruntime intra-op threads.', '', (1, 64)))
-    tiles: int = field(default=0, metadata=param(
+    tiles: int = field(default=3, metadata=param(
         'Also detect in this many overlapping square crops (small, far objects; tiles + 1 '
         'inferences per image; 0: the whole image only).', '', (0, 8)))
     class_names_file: str = field(default='', metadata=param(
