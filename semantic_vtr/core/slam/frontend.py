@@ -182,6 +182,11 @@ def _inv(T: NDArray[np.float64]) -> NDArray[np.float64]:
     return Ti
 
 
+def _floor_heading(M_map_cam: NDArray[np.float64]) -> float:
+    """The camera's optical axis on the floor: its heading in ``slam_map`` (z up)."""
+    return math.atan2(M_map_cam[1, 2], M_map_cam[0, 2])
+
+
 def _moved(T_a: NDArray[np.float64], odom_a: tuple[float, float, float],
            odom_b: tuple[float, float, float], metres_per_unit: float,
            T_map_c0: NDArray[np.float64], camera_forward_m: float) -> NDArray[np.float64]:
@@ -195,7 +200,7 @@ def _moved(T_a: NDArray[np.float64], odom_a: tuple[float, float, float],
                   -s * (pb[0] - pa[0]) + c * (pb[1] - pa[1])])
     turn = float(wrap_angle(odom_b[2] - odom_a[2]))
     M = T_map_c0 @ _inv(T_a)  # camera a in slam_map (z up)
-    heading = math.atan2(M[1, 2], M[0, 2])  # its optical axis on the floor
+    heading = _floor_heading(M)
     ch, sh = math.cos(heading), math.sin(heading)
     ct, st = math.cos(turn), math.sin(turn)
     M_b = np.eye(4)
@@ -550,10 +555,11 @@ class MonoSlam:
         kf = self._need_keyframe(n_in)
         if kf:
             self._insert_keyframe(gray, stamp_ns)
-            why = self._disagrees_with_odometry()
-            if why:
+            why, agreed = self._disagrees_with_odometry()
+            if why and agreed is not None and agreed.base_odom is not None:
                 LOG.warning('the map disagrees with the wheel odometry (%s): continuing it '
                             'from the odometry', why)
+                self._anchor = (agreed.T_cw.copy(), agreed.base_odom)  # dead reckoned from it
                 self._start_bridge()
                 return self._empty(stamp_ns, f'tracking lost: {why}, bridging from the '
                                              'wheel odometry')
@@ -811,42 +817,40 @@ class MonoSlam:
         return _moved(T_a, odom_a, self.last_base_odom, self.metric_scale, self.T_map_c0,
                       self.cfg.mount.forward_m)
 
-    def _disagrees_with_odometry(self) -> str:
+    def _disagrees_with_odometry(self) -> tuple[str, _Keyframe | None]:
         """Why the current segment's newest keyframe is not where the wheel odometry puts it
         from the latest keyframe ``odometry_check_m`` (or ``odometry_check_turn_rad``) of
-        travel before it ('' when it agrees or cannot be checked). On a disagreement the
-        dead reckoning's anchor is that earlier keyframe."""
+        travel before it ('' when it agrees or cannot be checked), and that earlier keyframe
+        (the last that agreed)."""
         cfg = self.cfg
         seg = self.keyframes[self._segment_start:]
         if cfg.odometry_check_m <= 0 or not self.metric_scale or len(seg) < 2 or \
                 seg[-1].base_odom is None:
-            return ''
+            return '', None
         b = seg[-1]
         assert b.base_odom is not None
         fwd = cfg.mount.forward_m
         pb = np.array(camera_position_from_base(b.base_odom, fwd))
         for a in reversed(seg[:-1]):
             if a.base_odom is None:
-                return ''
+                return '', None
             travel = float(np.linalg.norm(pb - camera_position_from_base(a.base_odom, fwd)))
             turn = abs(float(wrap_angle(b.base_odom[2] - a.base_odom[2])))
             if travel >= cfg.odometry_check_m or turn >= cfg.odometry_check_turn_rad:
                 break
         else:
-            return ''
+            return '', None
         assert a.base_odom is not None
         expected = self.T_map_c0 @ _inv(_moved(a.T_cw, a.base_odom, b.base_odom,
                                                self.metric_scale, self.T_map_c0, fwd))
         got = self.T_map_c0 @ _inv(b.T_cw)
         off_m = float(np.linalg.norm(got[:2, 3] - expected[:2, 3])) * self.metric_scale
-        off_rad = abs(float(wrap_angle(math.atan2(got[1, 2], got[0, 2]) -
-                                       math.atan2(expected[1, 2], expected[0, 2]))))
+        off_rad = abs(float(wrap_angle(_floor_heading(got) - _floor_heading(expected))))
         if off_m <= cfg.odometry_check_tol_m + cfg.odometry_check_rel * travel and \
                 off_rad <= cfg.odometry_check_tol_rad + cfg.odometry_check_rel * turn:
-            return ''
-        self._anchor = (a.T_cw.copy(), a.base_odom)
+            return '', a
         return (f'{off_m:.2f} m and {math.degrees(off_rad):.1f} deg from where the wheels put '
-                f'it after {travel:.2f} m and {math.degrees(turn):.0f} deg')
+                f'it after {travel:.2f} m and {math.degrees(turn):.0f} deg'), a
 
     def _start_bridge(self) -> None:
         """Initialise anew from the dead-reckoned pose, keeping the map, its keyframes and
