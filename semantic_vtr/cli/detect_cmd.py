@@ -12,12 +12,20 @@ from semantic_vtr.cli.argtypes import fraction, positive_int
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('images', nargs='+', help='image files (png, jpg, ...)')
+    # each option over the detector node's parameter (config/detector.yaml), which is the default
     parser.add_argument('--model', default=None, help='ONNX model (default: YOLOX-Nano)')
-    parser.add_argument('--layout', default='auto')
-    parser.add_argument('--score', type=fraction, default=0.3, help='score threshold')
-    parser.add_argument('--threads', type=positive_int, default=1)
+    parser.add_argument('--layout', default=None, help="the model's output layout (default: "
+                                                       'auto)')
+    parser.add_argument('--score', type=fraction, default=None,
+                        help='score threshold (default: 0.3)')
+    parser.add_argument('--threads', type=positive_int, default=None)
+    parser.add_argument('--tiles', type=int, default=None, metavar='N',
+                        help='also detect in N square crops of each image (default: 3; 0: the '
+                             'whole image only)')
     parser.add_argument('--all-classes', action='store_true',
                         help='keep every class (default: the indoor class filter)')
+    parser.add_argument('--params-file', default=None, metavar='YAML',
+                        help="the detector node's parameters (default: config/detector.yaml)")
     parser.add_argument('--json', action='store_true', help='print JSON (one document a line)')
     parser.add_argument('--draw', metavar='DIR', help='write images with boxes into DIR')
     parser.set_defaults(func=run)
@@ -51,16 +59,16 @@ def read_image(path: str) -> tuple[Any, str]:
 def run(args: argparse.Namespace) -> int:
     import cv2
 
-    from semantic_vtr.core.detector import (default_model_path, Detector, DetectorConfig,
-                                            draw_detections, load_class_names)
+    from semantic_vtr.core.detector import draw_detections
+    from semantic_vtr.core.engine.detection_stage import make_detector
     from semantic_vtr.errors import ModelError
-    from semantic_vtr.core.detector import load_class_filter
-    from semantic_vtr.share import config_path
-    names = load_class_names(config_path('coco80.txt'))
-    filt = () if args.all_classes else load_class_filter(config_path('indoor_classes.yaml'))
-    det = Detector(DetectorConfig(args.model or str(default_model_path()), args.layout,
-                                  args.score, num_threads=args.threads, class_names=names,
-                                  class_filter=filt))
+    # the detector as the detector node makes it, the options over its parameters
+    overrides = {k: v for k, v in (('model_path', args.model), ('layout', args.layout),
+                                   ('score_threshold', args.score),
+                                   ('num_threads', args.threads), ('tiles', args.tiles),
+                                   ('class_filter_file', 'none' if args.all_classes else None))
+                 if v is not None}
+    det = make_detector(args.params_file, **overrides)
     status = 0
     for path in args.images:
         img, why = read_image(path)
