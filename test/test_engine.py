@@ -69,6 +69,20 @@ def test_a_pose_is_placed_with_an_earlier_frames_estimate_whatever_the_order():
     assert LocalizationStage(teach).locate(T, 300) is None  # not relocalised yet
 
 
+def test_the_live_maps_objects_are_placed_in_the_teach_map_through_the_fix():
+    """What the follower passes besides the teach map's objects (vtr/live_objects): the live
+    map's objects put through the estimate made from that map; none while it is no fix."""
+    teach = teach_map()
+    stage = LocalizationStage(teach)
+    live = live_map(teach, 100, shift=0.5)
+    assert stage.placed_objects(live) is None  # no estimate yet
+    assert stage.on_map(live).ok
+    np.testing.assert_allclose(stage.placed_objects(live),
+                               [o.position for o in teach.objects], atol=1e-6)
+    assert not stage.on_map(SemanticMapMessage(200, 'slam_map', ())).ok
+    assert stage.placed_objects(live) is None
+
+
 def test_a_new_slam_map_drops_the_prior_and_what_was_mapped():
     teach = teach_map()
     stage = LocalizationStage(teach)

@@ -267,6 +267,8 @@ def test_node_publishes_zero_until_relocalised_and_on_stop(ros_context):
         sent.append(node.core.state)
         node._on_objects(cv.points_to_pose_array(np.array([[1.0, -0.5, 0.3]]), 'teach_map'))
         assert node.core.objects_xy.tolist() == [[1.0, -0.5]]  # the pursuit will pass it
+        node._on_live_objects(cv.points_to_pose_array(np.array([[2.0, 0.5, 0.2]]), 'teach_map'))
+        assert node.core.live_objects_xy.tolist() == [[2.0, 0.5]]  # and this one
         node._on_bumper(UInt8(data=4))  # pressed on the left: the next step backs off
         node.tick()
         sent.append(node.core.state)
@@ -417,6 +419,52 @@ def test_the_pursuit_passes_mapped_objects_on_the_way_to_the_route():
     assert math.hypot(end.x - 3.0, end.y - 2.0) < 0.04
     assert closest(None)[0] < 0.175
     assert closest(obj, 'paper')[0] == closest(None, 'paper')[0]
+
+
+def _closest_pass(follower, obj, start=(1.0, -1.5, math.pi / 2), bump_within_m=None):
+    """Drive ``follower`` from ``start``: its closest approach to ``obj``, its state and the
+    base's end; with ``bump_within_m`` the bumper is pressed whenever the base's centre comes
+    that near ``obj`` (its rim against it)."""
+    base = KobukiBase(RobotConfig(), *start)
+    t, near = 0.0, math.inf
+    for _ in range(4000):
+        s = base.state
+        d = math.hypot(s.x - obj[0], s.y - obj[1])
+        bump = 2 if bump_within_m is not None and d < bump_within_m else 0
+        c = follower.step(t, (s.x, s.y, s.yaw), t, relocalised=True, bumper=bump)
+        base.command(c.linear_mps, c.angular_rps, t)
+        for _ in range(5):
+            base.step(0.01, t)
+        t += 0.05
+        near = min(near, d)
+        if c.state in (FollowerState.ARRIVED, FollowerState.GAVE_UP):
+            break
+    return near, follower.state, base.state
+
+
+def test_the_pursuit_passes_the_live_maps_objects_and_where_the_bumper_touched():
+    """What the teach map does not hold is passed too: an object of the live map (placed in
+    the teach map through the fix, ``live_objects_xy``) on the way to the route is passed as a
+    mapped one is; one beside the route's end is not (the end point stays reachable); and where
+    the bumper touched something while following, the pursuit keeps off from then on (one
+    press, not a press per approach until the repeat gives up blocked)."""
+    obj = np.array([1.05, -0.75])
+    f = GoalFollower(l_path(), FollowerConfig())
+    f.live_objects_xy = obj[None]
+    near, state, end = _closest_pass(f, obj)
+    assert 0.5 < near and state == FollowerState.ARRIVED
+    assert math.hypot(end.x - 3.0, end.y - 2.0) < 0.04
+    # a live object 0.3 m beyond the end point (inside its clearance): still arrives there
+    f = GoalFollower(l_path(), FollowerConfig(), live_objects_xy=np.array([[3.0, 2.3]]))
+    _, state, end = _closest_pass(f, np.array([3.0, 2.3]))
+    assert state == FollowerState.ARRIVED and math.hypot(end.x - 3.0, end.y - 2.0) < 0.04
+    # an object it was not told of, touched (the rim 0.2 m from the centre): one press,
+    # then it drives around the place and arrives
+    f = GoalFollower(l_path(), FollowerConfig())
+    near, state, end = _closest_pass(f, obj, bump_within_m=0.2)
+    assert f.bumps == 1 and state == FollowerState.ARRIVED
+    assert math.hypot(end.x - 3.0, end.y - 2.0) < 0.04
+    assert len(f._touched_map) == 1
 
 
 def test_a_corrected_fix_while_aligning_sends_it_back_to_the_end_point():

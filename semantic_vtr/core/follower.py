@@ -163,8 +163,12 @@ class FollowerConfig:
     # diagonal, 0.35 m, a margin for map error; 0: off). The taught route keeps 1 m from every
     # object, so this shapes only the drive to the route from the start and back to it.
     object_clearance_m: float = field(default=0.6, metadata=param(
-        "The pursuit passes the teach map's objects (vtr/teach_objects) with the base this far "
-        'from their centres (0: off).', 'm', (0.0, 3.0), live=True))
+        "The pursuit passes the teach map's objects (vtr/teach_objects) and the repeat's own "
+        '(vtr/live_objects) with the base this far from their centres (0: off).', 'm',
+        (0.0, 3.0), live=True))
+    # and the places its bumper touched, following, with the base this far from each: the
+    # base's 0.175 m radius and a margin (a press is at the rim, not at an object's centre)
+    touch_clearance_m: float = 0.4
 
     def __post_init__(self) -> None:
         if self.direction not in ('forward', 'backward'):
@@ -231,6 +235,10 @@ class TaughtPath:
                          np.interp(s, self.along, self.xy[:, 1])])
 
 
+def _points(xy: NDArray[np.float64] | None) -> NDArray[np.float64] | None:
+    return None if xy is None else np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+
+
 @dataclass
 class GoalFollower:
     """Call :meth:`step` at a fixed rate with the latest inputs; it returns a safe command."""
@@ -238,10 +246,13 @@ class GoalFollower:
     path: TaughtPath
     config: FollowerConfig = field(default_factory=FollowerConfig)
     objects_xy: NDArray[np.float64] | None = None  # (M, 2) teach-map objects [map units]
+    # (L, 2) the repeat's live-map objects put in the teach map through the fix [map units]:
+    # what moved, and what the teach run did not map, is passed too
+    live_objects_xy: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
-        self.objects_xy = None if self.objects_xy is None else \
-            np.asarray(self.objects_xy, dtype=np.float64).reshape(-1, 2)
+        self.objects_xy = _points(self.objects_xy)
+        self.live_objects_xy = _points(self.live_objects_xy)
         self.route = self.path if self.config.direction == 'forward' else self.path.reversed()
         self.final_heading = float(self.route.heading[-1])
         self.state = FollowerState.WAITING
@@ -269,6 +280,8 @@ class GoalFollower:
         self._lost_since: float | None = None
         self.bumps = 0  # bumper presses so far
         self._touched: list[NDArray[np.float64]] = []  # where, in the search's frame
+        self._touched_map: list[NDArray[np.float64]] = []  # where, following (map units)
+        self._drove: tuple[float, NDArray[np.float64], float] | None = None  # (t, xy, yaw)
         self._bump: tuple[float, float] | None = None  # (time of the press, turn sign)
 
     # ------------------------------------------------------------------ units
@@ -350,7 +363,7 @@ class GoalFollower:
             return self._stop(f'pose is stamped {pose_stamp_s - now_s:.2f} s in the future '
                               'of the clock: not trusted')
         self.ever_relocalised = True
-        return self._drive(np.array(pose[:2]), float(pose[2]), dt)
+        return self._drive(now_s, np.array(pose[:2]), float(pose[2]), dt)
 
     def _bumped(self, now_s: float, dt: float, bumper: int) -> Command | None:
         """The back-off after a bumper press, or None when there is none to do."""
@@ -370,6 +383,10 @@ class GoalFollower:
             a = self._search_yaw + side
             self._touched.append(self._search_xy + cfg.bump_rim_m * np.array(
                 [math.cos(a), math.sin(a)]))
+            if self._drove is not None and now_s - self._drove[0] <= cfg.stale_timeout_s:
+                _, xy, yaw = self._drove  # following: the pursuit passes that place from now
+                self._touched_map.append(xy + self._to_units(cfg.bump_rim_m) * np.array(
+                    [math.cos(yaw + side), math.sin(yaw + side)]))
         if self._bump is None:
             return None
         t0, sign = self._bump
@@ -558,8 +575,10 @@ class GoalFollower:
         return self._out(0.0, w, 'aligning to the final heading' + note, dt,
                          dist_end=dist_end_m)
 
-    def _drive(self, xy: NDArray[np.float64], yaw: float, dt: float) -> Command:
+    def _drive(self, now_s: float, xy: NDArray[np.float64], yaw: float, dt: float
+               ) -> Command:
         cfg, route = self.config, self.route
+        self._drove = (now_s, xy, yaw)
         s_here = route.project(xy[None])
         if self.progress is None:
             self.progress = s_here  # first goal: the closest point of the path
@@ -590,7 +609,7 @@ class GoalFollower:
         if cfg.controller == 'pursuit':
             aside = self._around_objects(xy, goal)
             if aside is not None:
-                goal, reason = aside, 'following the taught path (passing a mapped object)'
+                goal, reason = aside, 'following the taught path (passing an object)'
         to_goal = goal - xy
         heading_err = float(wrap_angle(math.atan2(to_goal[1], to_goal[0]) - yaw))
         dist_goal_m = self._to_m(float(np.linalg.norm(to_goal)))
@@ -612,31 +631,50 @@ class GoalFollower:
         return self._out(v, w, reason, dt, goal=(float(goal[0]), float(goal[1])),
                          dist_end=dist_end_m)
 
+    def _obstacles(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """What the pursuit passes: ``(N, 2)`` points and ``(N,)`` clearances [map units] --
+        the teach map's objects and the live map's (``object_clearance_m``), the places the
+        bumper touched while following (``touch_clearance_m``); none whose circle holds the
+        route's end point (it must stay reachable: the teach run ended there)."""
+        cfg = self.config
+        sets = [(p, cfg.object_clearance_m) for p in (self.objects_xy, self.live_objects_xy)
+                if p is not None and len(p)]
+        if self._touched_map:
+            sets.append((np.array(self._touched_map), cfg.touch_clearance_m))
+        sets = [(p, self._to_units(c)) for p, c in sets if c > 0]
+        if not sets:
+            return np.zeros((0, 2)), np.zeros(0)
+        pts = np.concatenate([p for p, _ in sets])
+        c = np.concatenate([np.full(len(p), c) for p, c in sets])
+        keep = np.linalg.norm(pts - self.route.xy[-1], axis=1) > c
+        return pts[keep], c[keep]
+
     def _around_objects(self, xy: NDArray[np.float64], goal: NDArray[np.float64]
                         ) -> NDArray[np.float64] | None:
-        """When the straight way to ``goal`` passes within ``object_clearance_m`` of a mapped
-        object (the nearest such along it), the point where the way from ``xy`` touches the
-        circle of that radius around it, on the side the way already passes it (out of the
-        circle, straight away from the object, when inside it); else None."""
-        c = self._to_units(self.config.object_clearance_m)
-        obj = self.objects_xy
+        """When the straight way to ``goal`` passes within its clearance of an obstacle
+        (:meth:`_obstacles`; the nearest such along it), the point where the way from ``xy``
+        touches the circle of that radius around it, on the side the way already passes it
+        (out of the circle, straight away from the obstacle, when inside it); else None."""
+        obj, clear = self._obstacles()
         d = goal - xy
         length = float(np.linalg.norm(d))
-        if obj is None or not len(obj) or c <= 0 or length < 1e-9:
+        if not len(obj) or length < 1e-9:
             return None
         u = d / length
         rel = obj - xy
         along = rel @ u
-        left = u[0] * rel[:, 1] - u[1] * rel[:, 0]  # > 0: the object is left of the way
-        near = np.flatnonzero((along > 0.0) & (along < length + c) & (np.abs(left) < c))
+        left = u[0] * rel[:, 1] - u[1] * rel[:, 0]  # > 0: the obstacle is left of the way
+        near = np.flatnonzero((along > 0.0) & (along < length + clear) &
+                              (np.abs(left) < clear))
         if not len(near):
             return None
         i = near[np.argmin(along[near])]
+        c = float(clear[i])
         dist = float(np.linalg.norm(rel[i]))
-        if dist <= c * 1.05:  # inside the circle: out of it, straight away from the object
+        if dist <= c * 1.05:  # inside the circle: out of it, straight away from the obstacle
             away = -rel[i] / max(dist, 1e-9)
             return obj[i] + 1.2 * c * away
-        a = math.asin(c / dist) * (-1.0 if left[i] > 0 else 1.0)  # the object's other side
+        a = math.asin(c / dist) * (-1.0 if left[i] > 0 else 1.0)  # the obstacle's other side
         ca, sa = math.cos(a), math.sin(a)
         to_obj = rel[i] / dist
         tangent = np.array([ca * to_obj[0] - sa * to_obj[1], sa * to_obj[0] + ca * to_obj[1]])

@@ -130,6 +130,14 @@ class LocalizationStage:
         self._results.append((live.stamp_ns, result))
         return result
 
+    def placed_objects(self, live: SemanticMapMessage) -> NDArray[np.float64] | None:
+        """The live map's objects ``(N, 3)`` put in the teach map by the newest estimate (made
+        from that map, :meth:`on_map`); None while it is not a fix."""
+        r = self.result
+        if r is None or not r.ok or r.transform is None:
+            return None
+        return r.transform.apply(np.array([o.xyz for o in live.objects]).reshape(-1, 3))
+
     def transform_at(self, stamp_ns: int) -> RelocalizationResult | None:
         """The newest estimate from a live map older than ``stamp_ns``."""
         for map_stamp, result in reversed(self._results):
