@@ -70,8 +70,8 @@ def test_a_pose_is_placed_with_an_earlier_frames_estimate_whatever_the_order():
 
 
 def test_the_live_maps_objects_are_placed_in_the_teach_map_through_the_fix():
-    """What the follower passes besides the teach map's objects (vtr/live_objects): the live
-    map's objects put through the estimate made from that map; none while it is no fix."""
+    """The live map's objects (the relocaliser's live markers) are put through the estimate
+    made from that map; none while it is no fix."""
     teach = teach_map()
     stage = LocalizationStage(teach)
     live = live_map(teach, 100, shift=0.5)

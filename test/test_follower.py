@@ -267,8 +267,6 @@ def test_node_publishes_zero_until_relocalised_and_on_stop(ros_context):
         sent.append(node.core.state)
         node._on_objects(cv.points_to_pose_array(np.array([[1.0, -0.5, 0.3]]), 'teach_map'))
         assert node.core.objects_xy.tolist() == [[1.0, -0.5]]  # the pursuit will pass it
-        node._on_live_objects(cv.points_to_pose_array(np.array([[2.0, 0.5, 0.2]]), 'teach_map'))
-        assert node.core.live_objects_xy.tolist() == [[2.0, 0.5]]  # and this one
         node._on_bumper(UInt8(data=4))  # pressed on the left: the next step backs off
         node.tick()
         sent.append(node.core.state)
@@ -442,20 +440,14 @@ def _closest_pass(follower, obj, start=(1.0, -1.5, math.pi / 2), bump_within_m=N
     return near, follower.state, base.state
 
 
-def test_the_pursuit_passes_the_live_maps_objects_and_where_the_bumper_touched():
-    """What the teach map does not hold is passed too: an object of the live map (placed in
-    the teach map through the fix, ``live_objects_xy``) on the way to the route is passed as a
-    mapped one is; one beside the route's end is not (the end point stays reachable); and where
-    the bumper touched something while following, the pursuit keeps off from then on (one
-    press, not a press per approach until the repeat gives up blocked)."""
+def test_the_pursuit_passes_where_the_bumper_touched_and_objects_beside_the_end():
+    """Where the bumper touched something while following (an object the teach map does not
+    hold: moved, or never mapped), the pursuit keeps off from then on -- one press, not a press
+    per approach until the repeat gives up blocked; and an object whose clearance holds the
+    route's end point is not passed (the end point stays reachable)."""
     obj = np.array([1.05, -0.75])
-    f = GoalFollower(l_path(), FollowerConfig())
-    f.live_objects_xy = obj[None]
-    near, state, end = _closest_pass(f, obj)
-    assert 0.5 < near and state == FollowerState.ARRIVED
-    assert math.hypot(end.x - 3.0, end.y - 2.0) < 0.04
-    # a live object 0.3 m beyond the end point (inside its clearance): still arrives there
-    f = GoalFollower(l_path(), FollowerConfig(), live_objects_xy=np.array([[3.0, 2.3]]))
+    # a mapped object 0.3 m beyond the end point (inside its clearance): still arrives there
+    f = GoalFollower(l_path(), FollowerConfig(), np.array([[3.0, 2.3]]))
     _, state, end = _closest_pass(f, np.array([3.0, 2.3]))
     assert state == FollowerState.ARRIVED and math.hypot(end.x - 3.0, end.y - 2.0) < 0.04
     # an object it was not told of, touched (the rim 0.2 m from the centre): one press,

@@ -110,8 +110,7 @@ def test_relocalizer_publishes_rep105_tf_and_metric_outputs(ros_context, tmp_pat
     """With a metric teach map: /tf map -> odom (odometry at the pose's instant, stamped
     transform_tolerance_s ahead) and map -> slam_map, odom -> base_link (publish_odom_tf),
     /tf_static base_link -> camera (publish_camera_tf), vtr/base_pose, vtr/route, vtr/objects
-    and vtr/map_markers in metres in map; vtr/live_objects, the live map's objects through the
-    fix, in the teach map (where the follower passes them)."""
+    and vtr/map_markers in metres in map."""
     from nav_msgs.msg import Odometry
     from semantic_vtr.core.frames import camera_in_base, MetricMap
     from semantic_vtr.core.geometry import quat_from_yaw
@@ -134,8 +133,7 @@ def test_relocalizer_publishes_rep105_tf_and_metric_outputs(ros_context, tmp_pat
         latched = runner.add(TopicCollector({
             '/tf_static': 'tf2_msgs/msg/TFMessage', 'vtr/route': 'nav_msgs/msg/Path',
             'vtr/objects': 'vision_msgs/msg/Detection3DArray',
-            'vtr/map_markers': 'visualization_msgs/msg/MarkerArray',
-            'vtr/live_objects': 'geometry_msgs/msg/PoseArray'},
+            'vtr/map_markers': 'visualization_msgs/msg/MarkerArray'},
             context=ros_context, qos=latched_qos()))
         live_out = runner.add(TopicCollector({
             **tf_types, 'vtr/base_pose': 'geometry_msgs/msg/PoseWithCovarianceStamped'},
@@ -160,13 +158,8 @@ def test_relocalizer_publishes_rep105_tf_and_metric_outputs(ros_context, tmp_pat
         T[:3, 3] = case.repeat.positions[0]
         pub_pose.publish(cv.pose_stamped(T, 8_000_000_000, 'slam_map'))
         assert runner.spin_until(lambda: live_out.count('vtr/base_pose') >= 1 and
-                                 latched.count('vtr/map_markers') >= 1 and
-                                 latched.count('vtr/live_objects') >= 1, 10.0)
+                                 latched.count('vtr/map_markers') >= 1, 10.0)
         runner.spin_for(0.3)
-    placed = latched.on('vtr/live_objects')[-1]
-    assert placed.header.frame_id == 'teach_map' and len(placed.poses) == len(live.objects)
-    truth = case.truth.apply(np.array(case.repeat.positions))
-    np.testing.assert_allclose(cv.pose_array_to_points(placed), truth, atol=0.1)
     transforms = [t for m in live_out.on('/tf') for t in m.transforms]
     by_child = {}
     for t in transforms:

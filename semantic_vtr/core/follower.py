@@ -163,9 +163,8 @@ class FollowerConfig:
     # diagonal, 0.35 m, a margin for map error; 0: off). The taught route keeps 1 m from every
     # object, so this shapes only the drive to the route from the start and back to it.
     object_clearance_m: float = field(default=0.6, metadata=param(
-        "The pursuit passes the teach map's objects (vtr/teach_objects) and the repeat's own "
-        '(vtr/live_objects) with the base this far from their centres (0: off).', 'm',
-        (0.0, 3.0), live=True))
+        "The pursuit passes the teach map's objects (vtr/teach_objects) with the base this far "
+        'from their centres (0: off).', 'm', (0.0, 3.0), live=True))
     # and the places its bumper touched, following, with the base this far from each: the
     # base's 0.175 m radius and a margin (a press is at the rim, not at an object's centre)
     touch_clearance_m: float = 0.4
@@ -235,10 +234,6 @@ class TaughtPath:
                          np.interp(s, self.along, self.xy[:, 1])])
 
 
-def _points(xy: NDArray[np.float64] | None) -> NDArray[np.float64] | None:
-    return None if xy is None else np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-
-
 @dataclass
 class GoalFollower:
     """Call :meth:`step` at a fixed rate with the latest inputs; it returns a safe command."""
@@ -246,13 +241,10 @@ class GoalFollower:
     path: TaughtPath
     config: FollowerConfig = field(default_factory=FollowerConfig)
     objects_xy: NDArray[np.float64] | None = None  # (M, 2) teach-map objects [map units]
-    # (L, 2) the repeat's live-map objects put in the teach map through the fix [map units]:
-    # what moved, and what the teach run did not map, is passed too
-    live_objects_xy: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
-        self.objects_xy = _points(self.objects_xy)
-        self.live_objects_xy = _points(self.live_objects_xy)
+        self.objects_xy = None if self.objects_xy is None else \
+            np.asarray(self.objects_xy, dtype=np.float64).reshape(-1, 2)
         self.route = self.path if self.config.direction == 'forward' else self.path.reversed()
         self.final_heading = float(self.route.heading[-1])
         self.state = FollowerState.WAITING
@@ -633,12 +625,12 @@ class GoalFollower:
 
     def _obstacles(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """What the pursuit passes: ``(N, 2)`` points and ``(N,)`` clearances [map units] --
-        the teach map's objects and the live map's (``object_clearance_m``), the places the
-        bumper touched while following (``touch_clearance_m``); none whose circle holds the
-        route's end point (it must stay reachable: the teach run ended there)."""
+        the teach map's objects (``object_clearance_m``), the places the bumper touched while
+        following (``touch_clearance_m``); none whose circle holds the route's end point (it
+        must stay reachable: the teach run ended there)."""
         cfg = self.config
-        sets = [(p, cfg.object_clearance_m) for p in (self.objects_xy, self.live_objects_xy)
-                if p is not None and len(p)]
+        sets = [(self.objects_xy, cfg.object_clearance_m)] \
+            if self.objects_xy is not None and len(self.objects_xy) else []
         if self._touched_map:
             sets.append((np.array(self._touched_map), cfg.touch_clearance_m))
         sets = [(p, self._to_units(c)) for p, c in sets if c > 0]

@@ -60,8 +60,6 @@ class PathFollowerNode(GuardedCallbacks, Node):
         self.create_subscription(Float64, 'vtr/teach_scale', self._on_scale, latched_qos())
         self.create_subscription(PoseArray, 'vtr/teach_objects', self._on_objects,
                                  latched_qos())
-        self.create_subscription(PoseArray, 'vtr/live_objects', self._on_live_objects,
-                                 latched_qos())
         self.create_subscription(Path, 'vtr/teach_path', self._on_path, latched_qos())
         self.create_subscription(PoseStamped, 'vtr/pose', self._on_pose, reliable_qos())
         self.create_subscription(String, 'vtr/relocalization', self._on_reloc, latched_qos())
@@ -110,9 +108,6 @@ class PathFollowerNode(GuardedCallbacks, Node):
 
     def _on_objects(self, msg: PoseArray) -> None:
         self.stage.set_objects(cv.pose_array_to_points(msg)[:, :2])
-
-    def _on_live_objects(self, msg: PoseArray) -> None:
-        self.stage.set_live_objects(cv.pose_array_to_points(msg)[:, :2])
 
     def _on_tracking(self, msg: Bool) -> None:
         self.stage.on_tracking(bool(msg.data))

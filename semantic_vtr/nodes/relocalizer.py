@@ -70,9 +70,6 @@ class RelocalizerNode(GuardedCallbacks, Node):
         self.pub_path = self.create_publisher(Path, 'vtr/teach_path', latched_qos())
         self.pub_scale = self.create_publisher(Float64, 'vtr/teach_scale', latched_qos())
         self.pub_objects = self.create_publisher(PoseArray, 'vtr/teach_objects', latched_qos())
-        # the live map's objects through the newest fix (teach frame; empty while none)
-        self.pub_live_objects = self.create_publisher(PoseArray, 'vtr/live_objects',
-                                                      latched_qos())
         self.pub_tf = self.create_publisher(TFMessage, '/tf', reliable_qos(100))
         self.pub_base = self.create_publisher(PoseWithCovarianceStamped, 'vtr/base_pose',
                                               reliable_qos())
@@ -127,13 +124,10 @@ class RelocalizerNode(GuardedCallbacks, Node):
         self._teach_markers = sm.object_markers(ids, labels, positions, 0, frame, 'teach')
         self.pub_markers.publish(self._teach_markers)
 
-    def _publish_live_objects(self, live: SemanticMapMessage) -> None:
-        """The live map's objects in the teach map (``vtr/live_objects``: the follower passes
-        them; empty while not relocalised) and, in metres, as markers beside the teach map's."""
+    def _publish_live_markers(self, live: SemanticMapMessage) -> None:
+        """The live map's objects through the fix, in metres, as markers beside the teach
+        map's."""
         teach_xyz = self.stage.placed_objects(live)
-        self.pub_live_objects.publish(cv.points_to_pose_array(
-            np.zeros((0, 3)) if teach_xyz is None else teach_xyz,
-            self.config.teach_frame_id, live.stamp_ns))
         metric = self.stage.metric
         if metric is None or teach_xyz is None:
             return
@@ -187,7 +181,7 @@ class RelocalizerNode(GuardedCallbacks, Node):
         if self.stage.warning:
             self.get_logger().error(self.stage.warning, throttle_duration_sec=5.0)
         self.pub_result.publish(String(data=result.to_message(live.stamp_ns).to_json()))
-        self._publish_live_objects(live)
+        self._publish_live_markers(live)
         if result.state != RelocState.RELOCALISED:
             self.get_logger().info(f'{result.state.value}: {result.reason}',
                                    throttle_duration_sec=2.0)

@@ -67,7 +67,6 @@ class FollowingStage:
         self._route: NDArray[np.float64] | None = None  # teach camera poses
         self.metric_scale: float | None = None  # metres per teach-map unit
         self.objects_xy: NDArray[np.float64] | None = None
-        self.live_objects_xy: NDArray[np.float64] | None = None
         self.pose: tuple[float, float, float] | None = None  # the base, teach map
         self.pose_stamp_s: float | None = None
         self._pose_odom: tuple[float, float, float] | None = None  # the odometry at its stamp
@@ -114,21 +113,12 @@ class FollowingStage:
         if self.follower is not None:
             self.follower.objects_xy = self.objects_xy
 
-    def set_live_objects(self, xy: NDArray[np.float64] | None) -> None:
-        """The repeat's live-map objects put in the teach map through the newest fix (L, 2):
-        the pursuit passes them too (None or empty: none)."""
-        self.live_objects_xy = None if xy is None else \
-            np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        if self.follower is not None:
-            self.follower.live_objects_xy = self.live_objects_xy
-
     def _build(self) -> None:
         if self._route is None:
             return
         self.follower = GoalFollower(taught_path(self._route, self.metric_scale,
                                                  self.config.mount),
-                                     self.config.follower, self.objects_xy,
-                                     self.live_objects_xy)
+                                     self.config.follower, self.objects_xy)
 
     # ------------------------------------------------------------------ inputs
     def on_pose(self, T_teach_cam: NDArray[np.float64] | None, stamp_s: float) -> None:

@@ -123,8 +123,6 @@ class RepeatEngine:
         if live is not None:
             self.result = self.localization.on_map(live)
             f.on_relocalization(self.result.state.value, self.result.confidence)
-            placed = self.localization.placed_objects(live)  # as vtr/live_objects carries them
-            f.set_live_objects(None if placed is None else placed[:, :2])
         return step
 
     def step(self, now_s: float) -> Command:
