@@ -459,6 +459,22 @@ def test_the_pursuit_passes_where_the_bumper_touched_and_objects_beside_the_end(
     assert len(f._touched_map) == 1
 
 
+def test_the_pursuit_passes_obstacles_whose_clearances_overlap_as_one():
+    """Two mapped objects on the way to the route whose circles of clearance overlap (the base
+    cannot pass between them): passing the first on the side the way passes it led into the
+    second's circle, then back -- the robot went to and fro there to the time limit; passed as
+    one (the side that turns the way less around both), it keeps the clearance from both and
+    arrives."""
+    for second in ([1.01, -0.31], [0.90, -0.48], [0.95, -0.20]):
+        objects = np.array([[1.48, -0.86], second])
+        f = GoalFollower(l_path(), FollowerConfig(), objects)
+        near, state, end = _closest_pass(f, objects[0])
+        assert state == FollowerState.ARRIVED and near > 0.5, second
+        assert math.hypot(end.x - 3.0, end.y - 2.0) < 0.04
+        f = GoalFollower(l_path(), FollowerConfig(), objects)
+        assert _closest_pass(f, objects[1])[0] > 0.5
+
+
 def test_a_corrected_fix_while_aligning_sends_it_back_to_the_end_point():
     """At the end point, turning to the final heading, the pose estimate jumps 0.5 m (the
     relocaliser corrected its fix): the follower drives to the end point again instead of

@@ -234,6 +234,22 @@ class TaughtPath:
                          np.interp(s, self.along, self.xy[:, 1])])
 
 
+def _cluster(points: NDArray[np.float64], clearance: NDArray[np.float64], first: int
+             ) -> NDArray[np.int64]:
+    """The obstacles reached from ``first`` through circles (of their ``clearance``) that
+    overlap: a base keeping its clearance from both cannot pass between two of them."""
+    gap = np.linalg.norm(points[:, None] - points[None], axis=2) < \
+        clearance[:, None] + clearance[None]
+    seen = np.zeros(len(points), dtype=bool)
+    seen[first] = True
+    frontier = [first]
+    while frontier:
+        new = np.flatnonzero(gap[frontier].any(axis=0) & ~seen)
+        seen[new] = True
+        frontier = new.tolist()
+    return np.flatnonzero(seen)
+
+
 @dataclass
 class GoalFollower:
     """Call :meth:`step` at a fixed rate with the latest inputs; it returns a safe command."""
@@ -645,8 +661,10 @@ class GoalFollower:
                         ) -> NDArray[np.float64] | None:
         """When the straight way to ``goal`` passes within its clearance of an obstacle
         (:meth:`_obstacles`; the nearest such along it), the point where the way from ``xy``
-        touches the circle of that radius around it, on the side the way already passes it
-        (out of the circle, straight away from the obstacle, when inside it); else None."""
+        touches the circles around it and around every obstacle whose circle overlaps them
+        (the base cannot pass between two such: :func:`_cluster`), on the side that turns
+        the way less (for one circle, the side the way already passes it); out of the
+        circle, straight away from the obstacle, when inside it; else None."""
         obj, clear = self._obstacles()
         d = goal - xy
         length = float(np.linalg.norm(d))
@@ -661,16 +679,23 @@ class GoalFollower:
         if not len(near):
             return None
         i = near[np.argmin(along[near])]
-        c = float(clear[i])
-        dist = float(np.linalg.norm(rel[i]))
-        if dist <= c * 1.05:  # inside the circle: out of it, straight away from the obstacle
-            away = -rel[i] / max(dist, 1e-9)
-            return obj[i] + 1.2 * c * away
-        a = math.asin(c / dist) * (-1.0 if left[i] > 0 else 1.0)  # the obstacle's other side
-        ca, sa = math.cos(a), math.sin(a)
-        to_obj = rel[i] / dist
-        tangent = np.array([ca * to_obj[0] - sa * to_obj[1], sa * to_obj[0] + ca * to_obj[1]])
-        return xy + math.sqrt(dist * dist - c * c) * tangent
+        dist = np.linalg.norm(rel, axis=1)
+        if dist[i] <= clear[i] * 1.05:  # inside the circle: out of it, straight away from it
+            return obj[i] - 1.2 * clear[i] * rel[i] / max(float(dist[i]), 1e-9)
+        group = _cluster(obj, clear, i)
+        group = group[dist[group] > clear[group] * 1.05]  # (not those the base is in)
+        bearing = np.arctan2(left[group], along[group])  # from the way, > 0: left
+        half = np.arcsin(clear[group] / dist[group])
+        sides = ((float(np.max(bearing + half)), int(np.argmax(bearing + half))),
+                 (float(np.min(bearing - half)), int(np.argmin(bearing - half))))
+        turn, k = min(sides, key=lambda a: abs(a[0]))
+        if abs(turn) > 0.9 * math.pi:  # the cluster all around: the nearest circle's side
+            k = int(np.flatnonzero(group == i)[0])
+            turn = float(bearing[k] - math.copysign(half[k], left[i]))
+        ca, sa = math.cos(turn), math.sin(turn)
+        way = np.array([ca * u[0] - sa * u[1], sa * u[0] + ca * u[1]])
+        j = group[k]
+        return xy + math.sqrt(float(dist[j] ** 2 - clear[j] ** 2)) * way
 
     # ------------------------------------------------------------------ outputs
     def _stop(self, reason: str) -> Command:
