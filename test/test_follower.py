@@ -389,36 +389,6 @@ def test_the_bumper_is_held_while_backing_off_and_ends_the_repeat_when_blocked()
     assert (c.linear_mps, c.angular_rps) == (0.0, 0.0) and c.state == FollowerState.STOPPED
 
 
-def test_the_pursuit_passes_mapped_objects_on_the_way_to_the_route():
-    """A start 1.5 m south of the route's first leg with a (mapped) object halfway: told of
-    the object, the pursuit passes it with the base's centre about the clearance (0.6 m) from
-    it, on the side the way already passed it, and still arrives; not told, it comes within a
-    Kobuki's radius of it (a touch); the paper's controller is not changed."""
-    obj = np.array([[1.05, -0.75]])
-
-    def closest(objects, controller='pursuit'):
-        f = GoalFollower(l_path(), FollowerConfig(controller=controller), objects)
-        base = KobukiBase(RobotConfig(), 1.0, -1.5, math.pi / 2)
-        t, near = 0.0, math.inf
-        for _ in range(4000):
-            s = base.state
-            c = f.step(t, (s.x, s.y, s.yaw), t, relocalised=True)
-            base.command(c.linear_mps, c.angular_rps, t)
-            for _ in range(5):
-                base.step(0.01, t)
-            t += 0.05
-            near = min(near, math.hypot(s.x - obj[0, 0], s.y - obj[0, 1]))
-            if c.state == FollowerState.ARRIVED:
-                break
-        return near, f.state, base.state
-
-    near, state, end = closest(obj)
-    assert 0.5 < near and state == FollowerState.ARRIVED
-    assert math.hypot(end.x - 3.0, end.y - 2.0) < 0.04
-    assert closest(None)[0] < 0.175
-    assert closest(obj, 'paper')[0] == closest(None, 'paper')[0]
-
-
 def _closest_pass(follower, obj, start=(1.0, -1.5, math.pi / 2), bump_within_m=None):
     """Drive ``follower`` from ``start``: its closest approach to ``obj``, its state and the
     base's end; with ``bump_within_m`` the bumper is pressed whenever the base's centre comes
@@ -438,6 +408,24 @@ def _closest_pass(follower, obj, start=(1.0, -1.5, math.pi / 2), bump_within_m=N
         if c.state in (FollowerState.ARRIVED, FollowerState.GAVE_UP):
             break
     return near, follower.state, base.state
+
+
+def test_the_pursuit_passes_mapped_objects_on_the_way_to_the_route():
+    """A start 1.5 m south of the route's first leg with a (mapped) object halfway: told of
+    the object, the pursuit passes it with the base's centre about the clearance (0.6 m) from
+    it, on the side the way already passed it, and still arrives; not told, it comes within a
+    Kobuki's radius of it (a touch); the paper's controller is not changed."""
+    obj = np.array([[1.05, -0.75]])
+
+    def closest(objects, controller='pursuit'):
+        f = GoalFollower(l_path(), FollowerConfig(controller=controller), objects)
+        return _closest_pass(f, obj[0])
+
+    near, state, end = closest(obj)
+    assert 0.5 < near and state == FollowerState.ARRIVED
+    assert math.hypot(end.x - 3.0, end.y - 2.0) < 0.04
+    assert closest(None)[0] < 0.175
+    assert closest(obj, 'paper')[0] == closest(None, 'paper')[0]
 
 
 def test_the_pursuit_passes_where_the_bumper_touched_and_objects_beside_the_end():

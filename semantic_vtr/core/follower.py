@@ -234,6 +234,11 @@ class TaughtPath:
                          np.interp(s, self.along, self.xy[:, 1])])
 
 
+def _at_rim(xy: NDArray[np.float64], bearing: float, rim: float) -> NDArray[np.float64]:
+    """Where a bumper press at ``bearing`` touched: ``rim`` from the base's centre ``xy``."""
+    return xy + rim * np.array([math.cos(bearing), math.sin(bearing)])
+
+
 def _cluster(points: NDArray[np.float64], clearance: NDArray[np.float64], first: int
              ) -> NDArray[np.int64]:
     """The obstacles reached from ``first`` through circles (of their ``clearance``) that
@@ -388,13 +393,12 @@ class GoalFollower:
             self._bump = (now_s, sign)
             # where it touched (on the side pressed, at the base's rim): the search keeps off
             side = math.radians(60.0) * ((1.0 if left else 0.0) - (1.0 if right else 0.0))
-            a = self._search_yaw + side
-            self._touched.append(self._search_xy + cfg.bump_rim_m * np.array(
-                [math.cos(a), math.sin(a)]))
+            self._touched.append(_at_rim(self._search_xy, self._search_yaw + side,
+                                         cfg.bump_rim_m))
             if self._drove is not None and now_s - self._drove[0] <= cfg.stale_timeout_s:
                 _, xy, yaw = self._drove  # following: the pursuit passes that place from now
-                self._touched_map.append(xy + self._to_units(cfg.bump_rim_m) * np.array(
-                    [math.cos(yaw + side), math.sin(yaw + side)]))
+                self._touched_map.append(_at_rim(xy, yaw + side,
+                                                 self._to_units(cfg.bump_rim_m)))
         if self._bump is None:
             return None
         t0, sign = self._bump
