@@ -108,16 +108,17 @@ REPEAT_ORDER = ('turtlebot_sim', 'slam_frontend', 'detector', 'semantic_mapper',
                 'path_follower')
 
 
-def build_graph(spec: GraphSpec, context: Context | None = None, world: Any = None
-                ) -> dict[str, Node]:
-    """Create the nodes of ``spec`` (in ``context``), keyed by node name, upstream first;
+def graph_nodes(spec: GraphSpec) -> tuple[str, ...]:
+    """The names of ``spec``'s nodes, upstream first."""
+    sim = ('turtlebot_sim',) if spec.sim_start is not None else ()
+    front = ('slam_frontend', 'detector', 'semantic_mapper')
+    return sim + front + (('relocalizer', 'path_follower') if spec.mode == 'repeat' else ())
+
+
+def build_node(spec: GraphSpec, name: str, context: Context | None = None, world: Any = None
+               ) -> Node:
+    """Create the node ``name`` of ``spec`` (in ``context``) with its parameters;
     ``world``: a compiled SimWorld for the simulator to render in (a benchmark's runs)."""
-    from semantic_vtr.nodes.detector import DetectorNode
-    from semantic_vtr.nodes.path_follower import PathFollowerNode
-    from semantic_vtr.nodes.relocalizer import RelocalizerNode
-    from semantic_vtr.nodes.semantic_mapper import SemanticMapperNode
-    from semantic_vtr.nodes.slam_frontend import SlamFrontendNode
-    sim = spec.sim_start is not None
     remap = dict(spec.remap)
     if spec.cmd_vel_topic != 'cmd_vel':
         remap['cmd_vel'] = spec.cmd_vel_topic
@@ -127,38 +128,48 @@ def build_graph(spec: GraphSpec, context: Context | None = None, world: Any = No
     # with the simulator, every node knows the simulated camera's mount
     mount = mount_overrides(spec.camera_mount) if spec.camera_mount is not None else \
         mount_overrides(load_scenario(resolve_scenario(spec.scenario)).camera.mount) \
-        if sim else {}
-
-    def params(name: str, overrides: dict[str, Any] | None = None) -> list[Parameter]:
-        names = {s.name for s in param_specs(NODE_CONFIGS[name])}
-        given = {k: v for k, v in mount.items() if k in names}
-        given.update(overrides or {})
-        return node_parameters(name, given, spec.params_file or None) + sim_time
-
-    def make(cls: Callable[..., Node], name: str, overrides: dict[str, Any] | None = None
-             ) -> Node:
-        return cls(context=context, cli_args=cli, parameter_overrides=params(name, overrides))
-    nodes: dict[str, Node] = {}
-    if sim:
+        if spec.sim_start is not None else {}
+    names = {s.name for s in param_specs(NODE_CONFIGS[name])}
+    given = {k: v for k, v in mount.items() if k in names}
+    given.update(_node_overrides(spec, name))
+    params = node_parameters(name, given, spec.params_file or None) + sim_time
+    if name == 'turtlebot_sim':
         from semantic_vtr.nodes.turtlebot_sim import TurtlebotSim
-        nodes['turtlebot_sim'] = TurtlebotSim(
-            world=world, context=context, cli_args=cli, parameter_overrides=params(
-                'turtlebot_sim', {'scenario': spec.scenario, 'start': spec.sim_start,
-                                  'real_time_factor': spec.real_time_factor,
-                                  'ground_truth_detections': False,
-                                  'drive_teach_route': spec.mode == 'teach',
-                                  'lockstep': spec.lockstep}))
-    nodes['slam_frontend'] = make(SlamFrontendNode, 'slam_frontend')
-    nodes['detector'] = make(DetectorNode, 'detector', {'model_path': spec.model_path})
-    nodes['semantic_mapper'] = make(SemanticMapperNode, 'semantic_mapper',
-                                    {'mode': spec.mode, 'map_path': spec.map_path})
-    if spec.mode == 'repeat':
-        nodes['relocalizer'] = make(RelocalizerNode, 'relocalizer',
-                                    {'teach_map': spec.map_path, 'method': spec.reloc_method})
-        nodes['path_follower'] = make(PathFollowerNode, 'path_follower',
-                                      {'direction': spec.direction,
-                                       'controller': spec.controller})
-    return nodes
+        return TurtlebotSim(world=world, context=context, cli_args=cli,
+                            parameter_overrides=params)
+    return _node_class(name)(context=context, cli_args=cli, parameter_overrides=params)
+
+
+def _node_overrides(spec: GraphSpec, name: str) -> dict[str, Any]:
+    """What ``spec`` sets of node ``name``'s parameters."""
+    return {
+        'turtlebot_sim': {'scenario': spec.scenario, 'start': spec.sim_start,
+                          'real_time_factor': spec.real_time_factor,
+                          'ground_truth_detections': False,
+                          'drive_teach_route': spec.mode == 'teach', 'lockstep': spec.lockstep},
+        'detector': {'model_path': spec.model_path},
+        'semantic_mapper': {'mode': spec.mode, 'map_path': spec.map_path},
+        'relocalizer': {'teach_map': spec.map_path, 'method': spec.reloc_method},
+        'path_follower': {'direction': spec.direction, 'controller': spec.controller},
+    }.get(name, {})
+
+
+def _node_class(name: str) -> Callable[..., Node]:
+    from semantic_vtr.nodes.detector import DetectorNode
+    from semantic_vtr.nodes.path_follower import PathFollowerNode
+    from semantic_vtr.nodes.relocalizer import RelocalizerNode
+    from semantic_vtr.nodes.semantic_mapper import SemanticMapperNode
+    from semantic_vtr.nodes.slam_frontend import SlamFrontendNode
+    return {'slam_frontend': SlamFrontendNode, 'detector': DetectorNode,
+            'semantic_mapper': SemanticMapperNode, 'relocalizer': RelocalizerNode,
+            'path_follower': PathFollowerNode}[name]
+
+
+def build_graph(spec: GraphSpec, context: Context | None = None, world: Any = None
+                ) -> dict[str, Node]:
+    """Create the nodes of ``spec`` (in ``context``), keyed by node name, upstream first;
+    ``world``: a compiled SimWorld for the simulator to render in (a benchmark's runs)."""
+    return {name: build_node(spec, name, context, world) for name in graph_nodes(spec)}
 
 
 def run_over(spec: GraphSpec, follower_state: str, route_done: bool) -> str | None:
