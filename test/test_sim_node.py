@@ -75,3 +75,14 @@ def test_record_cli_and_replay(tmp_path, capsys):
                      topics=['/camera/image_raw/compressed'], rate=20.0, raw=True)
     sent = [m.data for m in BagReader(bag).messages(['/camera/image_raw/compressed'])]
     assert [bytes(m.msg) for m in got] == sent
+
+
+def test_the_real_time_latency_is_from_the_image_to_the_first_command_after_its_pose():
+    """bench repeat --rtf's image -> cmd_vel figure: from the image's publication to the first
+    cmd_vel published after the pose of that image was (all on the system clock); a pose with
+    no later command or of an unpublished image counts for nothing."""
+    from semantic_vtr.bench.graph_repeat import cmd_latencies_ms
+    published = {100: 1_000_000_000, 200: 1_100_000_000}
+    poses = [(1_040_000_000, 100), (1_160_000_000, 200), (1_170_000_000, 300)]
+    cmds = [(1_020_000_000, 0.1, 0.0), (1_050_000_000, 0.1, 0.0), (1_150_000_000, 0.1, 0.0)]
+    assert cmd_latencies_ms(published, poses, cmds) == [50.0]

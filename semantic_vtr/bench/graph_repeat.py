@@ -124,8 +124,9 @@ def _percentiles(values: list[float]) -> dict[str, float] | None:
 
 def cmd_latencies_ms(published_ns: dict[int, int], poses: list[tuple[int, int]],
                      cmds: list[tuple[int, float, float]]) -> list[float]:
-    """For each pose placed in the teach map (arrival, image stamp), the time from the image's
-    publication to the first ``cmd_vel`` that arrived after the pose: what it caused [ms]."""
+    """For each pose placed in the teach map (published, image stamp), the time from the
+    image's publication to the first ``cmd_vel`` published after the pose: what it caused
+    [ms]. All three times on the system clock, as DDS stamps what it sends."""
     arrivals = np.array([c[0] for c in cmds], dtype=np.int64)
     out = []
     for arrived, stamp in poses:

@@ -35,8 +35,10 @@ class Observed:
     relocalised_stamp_ns: int | None = None  # the first RELOCALISED result's map stamp
     objects: int = 0  # in the newest live map
     slam: dict[str, str] = field(default_factory=dict)  # the newest slam/status values
-    cmd_vel: list[tuple[int, float, float]] = field(default_factory=list)  # (arrival, v, w)
-    poses: list[tuple[int, int]] = field(default_factory=list)  # (arrival, stamp) vtr/pose
+    # (sent, v, w): when the follower published it (DDS source time, the system clock [ns])
+    cmd_vel: list[tuple[int, float, float]] = field(default_factory=list)
+    # (sent, stamp): when the relocaliser published a vtr/pose (DDS source time) of a stamp
+    poses: list[tuple[int, int]] = field(default_factory=list)
     states: list[tuple[int, str]] = field(default_factory=list)  # (arrival, state) on change
     counts: dict[str, int] = field(default_factory=dict)  # messages per topic
     mapper_frames: int = 0  # frames the mapper has processed (its live map's stats)
@@ -46,8 +48,9 @@ class GraphObserver(Node):
     """Subscribes to the graph's topics and keeps what they say (see :class:`Observed`)."""
 
     def __init__(self, keep_series: bool = False, **kwargs: Any) -> None:
-        """``keep_series``: also count what the front-end processed and keep the arrival
-        times of ``cmd_vel`` and ``vtr/pose`` (the real-time benchmark's figures)."""
+        """``keep_series``: also count what the front-end processed and keep when ``cmd_vel``
+        and ``vtr/pose`` were published (the real-time benchmark's figures: the DDS source
+        timestamps, so that how busy this process is does not enter them)."""
         super().__init__('graph_observer', **kwargs)
         self._lock = threading.Lock()
         self._seen = Observed()
@@ -116,12 +119,14 @@ class GraphObserver(Node):
             with self._lock:
                 self._seen.slam = {kv.key: kv.value for kv in st.values}
 
-    def _on_cmd(self, msg: Twist) -> None:
+    def _on_cmd(self, msg: Twist, info: dict[str, Any]) -> None:
         self._count('cmd_vel')
         with self._lock:
-            self._seen.cmd_vel.append((time.monotonic_ns(), msg.linear.x, msg.angular.z))
+            self._seen.cmd_vel.append((int(info['source_timestamp']), msg.linear.x,
+                                       msg.angular.z))
 
-    def _on_pose(self, msg: PoseStamped) -> None:
+    def _on_pose(self, msg: PoseStamped, info: dict[str, Any]) -> None:
         self._count('vtr/pose')
         with self._lock:
-            self._seen.poses.append((time.monotonic_ns(), cv.stamp_to_ns(msg.header.stamp)))
+            self._seen.poses.append((int(info['source_timestamp']),
+                                     cv.stamp_to_ns(msg.header.stamp)))

@@ -92,7 +92,8 @@ class TurtlebotSim(GuardedCallbacks, Node):
         self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, reliable_qos(10))
         self.frames = 0
         # what a benchmark scores and times: the true base pose and the wall time
-        # (monotonic) at which each frame was published, by stamp
+        # (the system clock, as DDS stamps what it sends) at which each frame was published,
+        # by stamp
         self.trajectory: list[tuple[float, float, float]] = []
         self.published_ns: dict[int, int] = {}
         self._world = world
@@ -189,6 +190,7 @@ class TurtlebotSim(GuardedCallbacks, Node):
         """One camera frame: the image, camera_info, bumper and the ground truth."""
         assert self.sim is not None
         t = frame.stamp_ns
+        self.published_ns[t] = time.time_ns()  # the system clock, as DDS's source timestamps
         if self.compressed:
             self.pub_image.publish(cv.numpy_to_compressed(
                 frame.image_bgr, 'jpeg', t, self.camera_frame,
@@ -205,7 +207,6 @@ class TurtlebotSim(GuardedCallbacks, Node):
             self.pub_dets.publish(cv.detections_to_msg(dets))
         self.frames += 1
         self.trajectory.append(frame.true_pose)
-        self.published_ns[t] = time.monotonic_ns()
 
     def drive(self) -> None:
         """The scripted operator's command for now, when it drives (teach)."""
@@ -227,11 +228,15 @@ class TurtlebotSim(GuardedCallbacks, Node):
                     self._stop.wait(ahead)
         try:
             while not self._stop.is_set():
+                # the clock and the odometry reach the camera instant before the image is
+                # rendered: time goes on while a camera exposes and sends its image
                 with self._lock:
                     self.drive()
-                    frame = sim.advance_to_next_frame()
+                    sim.advance_until(sim.next_frame_ns)
                 self.publish_odometry()
-                self.publish_clock(frame.stamp_ns)
+                self.publish_clock(sim.time_ns)
+                with self._lock:
+                    frame = sim.capture_frame()
                 self.publish_frame(frame)
                 pace()
                 # the odometry between frames at its own rate, as a base's driver has it

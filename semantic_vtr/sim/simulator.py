@@ -223,6 +223,11 @@ class Simulator:
     def advance_to_next_frame(self) -> SensorFrame:
         """Step until the next camera instant, collecting odometry on the way, and render."""
         self.advance_until(self._next_camera_ns)
+        return self.capture_frame()
+
+    def capture_frame(self) -> SensorFrame:
+        """The camera frame of now (the physics stepped to the camera instant with
+        :meth:`advance_until`): rendered; the next one is due a camera period later."""
         self._next_camera_ns += self.camera_period_ns
         return self.render()
 
