@@ -7,6 +7,8 @@ detector:
     score_threshold: 0.3
     nms_iou: 0.45
     num_threads: 1
+    niceness: 10               # the thread spinning the node yields the CPU to SLAM and the
+                               # follower (0: as any other thread)
     tiles: 3                   # > 1: also detect in that many crops (far objects, but more false
                                # ones: docs/benchmarks.md, bench mapping); tiles + 1 inferences;
                                # 0: the whole image only (teach and repeat alike)

@@ -51,3 +51,32 @@ def test_shutdown_ends_every_thread(ros_context):
     assert not threads.alive() and not threads.errors
     for n in nodes:
         n.destroy_node()
+
+
+def test_a_node_with_a_niceness_parameter_spins_at_it(ros_context):
+    """The detector's ``niceness`` (config/detector.yaml): the thread spinning it yields the
+    CPU to the others (SLAM, the follower); a node without the parameter spins as it was."""
+    import os
+    import threading
+    from rclpy.parameter import Parameter
+    seen: dict[str, int] = {}
+
+    def probe(node: Node) -> None:
+        node.create_timer(0.01, lambda: seen.setdefault(
+            node.get_name(), os.getpriority(os.PRIO_PROCESS, threading.get_native_id())))
+    nice = Node('nice', context=ros_context, parameter_overrides=[Parameter('niceness', value=7)],
+                automatically_declare_parameters_from_overrides=True)
+    plain = Node('plain', context=ros_context)
+    for n in (nice, plain):
+        probe(n)
+    base = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+    threads = NodeThreads([nice, plain], ros_context).start()
+    try:
+        deadline = time.monotonic() + 5.0
+        while len(seen) < 2 and time.monotonic() < deadline:
+            time.sleep(0.02)
+    finally:
+        threads.shutdown(timeout_s=2.0)
+        nice.destroy_node()
+        plain.destroy_node()
+    assert seen == {'nice': max(7, base), 'plain': base}

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Sequence
 import math
 import os
+import sys
 import threading
 import time
 from typing import Any, TypeVar
@@ -218,6 +219,22 @@ def latched_qos() -> QoSProfile:
                       history=HistoryPolicy.KEEP_LAST)
 
 
+def apply_niceness(node: Node) -> None:
+    """Run the calling thread (the one that spins ``node``) at least at the node's
+    ``niceness`` parameter, where it declares one (Linux, which schedules threads by their
+    niceness; elsewhere the process's launcher: ``nice``). Only ever raised, which needs no
+    privilege; where it cannot be, a warning and the thread as it was."""
+    if not node.has_parameter('niceness') or not sys.platform.startswith('linux'):
+        return
+    want = int(node.get_parameter('niceness').value)
+    tid = threading.get_native_id()
+    try:
+        if want > os.getpriority(os.PRIO_PROCESS, tid):
+            os.setpriority(os.PRIO_PROCESS, tid, want)
+    except OSError as err:
+        node.get_logger().warning(f'niceness {want} not set: {err}')
+
+
 class NodeThreads:
     """Several nodes in one process: each on a :class:`SingleThreadedExecutor` of its own,
     spinning in a thread of its own (as rclcpp's isolated component container does), so a slow
@@ -254,6 +271,7 @@ class NodeThreads:
             self._threads[-1].start()
 
     def _spin(self, executor: SingleThreadedExecutor, node: Node) -> None:
+        apply_niceness(node)
         try:
             executor.spin()
         except (ExternalShutdownException, ShutdownException):
@@ -320,6 +338,7 @@ def run_node(factory: Callable[[], Node | Sequence[Node]], args: list[str] | Non
             threads = NodeThreads(nodes).start()
             threads.wait()
         else:
+            apply_niceness(nodes[0])
             rclpy.spin(nodes[0])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

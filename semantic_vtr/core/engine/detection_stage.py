@@ -27,6 +27,11 @@ class DetectionStageConfig:
         'IoU threshold of the class-aware NMS.', '', (0.01, 1.0), live=True))
     num_threads: int = field(default=1, metadata=param(
         'onnxruntime intra-op threads.', '', (1, 64)))
+    niceness: int = field(default=10, metadata=param(
+        'Scheduling niceness of the thread that spins the node, at least (Linux nice; 0: as it '
+        'was): the CPU goes first to SLAM and the follower, whose latency steers the robot, '
+        'while the detections feed the live map that is relocalised every half second.', '',
+        (0, 19)))
     tiles: int = field(default=3, metadata=param(
         'Also detect in this many overlapping square crops (small, far objects; tiles + 1 '
         'inferences per image; 0: the whole image only).', '', (0, 8)))
