@@ -192,6 +192,32 @@ def test_a_map_that_stops_moving_as_the_wheels_do_is_continued_from_the_odometry
             assert 'from where the wheels put it' in parted[0]
 
 
+def test_a_keyframes_work_follows_its_frames_pose():
+    """The pose of a frame that makes a keyframe is out before the keyframe's triangulation and
+    bundle adjustment (``finish``, which slam_frontend calls after publishing the pose): the
+    frame's keyframe is added by ``finish``, and whether the caller calls it or leaves it to
+    the next frame, SLAM gives the same poses."""
+    s = BagStreams(BAGS / 'lab_teach.mcap')
+    frames = [(cv2.cvtColor(fr.image_bgr, cv2.COLOR_BGR2GRAY), fr.stamp_ns, fr.odom)
+              for k, fr in zip(range(120), s.frames())]
+    explicit, implicit = MonoSlam(s.camera), MonoSlam(s.camera)
+    made = 0
+    for gray, stamp, odom in frames:
+        a = explicit.process(gray, stamp, odom)
+        before = len(explicit.keyframes)
+        if explicit.finish():  # a tracked frame's keyframe (initialising adds its own at once)
+            assert a.keyframe and len(explicit.keyframes) == before + 1
+            made += 1
+        else:
+            assert len(explicit.keyframes) == before
+        assert not explicit.finish()  # nothing left to do
+        b = implicit.process(gray, stamp, odom)
+        assert (a.T_map_cam is None) == (b.T_map_cam is None)
+        if a.T_map_cam is not None:
+            assert np.array_equal(a.T_map_cam, b.T_map_cam)
+    assert made >= 5 and explicit.state == SlamState.TRACKING
+
+
 def test_without_a_usable_essential_matrix_odometry_gives_the_initial_pose(monkeypatch):
     """On a turning arc the homography often explains the image motion and two-view
     initialisation waits; with wheel odometry the relative pose comes from the wheels once the

@@ -104,8 +104,9 @@ def teach_from_bag(bag: str | Path, detector: Detector | None = None,
         if mapping.new_map(step.map_id):  # a new SLAM map: the objects so far are elsewhere
             LOG.warning('SLAM started a new map at frame %d: the objects so far are dropped',
                         run.frames)
-        if step.keyframes is not None:
-            mapping.set_keyframes(step.keyframes)
+        keyframes = slam.finish()
+        if keyframes is not None:
+            mapping.set_keyframes(keyframes)
         mapping.set_metric_scale(step.metric_scale)
         out = step.frame
         if out.T_map_cam is None:

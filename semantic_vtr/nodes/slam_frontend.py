@@ -12,7 +12,8 @@ RELOCALISED); ``slam/free_ahead`` (sensor_msgs/Range in the camera frame: how fa
 drive straight on before SLAM's points that are not the floor, NaN when unknown);
 ``slam/feature_balance`` (std_msgs/Float64: (left - right) / all of the tracked features);
 ``slam/status`` (diagnostic_msgs/DiagnosticArray for people: the state, inliers, latency,
-drops). Latched: ``slam/keyframes`` (nav_msgs/Path, on each new keyframe), ``slam/scale``
+drops). Latched: ``slam/keyframes`` (nav_msgs/Path, on each new keyframe, after the frame's pose:
+the keyframe's bundle adjustment runs once the pose is out), ``slam/scale``
 (std_msgs/Float64, metres per map unit, when it changes) and ``slam/map_id`` (std_msgs/UInt32:
 +1 each time a new map is started after a long loss, so that consumers drop what they built in
 the old frame).
@@ -120,6 +121,11 @@ class SlamFrontendNode(GuardedCallbacks, Node):
         step = self.stage.process(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY), stamp)
         self.last = step
         self._publish(step, msg.header.frame_id)
+        keyframes = self.stage.finish()  # a keyframe's bundle adjustment, after the pose
+        if keyframes is not None:
+            self.pub_kf.publish(cv.keyframes_to_path(
+                [k.position for k in keyframes], [k.orientation_xyzw for k in keyframes],
+                [k.stamp_ns for k in keyframes], self.config.map_frame_id, stamp))
 
     # ------------------------------------------------------------------ outputs
     def _publish(self, step: SlamStep, camera_frame: str) -> None:
@@ -127,11 +133,6 @@ class SlamFrontendNode(GuardedCallbacks, Node):
         if step.new_map:
             self.pub_map_id.publish(UInt32(data=step.map_id))
             self._scale_sent = None
-        if step.keyframes is not None:
-            kfs = step.keyframes
-            self.pub_kf.publish(cv.keyframes_to_path(
-                [k.position for k in kfs], [k.orientation_xyzw for k in kfs],
-                [k.stamp_ns for k in kfs], frame_id, out.stamp_ns))
         if step.metric_scale and step.metric_scale != self._scale_sent:
             self._scale_sent = step.metric_scale
             self.pub_scale.publish(Float64(data=float(step.metric_scale)))

@@ -107,9 +107,10 @@ class RepeatEngine:
         if self.mapping.new_map(step.map_id):
             self.result = None
         self.localization.new_map(step.map_id)  # as the relocalizer node hears slam/map_id
-        if step.keyframes is not None:
-            self.mapping.set_keyframes(step.keyframes)
-            self.localization.set_keyframes(keyframe_matrices(step.keyframes))
+        keyframes = self.slam.finish()  # as slam_frontend publishes them after the pose
+        if keyframes is not None:
+            self.mapping.set_keyframes(keyframes)
+            self.localization.set_keyframes(keyframe_matrices(keyframes))
         self.mapping.set_metric_scale(step.metric_scale)
         if step.frame.T_map_cam is None:
             return step

@@ -2,7 +2,8 @@
 its tracked points and what the rest of the graph needs of SLAM, for one frame at a time.
 
 What ``slam_frontend`` publishes and what the in-process pipeline passes on are this stage's
-:class:`SlamStep`: the frame, whether SLAM tracks, the free room ahead (the follower's search
+:class:`SlamStep` and, from :meth:`SlamStage.finish` after it, the keyframes when the frame made
+one: the frame, whether SLAM tracks, the free room ahead (the follower's search
 keeps off walls with it), the feature balance (the search's first turn), the map id (a new map:
 the mapper and the relocaliser start again) and the metric scale. It also decides which frames
 it refuses (no camera yet, out of order, the wrong size) and why.
@@ -74,7 +75,6 @@ class SlamStep:
     map_id: int  # +1 whenever SLAM starts a new map (another frame)
     new_map: bool  # this frame is the first of a new map
     metric_scale: float | None  # metres per map unit, once wheel odometry gave one
-    keyframes: tuple[Keyframe, ...] | None  # all of this map's, when one was added
 
     @property
     def stamp_ns(self) -> int:
@@ -147,8 +147,17 @@ class SlamStage:
         free = free_ahead_m(out, slam.metric_scale, self.config.slam.mount.height_m)
         return SlamStep(
             out, tracking, None if free is None else float(np.float32(free)),  # as it travels
-            out.feature_balance, out.map_id, out.map_id != old_map, slam.metric_scale,
-            _keyframes(slam) if out.keyframe else None)
+            out.feature_balance, out.map_id, out.map_id != old_map, slam.metric_scale)
+
+    def finish(self) -> tuple[Keyframe, ...] | None:
+        """After a frame's step has gone out: the work of the keyframe it made, if it made
+        one (:meth:`MonoSlam.finish <semantic_vtr.core.slam.MonoSlam.finish>`: the bundle
+        adjustment and the rest, off the path from the image to the pose the follower steers
+        by); then all of this map's keyframes, else None."""
+        slam = self.slam
+        if slam is None or not slam.finish():
+            return None
+        return _keyframes(slam)
 
 
 def _keyframes(slam: MonoSlam) -> tuple[Keyframe, ...]:

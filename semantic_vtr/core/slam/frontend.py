@@ -263,6 +263,9 @@ class MonoSlam:
         self.bridges = 0
         self.metric_scale: float | None = None
         self._baseline_scale: float | None = None  # the first metric scale, held by the BA
+        # a tracked frame that makes a keyframe (its image, stamp) until finish() adds it
+        self._pending_keyframe: tuple[NDArray[np.uint8], int] | None = None
+        self._note = ''  # what finish() found, for the next frame's message
 
     # ------------------------------------------------------------------ features
     def _detect(self, gray: NDArray[np.uint8], existing: NDArray[np.float32], n: int
@@ -355,9 +358,10 @@ class MonoSlam:
                 odom: tuple[float, ...] | None = None) -> SlamFrame:
         """One image (uint8 gray, the camera's size). ``odom``: the wheel odometry at this
         stamp, ``(x, y, yaw)`` of the base or ``(x, y)`` of the camera (for the metric scale)."""
-        t0 = time.perf_counter()
         if gray.ndim != 2 or gray.dtype != np.uint8:
             raise ValueError(f'MonoSlam needs uint8 gray images, got {gray.dtype} {gray.shape}')
+        self.finish()
+        t0 = time.perf_counter()
         self.frame_index += 1
         # OpenCV's RANSAC draws from the calling thread's generator: seeded per frame, a frame's
         # result depends on the frames before it alone, not on what else ran in that thread
@@ -382,6 +386,8 @@ class MonoSlam:
         else:
             out = self._track_frame(gray, stamp_ns)
         self.prev_gray = gray
+        if self._note:  # what the last frame's keyframe work found, said with this frame
+            out.message, self._note = f'{self._note}; {out.message}', ''
         if len(self.pts):
             left = int(np.count_nonzero(self.pts[:, 0] < self.camera.cx))
             out.feature_balance = (2 * left - len(self.pts)) / len(self.pts)
@@ -553,21 +559,36 @@ class MonoSlam:
         self.frames_since_kf += 1
         n_in = int(mask.sum())
         kf = self._need_keyframe(n_in)
-        if kf:
-            self._insert_keyframe(gray, stamp_ns)
-            why, agreed = self._disagrees_with_odometry()
-            if why and agreed is not None and agreed.base_odom is not None:
-                LOG.warning('the map disagrees with the wheel odometry (%s): continuing it '
-                            'from the odometry', why)
-                self._anchor = (agreed.T_cw.copy(), agreed.base_odom)  # dead reckoned from it
-                self._start_bridge()
-                return self._empty(stamp_ns, f'tracking lost: {why}, bridging from the '
-                                             'wheel odometry')
         state = self.state
         out = self._output(stamp_ns, n_in, kf, f'tracking: {n_in} inliers')
+        if kf:  # the frame's pose goes out first, the keyframe's work follows (finish)
+            self._pending_keyframe = (gray, stamp_ns)
         if state == SlamState.RELOCALISED:
             self.state = SlamState.TRACKING
         return out
+
+    def finish(self) -> bool:
+        """The work a new keyframe leaves after its frame's pose went out (:meth:`process`):
+        its triangulation, the windowed bundle adjustment, the culling, new features, and the
+        check against the wheel odometry -- which, where they disagree, continues the map from
+        the odometry (the next frame initialises). True if a keyframe was added. Called by
+        :meth:`process` itself where the caller did not, before the next frame."""
+        if self._pending_keyframe is None:
+            return False
+        gray, stamp_ns = self._pending_keyframe
+        self._pending_keyframe = None
+        cv2.setRNGSeed(self.frame_index)  # as in process: whatever ran in the thread between
+        self._insert_keyframe(gray, stamp_ns)
+        if self.last_base_odom is not None:  # the dead reckoning starts from the adjusted pose
+            self._anchor = (self.T_cw.copy(), self.last_base_odom)
+        why, agreed = self._disagrees_with_odometry()
+        if why and agreed is not None and agreed.base_odom is not None:
+            LOG.warning('the map disagrees with the wheel odometry (%s): continuing it '
+                        'from the odometry', why)
+            self._anchor = (agreed.T_cw.copy(), agreed.base_odom)  # dead reckoned from it
+            self._start_bridge()
+            self._note = f'tracking lost: {why}, bridging from the wheel odometry'
+        return True
 
     def _need_keyframe(self, n_tracked: int) -> bool:
         cfg = self.cfg
