@@ -6,7 +6,9 @@ the scenario's ``odom_rate_hz``), ``bumper`` (std_msgs/UInt8 at each frame: the 
 since the last one, 1 right, 2 centre, 4 left, as a Kobuki's ``sensors/core``; the base cannot
 drive into walls, props or objects), ``ground_truth/pose`` (PoseStamped of base_link in
 ``world``), ``ground_truth/detections`` (detection JSON from the segmentation pass) and
-``/clock`` (sim time: run the graph with ``use_sim_time:=true``). ``real_time_factor`` paces the
+``/clock`` (sim time: run the graph with ``use_sim_time:=true``; at each physics step, and at a
+frame's instant before its image is rendered, as time goes on while a camera exposes and sends
+an image). ``real_time_factor`` paces the
 simulation; a machine that renders slower than that runs slower than real time instead of
 dropping frames.
 """
@@ -171,14 +173,11 @@ class TurtlebotSim(GuardedCallbacks, Node):
 
     # ------------------------------------------------------------------ publishing
     def publish_odometry(self) -> None:
-        """The odometry samples since the last call (each with /clock unless in lockstep,
-        where the clock moves only at the control ticks)."""
+        """The odometry samples since the last call."""
         assert self.sim is not None
         with self._lock:
             odom = self.sim.pop_odometry()
         for sample in odom:
-            if not self.config.lockstep:
-                self.pub_clock.publish(Clock(clock=cv.ns_to_stamp(sample.stamp_ns)))
             self.pub_odom.publish(odometry_msg(sample))
             if self.config.publish_tf:
                 self.pub_tf.publish(odometry_tf(sample))
@@ -239,11 +238,13 @@ class TurtlebotSim(GuardedCallbacks, Node):
                     frame = sim.capture_frame()
                 self.publish_frame(frame)
                 pace()
-                # the odometry between frames at its own rate, as a base's driver has it
-                while not self._stop.is_set() and \
-                        sim.time_ns + sim.odom_period_ns < sim.next_frame_ns:
+                # between frames the physics step by step, the clock with each step (a timer
+                # on sim time fires within a step of its time) and the odometry at its own
+                # rate, as a base's driver has it
+                while not self._stop.is_set() and sim.time_ns + sim.dt_ns < sim.next_frame_ns:
                     with self._lock:
-                        sim.advance_until(sim.time_ns + sim.odom_period_ns)
+                        sim.advance_until(sim.time_ns + sim.dt_ns)
+                    self.publish_clock(sim.time_ns)
                     self.publish_odometry()
                     pace()
         except SemanticVtrError as err:
