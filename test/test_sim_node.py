@@ -7,6 +7,7 @@ from pathlib import Path
 
 from geometry_msgs.msg import Twist
 import numpy as np
+import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -86,3 +87,9 @@ def test_the_real_time_latency_is_from_the_image_to_the_first_command_after_its_
     poses = [(1_040_000_000, 100), (1_160_000_000, 200), (1_170_000_000, 300)]
     cmds = [(1_020_000_000, 0.1, 0.0), (1_050_000_000, 0.1, 0.0), (1_150_000_000, 0.1, 0.0)]
     assert cmd_latencies_ms(published, poses, cmds) == [50.0]
+    from semantic_vtr.bench.graph_repeat import stage_latencies_ms
+    stages = stage_latencies_ms(published, [(1_030_000_000, 100), (1_150_000_000, 200)], poses,
+                                cmds)
+    assert stages['image_to_slam_pose']['p50'] == pytest.approx(40.0)  # 30 and 50 ms
+    assert stages['slam_pose_to_vtr_pose']['p50'] == pytest.approx(10.0)  # 10 and 10 ms
+    assert stages['vtr_pose_to_cmd_vel'] == {'p50': 10.0, 'p99': 10.0, 'n': 1}

@@ -137,6 +137,27 @@ def cmd_latencies_ms(published_ns: dict[int, int], poses: list[tuple[int, int]],
     return out
 
 
+def stage_latencies_ms(published_ns: dict[int, int], slam_poses: list[tuple[int, int]],
+                       poses: list[tuple[int, int]], cmds: list[tuple[int, float, float]]
+                       ) -> dict[str, dict[str, float] | None]:
+    """Where the image -> cmd_vel time goes (p50, p99 [ms]): the image's publication to SLAM's
+    pose of it, that pose to the relocaliser's ``vtr/pose`` of it, that to the next
+    ``cmd_vel`` (the follower's control period and its wait)."""
+    slam = dict((stamp, sent) for sent, stamp in slam_poses)
+    arrivals = np.array([c[0] for c in cmds], dtype=np.int64)
+    to_cmd = []
+    for sent, _stamp in poses:
+        k = int(np.searchsorted(arrivals, sent, side='right'))
+        if k < len(arrivals):
+            to_cmd.append((arrivals[k] - sent) / 1e6)
+    return {
+        'image_to_slam_pose': _percentiles([(t - published_ns[s]) / 1e6 for s, t in slam.items()
+                                            if s in published_ns]),
+        'slam_pose_to_vtr_pose': _percentiles([(sent - slam[s]) / 1e6 for sent, s in poses
+                                               if s in slam]),
+        'vtr_pose_to_cmd_vel': _percentiles(to_cmd)}
+
+
 def _graph_block(sim: Any, seen: Any, child: dict[str, Any], wall_s: float, control_hz: float,
                  sim_s: float) -> dict[str, Any]:
     """Per node: what it received, processed and dropped (as the topics tell), its CPU share;
@@ -164,6 +185,8 @@ def _graph_block(sim: Any, seen: Any, child: dict[str, Any], wall_s: float, cont
         if images else None,
         'image_to_cmd_vel_ms': _percentiles(cmd_latencies_ms(sim.published_ns, seen.poses,
                                                              seen.cmd_vel)),
+        'latency_ms': stage_latencies_ms(sim.published_ns, seen.slam_poses, seen.poses,
+                                         seen.cmd_vel),
         'graph_peak_rss_mb': child.get('graph', {}).get('peak_rss_mb'),
         'wall_s': round(wall_s, 1)}
 

@@ -39,6 +39,7 @@ class Observed:
     cmd_vel: list[tuple[int, float, float]] = field(default_factory=list)
     # (sent, stamp): when the relocaliser published a vtr/pose (DDS source time) of a stamp
     poses: list[tuple[int, int]] = field(default_factory=list)
+    slam_poses: list[tuple[int, int]] = field(default_factory=list)  # (sent, stamp) slam/pose
     states: list[tuple[int, str]] = field(default_factory=list)  # (arrival, state) on change
     counts: dict[str, int] = field(default_factory=dict)  # messages per topic
     mapper_frames: int = 0  # frames the mapper has processed (its live map's stats)
@@ -63,7 +64,9 @@ class GraphObserver(Node):
         if keep_series:
             self.create_subscription(Twist, 'cmd_vel', self._on_cmd, reliable_qos(50))
             self.create_subscription(PoseStamped, 'vtr/pose', self._on_pose, reliable_qos(50))
-            for topic, kind in (('slam/tracking', Bool), ('slam/pose', PoseStamped),
+            self.create_subscription(PoseStamped, 'slam/pose', self._on_slam_pose,
+                                     reliable_qos(50))
+            for topic, kind in (('slam/tracking', Bool),
                                 ('detections', String)):  # what the front-end processed
                 self.create_subscription(kind, topic, lambda _m, t=topic: self._count(t),
                                          reliable_qos(50))
@@ -75,7 +78,8 @@ class GraphObserver(Node):
             s = self._seen
             return Observed(s.follower_state, s.follower_reason, s.relocalisation,
                             s.relocalised_stamp_ns, s.objects, dict(s.slam), list(s.cmd_vel),
-                            list(s.poses), list(s.states), dict(s.counts), s.mapper_frames)
+                            list(s.poses), list(s.slam_poses), list(s.states),
+                            dict(s.counts), s.mapper_frames)
 
     def _count(self, topic: str) -> None:
         with self._lock:
@@ -130,3 +134,9 @@ class GraphObserver(Node):
         with self._lock:
             self._seen.poses.append((int(info['source_timestamp']),
                                      cv.stamp_to_ns(msg.header.stamp)))
+
+    def _on_slam_pose(self, msg: PoseStamped, info: dict[str, Any]) -> None:
+        self._count('slam/pose')
+        with self._lock:
+            self._seen.slam_poses.append((int(info['source_timestamp']),
+                                          cv.stamp_to_ns(msg.header.stamp)))
