@@ -381,11 +381,6 @@ def test_a_fix_that_leaves_teach_objects_in_view_unseen_is_refused():
     assert reloc.last is None
     # without keyframes (or camera, or metric scale) there is no view check
     assert Relocalizer(teach).update(behind).ok
-    # objects the teach run found in few of the frames that had them in view are not expected
-    # either: with four of the five rarely detected, one is missing, which is no contradiction
-    rates = np.array([0.1, 0.2, 0.9, 0.1, 0.3, 1.0, 1.0, 1.0, 1.0])
-    reloc = Relocalizer(teach, camera=cam, teach_m_per_unit=1.0, teach_detection_rates=rates)
-    assert reloc.update(behind, keyframes).ok
 
 
 def test_the_inlier_distance_is_metric_when_the_teach_map_is():

@@ -171,12 +171,9 @@ class ObjectSet:
         good = np.isfinite(self.positions).all(axis=1)
         if good.all():
             return self, 0
-        return self.select(good), int((~good).sum())
-
-    def select(self, keep: NDArray[np.bool_]) -> ObjectSet:
-        """The objects where ``keep`` (``(N,)`` bool) is true."""
-        idx = np.flatnonzero(keep)
-        return ObjectSet(self.ids[idx], tuple(self.labels[i] for i in idx), self.positions[idx])
+        idx = np.flatnonzero(good)
+        return ObjectSet(self.ids[idx], tuple(self.labels[i] for i in idx),
+                         self.positions[idx]), int((~good).sum())
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -380,11 +377,6 @@ class RobustConfig:
     view_max_missed_fraction: float = 0.5
     view_radius_m: float = 0.5
     view_depth_m: tuple[float, float] = (0.5, 3.5)
-    # ... of the teach objects the teach run detected in at least this share of the frames that
-    # had them in view (visibility.teach_detection_rates): the detector's intermittent or false
-    # finds (a painting taken for a tv 3 times, a far bottle) are no more expected in the
-    # repeat than they were in the teach run; the fit's agreement counts them all the same
-    view_min_detection_rate: float = 0.5
 
 
 # where the repeat map's metres per unit came from, and how far the repeat -> teach scale may
@@ -792,9 +784,6 @@ class Relocalizer:
     last: RelocalizationResult | None = None
     camera: PinholeCamera | None = None  # with teach_m_per_unit: the view check is on
     teach_m_per_unit: float | None = None
-    # per teach object, how often the teach run detected it while in view (None: unknown, all
-    # expected by the view check)
-    teach_detection_rates: NDArray[np.float64] | None = None
 
     def reset(self) -> None:
         """Forget the prior (the repeat map was started anew, in another frame)."""
@@ -829,10 +818,7 @@ class Relocalizer:
         if self.camera is None or not self.teach_m_per_unit or T is None or not len(keyframes):
             return result
         upm = 1.0 / self.teach_m_per_unit
-        teach = self.teach
-        if self.teach_detection_rates is not None:
-            teach = teach.select(self.teach_detection_rates >= cfg.view_min_detection_rate)
-        teach, _ = teach.finite()
+        teach, _ = self.teach.finite()
         rep, _ = repeat.finite()
         cams = np.array([T.apply_pose(K) for K in np.asarray(keyframes).reshape(-1, 4, 4)])
         vc = check_views(teach.positions, list(teach.labels), T.apply(rep.positions),

@@ -15,9 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from semantic_vtr.core.camera import PinholeCamera
-from semantic_vtr.core.teach_map import TeachMap
 
-__all__ = ['ViewCheck', 'sightings', 'check_views', 'teach_detection_rates']
+__all__ = ['ViewCheck', 'sightings', 'check_views']
 
 
 @dataclass(frozen=True)
@@ -71,26 +70,3 @@ def check_views(teach_xyz: NDArray[np.float64], teach_labels: list[str],
         if not len(d) or d.min() > radius:
             missed.append(i)
     return ViewCheck(tuple(expected), tuple(missed))
-
-
-def teach_detection_rates(teach: TeachMap, depth_m: tuple[float, float]
-                          ) -> NDArray[np.float64] | None:
-    """For each teach object: its observations per teach frame that had it in view (in the
-    image, ``depth_m`` metres away), the frames estimated from the keyframes that did (each
-    standing for the map's frames per keyframe); inf for one that no keyframe had so in view.
-    A real object the detector finds in most such frames comes near 1 or above (it is also
-    seen from farther); a false or intermittent find, a few observations among many views, far
-    below. None where the map does not tell (no camera, metric scale, keyframes or frame
-    count)."""
-    stats = teach.metadata.get('stats')
-    frames = stats.get('frames') if isinstance(stats, dict) else None
-    if teach.camera is None or not teach.metric_scale or not teach.keyframes or \
-            not isinstance(frames, int) or frames <= 0 or not teach.objects:
-        return None
-    upm = 1.0 / teach.metric_scale
-    views = sightings(np.array([o.position for o in teach.objects]),
-                      np.array([k.matrix for k in teach.keyframes]), teach.camera,
-                      depth_m[0] * upm, depth_m[1] * upm)
-    in_view = views * (frames / len(teach.keyframes))
-    observed = np.array([o.observations for o in teach.objects], dtype=np.float64)
-    return np.where(views > 0, observed / np.maximum(in_view, 1e-12), np.inf)
