@@ -74,8 +74,12 @@ def test_installed_nodes_detect_objects_in_the_shipped_bag(install, tmp_path):
     env, lib = _env(install), install / 'lib' / 'semantic_vtr'
     config = install / 'share' / 'semantic_vtr' / 'config'
     bag = tmp_path / 'detections.mcap'
+    # niceness 0: the installed node as configured, but not yielding its CPU to whatever else
+    # loads the test machine (at 10 it is meant to yield to SLAM and the follower; beside a
+    # benchmark it got too little to answer SIGINT within a minute)
     detector = subprocess.Popen([str(lib / 'detector'), '--ros-args', '--params-file',
-                                 str(config / 'detector.yaml'), '-p', f'model_path:={model}'],
+                                 str(config / 'detector.yaml'), '-p', f'model_path:={model}',
+                                 '-p', 'niceness:=0'],
                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                 text=True, cwd=tmp_path)
     recorder = subprocess.Popen([str(lib / 'bag_recorder'), '--ros-args', '--params-file',
