@@ -122,19 +122,23 @@ def _percentiles(values: list[float]) -> dict[str, float] | None:
             'p99': round(float(np.percentile(values, 99)), 1), 'n': len(values)}
 
 
+def _next_commands(poses: list[tuple[int, int]], cmds: list[tuple[int, float, float]]
+                   ) -> list[tuple[int, int, int]]:
+    """``(pose sent, image stamp, first cmd_vel sent after it)`` for each pose that has one."""
+    sent_cmds = np.array([c[0] for c in cmds], dtype=np.int64)
+    k = np.searchsorted(sent_cmds, np.array([p[0] for p in poses], dtype=np.int64),
+                        side='right')
+    return [(sent, stamp, int(sent_cmds[i])) for (sent, stamp), i in zip(poses, k)
+            if i < len(sent_cmds)]
+
+
 def cmd_latencies_ms(published_ns: dict[int, int], poses: list[tuple[int, int]],
                      cmds: list[tuple[int, float, float]]) -> list[float]:
     """For each pose placed in the teach map (published, image stamp), the time from the
     image's publication to the first ``cmd_vel`` published after the pose: what it caused
     [ms]. All three times on the system clock, as DDS stamps what it sends."""
-    arrivals = np.array([c[0] for c in cmds], dtype=np.int64)
-    out = []
-    for arrived, stamp in poses:
-        sent = published_ns.get(stamp)
-        k = int(np.searchsorted(arrivals, arrived, side='right'))
-        if sent is not None and k < len(arrivals):
-            out.append((arrivals[k] - sent) / 1e6)
-    return out
+    return [(cmd - published_ns[stamp]) / 1e6 for _, stamp, cmd in _next_commands(poses, cmds)
+            if stamp in published_ns]
 
 
 def stage_latencies_ms(published_ns: dict[int, int], slam_poses: list[tuple[int, int]],
@@ -144,18 +148,13 @@ def stage_latencies_ms(published_ns: dict[int, int], slam_poses: list[tuple[int,
     pose of it, that pose to the relocaliser's ``vtr/pose`` of it, that to the next
     ``cmd_vel`` (the follower's control period and its wait)."""
     slam = dict((stamp, sent) for sent, stamp in slam_poses)
-    arrivals = np.array([c[0] for c in cmds], dtype=np.int64)
-    to_cmd = []
-    for sent, _stamp in poses:
-        k = int(np.searchsorted(arrivals, sent, side='right'))
-        if k < len(arrivals):
-            to_cmd.append((arrivals[k] - sent) / 1e6)
     return {
         'image_to_slam_pose': _percentiles([(t - published_ns[s]) / 1e6 for s, t in slam.items()
                                             if s in published_ns]),
         'slam_pose_to_vtr_pose': _percentiles([(sent - slam[s]) / 1e6 for sent, s in poses
                                                if s in slam]),
-        'vtr_pose_to_cmd_vel': _percentiles(to_cmd)}
+        'vtr_pose_to_cmd_vel': _percentiles([(cmd - sent) / 1e6 for sent, _, cmd in
+                                             _next_commands(poses, cmds)])}
 
 
 def _graph_block(sim: Any, seen: Any, child: dict[str, Any], wall_s: float, control_hz: float,

@@ -169,6 +169,9 @@ def build_graph(spec: GraphSpec, context: Context | None = None, world: Any = No
                 ) -> dict[str, Node]:
     """Create the nodes of ``spec`` (in ``context``), keyed by node name, upstream first;
     ``world``: a compiled SimWorld for the simulator to render in (a benchmark's runs)."""
+    if spec.camera_mount is None and spec.sim_start is not None:  # the scenario read once
+        spec = replace(spec, camera_mount=load_scenario(resolve_scenario(spec.scenario)
+                                                        ).camera.mount)
     return {name: build_node(spec, name, context, world) for name in graph_nodes(spec)}
 
 
