@@ -381,6 +381,18 @@ def test_a_fix_that_leaves_teach_objects_in_view_unseen_is_refused():
     assert reloc.last is None
     # without keyframes (or camera, or metric scale) there is no view check
     assert Relocalizer(teach).update(behind).ok
+    # each missing object counts as reliably as the teach run detected it: with two of the
+    # five in view found and three not, the three missed are a contradiction (3 of 5) when
+    # the teach run found each in most of its views, none when they were its detector's rare
+    # finds (1 to 3 frames in 10 that had them in view): 0.6 of the 2.6 expected
+    some = ObjectSet.from_objects([MapObject(i, lbl, 0, p) for i, (lbl, p) in
+                                   enumerate(teach_pts) if i in (2, 4) or i >= 5])
+    r = Relocalizer(teach, camera=cam, teach_m_per_unit=1.0,
+                    teach_detection_rates=np.full(9, 1.5)).update(some, keyframes)
+    assert r.reason.startswith('contradicted: 3 of the 5') and '60% of them' in r.reason
+    rare = np.array([0.1, 0.2, 1.0, 0.3, 1.0, 1.0, 1.0, 1.0, 1.0])
+    assert Relocalizer(teach, camera=cam, teach_m_per_unit=1.0,
+                       teach_detection_rates=rare).update(some, keyframes).ok
 
 
 def test_the_inlier_distance_is_metric_when_the_teach_map_is():

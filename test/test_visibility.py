@@ -45,3 +45,34 @@ def test_missing_teach_objects_speak_against_a_transform():
     assert vc.missed == (0, 1, 2)
     assert check_views(teach, labels, repeat, ['chair', 'tv'], cams[:0], CAM, 0.5, 4.0,
                        0.3).expected == ()
+    # weighted by how reliably each was found: a plant the teach run's detector found in a
+    # fifth of its views is a fifth of the evidence of a chair or a tv
+    vc = check_views(teach, labels, repeat, ['chair', 'tv'], cams, CAM, 0.5, 4.0, radius=0.3,
+                     weights=np.array([1.0, 0.8, 0.2, 1.0]))
+    assert vc.missed == (2,) and abs(vc.missed_fraction - 0.2 / 2.0) < 1e-9
+
+
+def test_the_teach_runs_detection_rate_of_each_object():
+    """Observations per teach frame that had the object in view: 10 keyframes, 4 frames each,
+    looked at a chair found in 36 frames (0.9) and a 'tv' found in 4 (0.1, a false find); a
+    vase behind them all is inf (never in view: nothing known against it). A map without its
+    frame count, camera or metric scale tells nothing (None)."""
+    from dataclasses import replace
+
+    from semantic_vtr.core.geometry import quat_from_matrix
+    from semantic_vtr.core.schemas import MapObject
+    from semantic_vtr.core.teach_map import Keyframe, TeachMap
+    from semantic_vtr.core.visibility import teach_detection_rates
+    kfs = []
+    for k in range(10):
+        T = camera_facing(0.02 * k, 0.0, 0.0)
+        kfs.append(Keyframe(k, tuple(T[:3, 3]), tuple(quat_from_matrix(T[:3, :3]))))
+    objs = [MapObject(0, 'chair', 56, (2.0, 0.3, 0.4), observations=36),
+            MapObject(1, 'tv', 62, (2.5, -0.4, 0.8), observations=4),
+            MapObject(2, 'vase', 75, (-2.0, 0.0, 0.4), observations=9)]
+    tm = TeachMap(objects=objs, keyframes=kfs, camera=CAM, metric_scale=1.0,
+                  metadata={'stats': {'frames': 40}})
+    np.testing.assert_allclose(teach_detection_rates(tm, (0.5, 3.5)), [0.9, 0.1, np.inf])
+    for bad in (replace(tm, metadata={}), replace(tm, camera=None),
+                replace(tm, metric_scale=None), replace(tm, keyframes=())):
+        assert teach_detection_rates(bad, (0.5, 3.5)) is None

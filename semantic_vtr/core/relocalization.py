@@ -171,9 +171,12 @@ class ObjectSet:
         good = np.isfinite(self.positions).all(axis=1)
         if good.all():
             return self, 0
-        idx = np.flatnonzero(good)
-        return ObjectSet(self.ids[idx], tuple(self.labels[i] for i in idx),
-                         self.positions[idx]), int((~good).sum())
+        return self.select(good), int((~good).sum())
+
+    def select(self, keep: NDArray[np.bool_]) -> ObjectSet:
+        """The objects where ``keep`` (``(N,)`` bool) is true."""
+        idx = np.flatnonzero(keep)
+        return ObjectSet(self.ids[idx], tuple(self.labels[i] for i in idx), self.positions[idx])
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -372,7 +375,10 @@ class RobustConfig:
     # teach map's metric scale): a fix is refused when at least view_min_missed of the teach
     # objects that its transform puts in view (0.5-3.5 m, 3+ repeat keyframes) are missing
     # from the repeat map (no object of their label within view_radius_m), and they are more
-    # than view_max_missed_fraction of those expected (moved objects explain a few)
+    # than view_max_missed_fraction of those expected (moved objects explain a few), each
+    # counted by how reliably the teach run detected it (Relocalizer.teach_detection_rates,
+    # at most 1: a ghost of the teach run's detector, found in 1 of 10 frames that had it in
+    # view, counts 0.1)
     view_min_missed: int = 3
     view_max_missed_fraction: float = 0.5
     view_radius_m: float = 0.5
@@ -784,6 +790,9 @@ class Relocalizer:
     last: RelocalizationResult | None = None
     camera: PinholeCamera | None = None  # with teach_m_per_unit: the view check is on
     teach_m_per_unit: float | None = None
+    # per teach object, how often the teach run detected it while in view
+    # (visibility.teach_detection_rates; None: unknown, each counts 1 in the view check)
+    teach_detection_rates: NDArray[np.float64] | None = None
 
     def reset(self) -> None:
         """Forget the prior (the repeat map was started anew, in another frame)."""
@@ -818,19 +827,24 @@ class Relocalizer:
         if self.camera is None or not self.teach_m_per_unit or T is None or not len(keyframes):
             return result
         upm = 1.0 / self.teach_m_per_unit
-        teach, _ = self.teach.finite()
+        good = np.isfinite(self.teach.positions).all(axis=1)
+        teach = self.teach.select(good)
+        weights = np.ones(len(good)) if self.teach_detection_rates is None else \
+            np.minimum(np.asarray(self.teach_detection_rates, dtype=np.float64), 1.0)
         rep, _ = repeat.finite()
         cams = np.array([T.apply_pose(K) for K in np.asarray(keyframes).reshape(-1, 4, 4)])
         vc = check_views(teach.positions, list(teach.labels), T.apply(rep.positions),
                          list(rep.labels), cams, self.camera, cfg.view_depth_m[0] * upm,
-                         cfg.view_depth_m[1] * upm, cfg.view_radius_m * upm)
+                         cfg.view_depth_m[1] * upm, cfg.view_radius_m * upm,
+                         weights=weights[good])
         if len(vc.missed) >= cfg.view_min_missed and \
                 vc.missed_fraction > cfg.view_max_missed_fraction:
             names = ', '.join(teach.labels[i] for i in vc.missed)
             return replace(result, state=RelocState.NOT_RELOCALISED, reason=(
                 f'contradicted: {len(vc.missed)} of the {len(vc.expected)} teach objects '
                 f'that the best transform ({result.inliers} objects agree) puts in view are '
-                f'not in the repeat map ({names})'))
+                f'not in the repeat map ({names}; {vc.missed_fraction:.0%} of them as often '
+                'as the teach run detected each)'))
         return result
 
     def _keep_prior(self, repeat: ObjectSet, prior: Similarity4,

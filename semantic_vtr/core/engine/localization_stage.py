@@ -26,6 +26,7 @@ from semantic_vtr.core.relocalization import (ObjectSet, RelocalizationResult, R
                                               RobustConfig, SCALE_SOURCES, with_scale_prior)
 from semantic_vtr.core.schemas import SemanticMapMessage
 from semantic_vtr.core.teach_map import TeachMap
+from semantic_vtr.core.visibility import teach_detection_rates
 from semantic_vtr.errors import MapFormatError
 
 __all__ = ['LocalizationStageConfig', 'LocalizationStage', 'MapFix']
@@ -79,9 +80,10 @@ class LocalizationStage:
                                  '(z up, REP-103) is supported')
         self.teach = teach
         # the view check (negative evidence) needs the camera and the teach map's scale
-        self.relocalizer = Relocalizer(ObjectSet.from_objects(teach.objects),
-                                       self.config.method, self.config.robust,
-                                       camera=teach.camera, teach_m_per_unit=teach.metric_scale)
+        self.relocalizer = Relocalizer(
+            ObjectSet.from_objects(teach.objects), self.config.method, self.config.robust,
+            camera=teach.camera, teach_m_per_unit=teach.metric_scale,
+            teach_detection_rates=teach_detection_rates(teach, self.config.robust.view_depth_m))
         self.keyframes: NDArray[np.float64] | None = None  # repeat camera poses (K, 4, 4)
         self.slam_map_id = 0
         self.result: RelocalizationResult | None = None  # the newest
