@@ -147,6 +147,21 @@ def test_tiles_find_the_far_objects_too(shared_dir):
         DetectorConfig(str(path), tiles=9)
 
 
+def test_the_tiles_inferences_at_once_detect_as_one_after_the_other(shared_dir):
+    """Two (or four) of an image's inferences on threads of their own give the detections
+    of one at a time, exactly, image after image (each thread its own input buffers)."""
+    path = str(shared_dir / 'models' / 'yolox_nano' / 'yolox_nano.onnx')
+    dets = {n: Detector(DetectorConfig(path, class_names=NAMES, tiles=3,
+                                       parallel_inferences=n)) for n in (1, 2, 4)}
+    tum = shared_dir / 'data' / 'tum_fr3_long_office_household'
+    for f in sorted((tum / 'rgb').glob('*.png'))[:4]:
+        wide = cv2.resize(cv2.imread(str(f)), (960, 360))
+        out = {n: d.detect(wide).detections for n, d in dets.items()}
+        assert out[1] and out[2] == out[1] and out[4] == out[1]
+    with pytest.raises(ModelError, match='parallel_inferences'):
+        DetectorConfig(path, parallel_inferences=0)
+
+
 def test_grey_odd_sized_and_bad_images(yolox, shared_dir):
     img = cv2.imread(str(sorted((shared_dir / 'data' / 'tum_fr3_long_office_household' /
                                  'rgb').glob('*.png'))[0]))

@@ -23,14 +23,19 @@ With ``tiles`` > 1 the detector also runs on that many square crops across the i
 side (each as high as the image, overlapping), where small and far objects are 1.5-1.8x larger
 at the model's input than in the whole image; a crop's boxes that touch a crop edge inside the
 image are dropped (the neighbouring crop or the whole image holds that object entire), and all
-boxes go through one class-aware NMS. Costs ``tiles + 1`` inferences.
+boxes go through one class-aware NMS. Costs ``tiles + 1`` inferences, of which
+``parallel_inferences`` run at once, each on a thread of its own (onnxruntime releases the GIL
+while it computes; each inference is single-threaded and computed alike either way, so the
+detections do not depend on it).
 """
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 import logging
 import os
 from pathlib import Path
+import threading
 import time
 
 import cv2
@@ -105,6 +110,7 @@ class DetectorConfig:
     border_margin_px: float = 2.0  # a box within this of the border is 'truncated'
     max_detections: int = 100
     tiles: int = 0  # > 1: also detect in this many overlapping square crops (small objects)
+    parallel_inferences: int = 2  # of an image's tiles + 1 inferences, how many run at once
 
     def __post_init__(self) -> None:
         if self.layout not in LAYOUTS:
@@ -115,6 +121,8 @@ class DetectorConfig:
             raise ModelError('num_threads must be >= 1')
         if not 0 <= self.tiles <= 8:
             raise ModelError('tiles must be 0 (the whole image only) to 8')
+        if not 1 <= self.parallel_inferences <= 9:
+            raise ModelError('parallel_inferences must be 1 (one after the other) to 9')
 
 
 def letterbox(image: NDArray[np.uint8], size: tuple[int, int], centre: bool,
@@ -256,9 +264,8 @@ class Detector:
         self.model_name = path.name
         self.timing = Timing()
         self._grids: NDArray[np.float32] | None = None
-        self._tensor: NDArray[np.float32] | None = None
-        self._canvas: NDArray[np.uint8] | None = None
-        self._canvas_key: tuple[int, int] | None = None
+        self._buffers = threading.local()  # each inference thread's canvas and tensor
+        self._pool: ThreadPoolExecutor | None = None  # the tiles' threads, made when needed
 
     # ------------------------------------------------------------------ layout
     def _resolve_layout(self, layout: str, shape: list[int], path: Path) -> str:
@@ -309,11 +316,12 @@ class Detector:
             raise ModelError(f'detector needs uint8 images, got {img.dtype}')
         ih, iw = self.input_hw
         h, w = img.shape[:2]
-        if self._tensor is None:
-            self._tensor = np.empty((1, 3, ih, iw), dtype=np.float32)
-            self._canvas = np.full((ih, iw, 3), 114, dtype=np.uint8)
-        tensor, canvas = self._tensor, self._canvas
-        assert canvas is not None
+        buf = self._buffers  # this thread's
+        if not hasattr(buf, 'tensor'):
+            buf.tensor = np.empty((1, 3, ih, iw), dtype=np.float32)
+            buf.canvas = np.full((ih, iw, 3), 114, dtype=np.uint8)
+            buf.key = None
+        tensor, canvas = buf.tensor, buf.canvas
         if self.layout == 'fastestdet':
             cv2.resize(img, (iw, ih), dst=canvas, interpolation=cv2.INTER_LINEAR)
             self._to_tensor(canvas, tensor, bgr=True, scale=1.0 / 255.0)
@@ -323,9 +331,9 @@ class Detector:
         centre = self.layout != 'yolox'
         dx = (iw - nw) // 2 if centre else 0
         dy = (ih - nh) // 2 if centre else 0
-        if self._canvas_key != (h, w):  # new image size: repaint the padding
+        if buf.key != (h, w):  # new image size: repaint the padding
             canvas[:] = 114
-            self._canvas_key = (h, w)
+            buf.key = (h, w)
         cv2.resize(img, (nw, nh), dst=canvas[dy:dy + nh, dx:dx + nw],
                    interpolation=cv2.INTER_LINEAR)
         if self.layout == 'yolox':  # BGR, 0..255
@@ -421,6 +429,17 @@ class Detector:
         boxes[:, [1, 3]] = (boxes[:, [1, 3]] - prep.pad[1]) / prep.scale_y
         return boxes, scores, cids, [t1 - t0, t2 - t1, time.perf_counter() - t2]
 
+    def _boxes_of(self, images: list[NDArray[np.uint8]]) -> list[tuple[
+            NDArray[np.float64], NDArray[np.float64], NDArray[np.int64], list[float]]]:
+        """:meth:`_boxes` of each image, in order; ``parallel_inferences`` at once."""
+        n = min(self.config.parallel_inferences, len(images))
+        if n < 2:
+            return [self._boxes(im) for im in images]
+        if self._pool is None:  # its threads start in the calling thread, with its niceness
+            self._pool = ThreadPoolExecutor(self.config.parallel_inferences,
+                                            thread_name_prefix='detector')
+        return list(self._pool.map(self._boxes, images))
+
     @staticmethod
     def tile_spans(h: int, w: int, tiles: int) -> list[tuple[int, int]]:
         """``tiles`` square crops' ``(start, end)`` along the image's long side, evenly spaced
@@ -436,13 +455,14 @@ class Detector:
         """Detect objects in a BGR (or gray / BGRA) uint8 image of any size."""
         img = np.asarray(image_bgr)
         h, w = np.shape(img)[:2]
-        boxes, scores, cids, t = self._boxes(img)
-        parts, stages = [(boxes, scores, cids)], np.array(t)
         m = self.config.border_margin_px
         along_x = w >= h
-        for a, b in self.tile_spans(h, w, self.config.tiles):
-            crop = img[:, a:b] if along_x else img[a:b]
-            tb, ts, tc, t = self._boxes(np.ascontiguousarray(crop))
+        spans = self.tile_spans(h, w, self.config.tiles)
+        found = self._boxes_of([img] + [np.ascontiguousarray(img[:, a:b] if along_x else
+                                                             img[a:b]) for a, b in spans])
+        boxes, scores, cids, t = found[0]
+        parts, stages = [(boxes, scores, cids)], np.array(t)
+        for (a, b), (tb, ts, tc, t) in zip(spans, found[1:]):
             stages += t
             lo, hi = (0, 2) if along_x else (1, 3)
             tb[:, [lo, hi]] += a

@@ -27,6 +27,10 @@ class DetectionStageConfig:
         'IoU threshold of the class-aware NMS.', '', (0.01, 1.0), live=True))
     num_threads: int = field(default=1, metadata=param(
         'onnxruntime intra-op threads.', '', (1, 64)))
+    parallel_inferences: int = field(default=2, metadata=param(
+        "How many of an image's tiles + 1 inferences run at once, each on a thread of its own "
+        '(onnxruntime releases the GIL; the detections are the same either way; 1: one after '
+        'the other).', '', (1, 9)))
     niceness: int = field(default=10, metadata=param(
         'Scheduling niceness of the thread that spins the node, at least (Linux nice; 0: as it '
         'was): the CPU goes first to SLAM and the follower, whose latency steers the robot, '
@@ -58,7 +62,7 @@ class DetectionStageConfig:
             score_threshold=self.score_threshold, nms_iou=self.nms_iou,
             num_threads=self.num_threads, class_names=names,
             class_filter=() if filt_file == 'none' else load_class_filter(filt_file),
-            tiles=self.tiles)
+            tiles=self.tiles, parallel_inferences=self.parallel_inferences)
 
     def live(self, detector: Detector) -> None:
         """Apply the live parameters to a running detector."""
