@@ -80,3 +80,28 @@ def test_a_node_with_a_niceness_parameter_spins_at_it(ros_context):
         nice.destroy_node()
         plain.destroy_node()
     assert seen == {'nice': max(7, base), 'plain': base}
+
+
+def test_a_nodes_cpu_time_counts_the_threads_named_after_it(ros_context):
+    """cpu_seconds: each node's spinning thread plus the threads named ``<node>_<i>`` (the
+    detector's inference threads, which its thread starts), not another node's."""
+    import threading
+    stop = threading.Event()
+
+    def burn() -> None:
+        while not stop.is_set():
+            sum(i * i for i in range(1000))
+    helper = threading.Thread(target=burn, name='busy_0', daemon=True)
+    busy, idle = Node('busy', context=ros_context), Node('idle', context=ros_context)
+    threads = NodeThreads([busy, idle], ros_context).start()
+    helper.start()
+    try:
+        time.sleep(0.6)
+        cpu = threads.cpu_seconds()
+    finally:
+        stop.set()
+        helper.join()
+        threads.shutdown(timeout_s=2.0)
+        busy.destroy_node()
+        idle.destroy_node()
+    assert set(cpu) == {'busy', 'idle'} and cpu['busy'] >= 0.2 > cpu['idle'], cpu

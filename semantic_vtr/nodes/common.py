@@ -235,6 +235,17 @@ def apply_niceness(node: Node) -> None:
         node.get_logger().warning(f'niceness {want} not set: {err}')
 
 
+def _thread_cpu_s(native_id: int) -> float | None:
+    """User + system CPU time of one of this process's threads [s] (None where unknown)."""
+    try:
+        with open(f'/proc/self/task/{native_id}/stat') as f:
+            fields = f.read().rsplit(')', 1)[1].split()
+    except OSError:
+        return None
+    tick = os.sysconf('SC_CLK_TCK') if hasattr(os, 'sysconf') else 100
+    return (int(fields[11]) + int(fields[12])) / tick
+
+
 class NodeThreads:
     """Several nodes in one process: each on a :class:`SingleThreadedExecutor` of its own,
     spinning in a thread of its own (as rclcpp's isolated component container does), so a slow
@@ -292,19 +303,17 @@ class NodeThreads:
         return all(t.is_alive() for t in self._threads)
 
     def cpu_seconds(self) -> dict[str, float]:
-        """CPU time each node's thread used so far [s] (Linux; empty elsewhere)."""
-        out = {}
-        tick = os.sysconf('SC_CLK_TCK') if hasattr(os, 'sysconf') else 100
-        for thread in self._threads:
-            if thread.native_id is None:
-                continue
-            try:
-                with open(f'/proc/self/task/{thread.native_id}/stat') as f:
-                    fields = f.read().rsplit(')', 1)[1].split()
-            except OSError:
-                continue
-            name = thread.name[len('spin_'):]
-            out[name] = (int(fields[11]) + int(fields[12])) / tick  # utime + stime
+        """CPU time each node's thread used so far [s], with the threads named after the node
+        (``<node>_<i>``: the detector's inference threads) (Linux; empty elsewhere)."""
+        out: dict[str, float] = {}
+        names = {t.name[len('spin_'):] for t in self._threads}
+        for thread in threading.enumerate():
+            name = thread.name[len('spin_'):] if thread in self._threads else \
+                thread.name.rsplit('_', 1)[0]
+            if name in names and thread.native_id is not None:
+                used = _thread_cpu_s(thread.native_id)
+                if used is not None:
+                    out[name] = out.get(name, 0.0) + used
         return out
 
     def wait(self, period_s: float = 0.1) -> None:
