@@ -7,7 +7,8 @@ detector:
     score_threshold: 0.3
     nms_iou: 0.45
     num_threads: 1
-    parallel_inferences: 2     # of an image's tiles + 1 inferences, how many at once (1: in turn)
+    parallel_inferences: 1     # of an image's tiles + 1 inferences, how many at once (1: in turn;
+                               # the graph in lockstep runs 2: nothing else runs meanwhile)
     niceness: 10               # the thread spinning the node yields the CPU to SLAM and the
                                # follower (0: as any other thread)
     tiles: 3                   # > 1: also detect in that many crops (far objects, but more false

@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 import math
+import os
 import time
 from typing import Any
 
@@ -140,6 +141,10 @@ def build_node(spec: GraphSpec, name: str, context: Context | None = None, world
     return _node_class(name)(context=context, cli_args=cli, parameter_overrides=params)
 
 
+# the detector's parallel_inferences in lockstep (the detections are the same; only faster)
+LOCKSTEP_INFERENCES = max(1, min(4, os.cpu_count() or 1))
+
+
 def _node_overrides(spec: GraphSpec, name: str) -> dict[str, Any]:
     """What ``spec`` sets of node ``name``'s parameters."""
     return {
@@ -147,7 +152,9 @@ def _node_overrides(spec: GraphSpec, name: str) -> dict[str, Any]:
                           'real_time_factor': spec.real_time_factor,
                           'ground_truth_detections': False,
                           'drive_teach_route': spec.mode == 'teach', 'lockstep': spec.lockstep},
-        'detector': {'model_path': spec.model_path},
+        # in lockstep nothing runs beside the detector's inferences: they take the cores
+        'detector': {'model_path': spec.model_path,
+                     **({'parallel_inferences': LOCKSTEP_INFERENCES} if spec.lockstep else {})},
         'semantic_mapper': {'mode': spec.mode, 'map_path': spec.map_path},
         'relocalizer': {'teach_map': spec.map_path, 'method': spec.reloc_method},
         'path_follower': {'direction': spec.direction, 'controller': spec.controller},

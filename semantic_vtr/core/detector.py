@@ -110,7 +110,7 @@ class DetectorConfig:
     border_margin_px: float = 2.0  # a box within this of the border is 'truncated'
     max_detections: int = 100
     tiles: int = 0  # > 1: also detect in this many overlapping square crops (small objects)
-    parallel_inferences: int = 2  # of an image's tiles + 1 inferences, how many run at once
+    parallel_inferences: int = 1  # of an image's tiles + 1 inferences, how many run at once
 
     def __post_init__(self) -> None:
         if self.layout not in LAYOUTS:

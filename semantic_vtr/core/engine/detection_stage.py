@@ -27,10 +27,12 @@ class DetectionStageConfig:
         'IoU threshold of the class-aware NMS.', '', (0.01, 1.0), live=True))
     num_threads: int = field(default=1, metadata=param(
         'onnxruntime intra-op threads.', '', (1, 64)))
-    parallel_inferences: int = field(default=2, metadata=param(
+    parallel_inferences: int = field(default=1, metadata=param(
         "How many of an image's tiles + 1 inferences run at once, each on a thread of its own "
         '(onnxruntime releases the GIL; the detections are the same either way; 1: one after '
-        'the other).', '', (1, 9)))
+        'the other). More is faster where the CPU is otherwise idle (the graph in lockstep '
+        'sets 2); at real time on 2 cores it cost SLAM latency (docs/benchmarks.md, session '
+        '18).', '', (1, 9)))
     niceness: int = field(default=10, metadata=param(
         'Scheduling niceness of the thread that spins the node, at least (Linux nice; 0: as it '
         'was): the CPU goes first to SLAM and the follower, whose latency steers the robot, '
