@@ -251,9 +251,70 @@ def test_node_publishes_zero_until_relocalised_and_on_stop(ros_context):
     from semantic_vtr.core.schemas import RelocalizationMessage
     from semantic_vtr.nodes.path_follower import PathFollowerNode
     from semantic_vtr.testing import GraphRunner, TopicCollector
-    sent = []
+    sent, twists = [], []
     with GraphRunner(ros_context) as runner:
         node = runner.add(PathFollowerNode(context=ros_context))
+        out = runner.add(TopicCollector({'cmd_vel': 'geometry_msgs/msg/Twist'},
+                                        context=ros_context))
+
+        def latest(after) -> Twist:  # the newest cmd_vel once ``after`` has published one
+            n = out.count('cmd_vel')
+            after()
+            assert runner.spin_until(lambda: out.count('cmd_vel') > n, 5.0)
+            runner.spin_for(0.05)
+            sent.append(node.core.state)
+            return out.on('cmd_vel')[-1]
+        node.timer.cancel()  # the steps below are the only ones
+        p = l_path()
+        node._on_path(cv.keyframes_to_path(
+            np.c_[p.xy, np.zeros(len(p.xy))],
+            np.array([[0, 0, math.sin(h / 2), math.cos(h / 2)] for h in p.heading]),
+            list(range(len(p.xy))), 'teach_map'))
+        assert node.core is not None
+        # a new relocalisation state is acted on at once: initial motion, turning slowly
+        twists.append(latest(lambda: node._on_reloc(String(data=RelocalizationMessage(
+            0, 'NOT_RELOCALISED', 'test').to_json()))))
+        node._on_objects(cv.points_to_pose_array(np.array([[1.0, -0.5, 0.3]]), 'teach_map'))
+        assert node.core.objects_xy.tolist() == [[1.0, -0.5]]  # the pursuit will pass it
+        node._on_bumper(UInt8(data=4))  # pressed on the left: the next step backs off
+        twists.append(latest(node.tick))
+        assert node.stage.bumper == 0  # taken by that step
+        node._on_reloc(String(data='garbage'))
+        assert not node.stage.relocalised
+        twists.append(latest(lambda: node._on_stop(Bool(data=True))))  # at once
+        twists.append(latest(node.tick))
+    assert isinstance(twists[0], Twist)
+    assert 0.0 <= twists[0].linear.x <= 0.08 and 0 < twists[0].angular.z <= 0.35 + 1e-9
+    assert twists[1].linear.x < 0 and twists[1].angular.z == 0.0
+    assert (twists[2].linear.x, twists[2].angular.z) == (0.0, 0.0)
+    assert (twists[3].linear.x, twists[3].angular.z) == (0.0, 0.0)
+    assert sent == [FollowerState.INITIAL_MOTION, FollowerState.BUMPED, FollowerState.STOPPED,
+                    FollowerState.STOPPED]
+
+
+def _pose_msg(x: float, y: float, yaw: float, stamp_ns: int):
+    from semantic_vtr import conversions as cv
+    T = np.eye(4)
+    T[:2, :2] = [[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]]
+    T[:2, 3] = (x, y)
+    return cv.pose_stamped(T, stamp_ns, 'teach_map')
+
+
+@pytest.mark.parametrize('sim_time', [False, True])
+def test_node_acts_on_a_new_pose_at_once_where_its_clock_moved(ros_context, sim_time):
+    """On the system clock a pose gets its cmd_vel at once (not at the next tick); on a
+    simulated clock that stands still (the graph in lockstep, consuming a frame) the tick at
+    the frame's instant acts on it instead."""
+    import rclpy.parameter
+    from std_msgs.msg import String
+
+    from semantic_vtr import conversions as cv
+    from semantic_vtr.core.schemas import RelocalizationMessage
+    from semantic_vtr.nodes.path_follower import PathFollowerNode
+    from semantic_vtr.testing import GraphRunner, TopicCollector
+    with GraphRunner(ros_context) as runner:
+        node = runner.add(PathFollowerNode(context=ros_context, parameter_overrides=[
+            rclpy.parameter.Parameter('use_sim_time', value=sim_time)]))
         out = runner.add(TopicCollector({'cmd_vel': 'geometry_msgs/msg/Twist'},
                                         context=ros_context))
         p = l_path()
@@ -261,28 +322,22 @@ def test_node_publishes_zero_until_relocalised_and_on_stop(ros_context):
             np.c_[p.xy, np.zeros(len(p.xy))],
             np.array([[0, 0, math.sin(h / 2), math.cos(h / 2)] for h in p.heading]),
             list(range(len(p.xy))), 'teach_map'))
-        assert node.core is not None
-        node._on_reloc(String(data=RelocalizationMessage(0, 'NOT_RELOCALISED', 'test').to_json()))
-        node.tick()  # initial motion: turning slowly in place
-        sent.append(node.core.state)
-        node._on_objects(cv.points_to_pose_array(np.array([[1.0, -0.5, 0.3]]), 'teach_map'))
-        assert node.core.objects_xy.tolist() == [[1.0, -0.5]]  # the pursuit will pass it
-        node._on_bumper(UInt8(data=4))  # pressed on the left: the next step backs off
+        node.timer.cancel()  # the steps below are the only ones
         node.tick()
-        sent.append(node.core.state)
-        assert node.stage.bumper == 0  # taken by that step
-        node._on_reloc(String(data='garbage'))
-        assert not node.stage.relocalised
-        node._on_stop(Bool(data=True))
-        node.tick()
-        sent.append(node.core.state)
-        assert runner.spin_until(lambda: out.count('cmd_vel') >= 3, 5.0)
-    twists = out.on('cmd_vel')
-    assert isinstance(twists[0], Twist)
-    assert 0.0 <= twists[0].linear.x <= 0.08 and 0 < twists[0].angular.z <= 0.35 + 1e-9
-    assert twists[1].linear.x < 0 and twists[1].angular.z == 0.0
-    assert (twists[2].linear.x, twists[2].angular.z) == (0.0, 0.0)
-    assert sent == [FollowerState.INITIAL_MOTION, FollowerState.BUMPED, FollowerState.STOPPED]
+        steps = node.stage._last[0]
+        reloc = RelocalizationMessage(0, 'RELOCALISED', 'test', scale=1.0, yaw_rad=0.0,
+                                      translation=(0.0, 0.0, 0.0), confidence=1.0)
+        node._on_reloc(String(data=reloc.to_json()))
+        now_ns = node.get_clock().now().nanoseconds
+        node._on_pose(_pose_msg(0.3, 0.0, 0.0, now_ns))
+        moved = node.stage._last[0] > steps
+        expected = 1 if sim_time else 3  # the tick; then the relocalisation and the pose
+        assert runner.spin_until(lambda: out.count('cmd_vel') >= expected, 5.0)
+        runner.spin_for(0.2)
+        assert out.count('cmd_vel') == expected
+        assert moved != sim_time
+        if not sim_time:
+            assert node.core.state in (FollowerState.DRIVING, FollowerState.ALIGNING)
 
 
 def test_relocalisation_lost_stops_then_searches_then_gives_up():

@@ -9,7 +9,9 @@ puts a message in its subscribers' queues before ``publish`` returns, so a settl
 consumed the frame entirely (SLAM, detector, mapper, relocaliser, the follower's inputs). Then
 the odometry since and ``/clock`` advance to each control tick until the next frame; the
 follower's timer fires on it, its ``cmd_vel`` reaches the simulator, which drives on with it to
-the next tick.
+the next tick. (The follower also steps at once on a new pose where its clock has moved since its
+last step: here the clock stands at the last tick while a frame is consumed, so the tick at the
+frame's instant acts on the pose, as in the in-process loop.)
 
 Within one executor's wait, rclpy takes ready subscriptions in the order the node created them:
 each node creates what a frame's processing depends on first (the mapper SLAM's map id before

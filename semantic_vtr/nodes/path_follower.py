@@ -12,13 +12,14 @@ side of the search's first turn), ``bumper`` (std_msgs/UInt8, the Kobuki's bumpe
 kobuki_ros's ``sensors/core`` has them: 1 right, 2 centre, 4 left; a press makes the robot back off
 and turn away), ``odom`` (nav_msgs/Odometry: each control step carries the pose from its image's
 instant to its own by the wheel odometry since) and ``vtr/stop`` (std_msgs/Bool, an operator's
-stop). A ``control_hz`` timer on the node clock (sim time with ``use_sim_time``) publishes
-``cmd_vel`` (geometry_msgs/Twist; remap to ``commands/velocity`` for kobuki_ros), ``vtr/goal``
-(PoseStamped) and ``vtr/status`` (DiagnosticArray with the state and the reason). Zero velocity
-whenever the pose is stale or stamped in the future, an input is NaN or cannot be read (until the
-next good pose), or the stop is set; SLAM not tracking or the relocalisation not RELOCALISED stop
-it at once, then the bounded slow search. Speed and turn limits, tolerances and thresholds may be
-set while it runs (``ros2 param set``); the others are fixed at start-up.
+stop). A ``control_hz`` timer on the node clock (sim time with ``use_sim_time``), and each new
+pose, relocalisation state or stop at once (where the clock has moved since the last step),
+publish ``cmd_vel`` (geometry_msgs/Twist; remap to ``commands/velocity`` for kobuki_ros),
+``vtr/goal`` (PoseStamped) and ``vtr/status`` (DiagnosticArray with the state and the reason).
+Zero velocity whenever the pose is stale or stamped in the future, an input is NaN or cannot be
+read (until the next good pose), or the stop is set; SLAM not tracking or the relocalisation not
+RELOCALISED stop it at once, then the bounded slow search. Speed and turn limits, tolerances and
+thresholds may be set while it runs (``ros2 param set``); the others are fixed at start-up.
 """
 from __future__ import annotations
 
@@ -93,6 +94,7 @@ class PathFollowerNode(GuardedCallbacks, Node):
         except ConversionError:
             T = None  # the follower stops on it
         self.stage.on_pose(T, cv.stamp_to_ns(msg.header.stamp) / 1e9)
+        self._act_now()
 
     def _on_reloc(self, msg: String) -> None:
         try:
@@ -102,6 +104,7 @@ class PathFollowerNode(GuardedCallbacks, Node):
             self.stage.on_relocalization('')
             self.get_logger().error(f'bad relocalisation message: {err}',
                                     throttle_duration_sec=2.0)
+        self._act_now()
 
     def _on_scale(self, msg: Float64) -> None:
         self.stage.set_teach_scale(float(msg.data))
@@ -123,6 +126,13 @@ class PathFollowerNode(GuardedCallbacks, Node):
 
     def _on_stop(self, msg: Bool) -> None:
         self.stage.on_stop(bool(msg.data))
+        self._act_now()
+
+    def _act_now(self) -> None:
+        """A new pose, relocalisation state or stop is acted on at once, not at the next
+        tick, when the clock has moved since the last step (FollowingStage.due)."""
+        if self.stage.due(self.get_clock().now().nanoseconds / 1e9):
+            self.tick()
 
     def on_callback_error(self) -> None:
         """An input it could not take, or a failed tick: no pose to act on until the next

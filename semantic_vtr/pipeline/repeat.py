@@ -214,8 +214,10 @@ def closed_loop_frame(sim: Simulator, loop: Loop, tick_ns: int, period_ns: int,
     """One camera frame into ``loop``, then its control ticks (every ``period_ns`` from
     ``tick_ns``) until the next frame, each command driving the simulator on; the odometry is
     handed on as it is sampled, before the frame and before each tick -- the order of the DDS
-    graph in lockstep (``bringup/lockstep.py``). The frame, the last command and the next
-    tick."""
+    graph in lockstep (``bringup/lockstep.py``). The frame is consumed at its own instant,
+    where a tick falls (camera and control rates are multiples): that tick acts on its pose, as
+    the node does on a new pose at once (``FollowingStage.due``). The frame, the last command
+    and the next tick."""
     frame = sim.advance_to_next_frame()
     _hand_on_odometry(sim, loop)
     loop.on_frame(frame.stamp_ns, frame.image_bgr, frame.bumper)

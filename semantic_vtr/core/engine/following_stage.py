@@ -181,6 +181,16 @@ class FollowingStage:
             return p, False
         return carry(p, a, b, 1.0 / upm), True
 
+    def due(self, now_s: float) -> bool:
+        """Whether a step at ``now_s`` would be a new one (later than the last step): the
+        node steps at once on a new pose, relocalisation state or stop when it is, besides its
+        control ticks, so that a pose is acted on when it arrives rather than at the next tick
+        (at real time half a control period later on average). Where the clock has not moved
+        since the last tick (the graph in lockstep, whose clock stands at the last tick while
+        a frame is consumed) it is not, and the tick at the frame's instant acts on it, as the
+        in-process loop does."""
+        return self._last is None or now_s > self._last[0]
+
     def step(self, now_s: float) -> Command:
         """One control step at the node clock's ``now_s``."""
         if self._last is not None and now_s <= self._last[0]:
