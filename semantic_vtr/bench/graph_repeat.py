@@ -178,7 +178,10 @@ def _graph_block(sim: Any, seen: Any, child: dict[str, Any], wall_s: float, cont
                                     'semantic_mapper'),
             'relocalizer': node(c.get('semantic_map', 0), c.get('vtr/relocalization', 0),
                                 'relocalizer'),
-            'path_follower': node(int(sim_s * control_hz), c.get('cmd_vel', 0),
+            # its steps: the control ticks and the poses and relocalisation states it acts on
+            # at once (FollowingStage.due); each publishes a cmd_vel
+            'path_follower': node(int(sim_s * control_hz) + len(seen.poses) +
+                                  c.get('vtr/relocalization', 0), c.get('cmd_vel', 0),
                                   'path_follower')},
         'slam_dropped_fraction': round(1.0 - c.get('slam/tracking', 0) / images, 4)
         if images else None,
