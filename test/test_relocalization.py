@@ -160,6 +160,23 @@ def test_one_thing_under_two_labels_is_one_place():
     assert abs(wrap_angle(five.transform.yaw_rad - 0.7)) < 1e-6
 
 
+def test_one_thing_under_two_labels_counts_once_toward_the_chance_confidence(monkeypatch):
+    # five objects at four places are as likely by chance as four objects at four places (a
+    # plant and its vase double once lifted a chance fit across world 1 from 0.20 to 0.98)
+    import semantic_vtr.core.relocalization as reloc
+    pos = [[0, 0, 0.4], [3, 0.5, 0.8], [1, 3, 0.3], [1.2, 3.1, 0.3], [4, 3.5, 0.4]]
+    labels = ['chair', 'tv', 'potted plant', 'vase', 'couch']
+    rep = Similarity4(1.0, 0.7, (1.0, -2.0, 0.0)).inverse().apply(np.array(pos, dtype=float))
+    counted = []
+    real = reloc.chance_confidence
+    monkeypatch.setattr(reloc, 'chance_confidence',
+                        lambda null, n: counted.append(n) or real(null, n))
+    five = relocalize_robust(objects(labels, pos), objects(labels, rep, id0=10),
+                             RobustConfig(min_inliers=4))
+    assert five.state == RelocState.RELOCALISED and five.inliers == 5
+    assert counted == [4]
+
+
 def test_empty_and_non_finite_maps():
     teach = objects(['chair', 'tv', 'plant', 'cup'], [[0, 0, 0], [2, 0, 0], [0, 2, 0], [3, 3, 0]])
     empty = objects([], np.zeros((0, 3)))

@@ -16,8 +16,8 @@ Two estimators:
   or sampled within a budget, refined by a closed-form 2D Umeyama fit over a one-to-one
   (Hungarian) assignment, minimum-evidence rules and a margin over the second-best *distinct*
   hypothesis; its confidence is the probability that no chance alignment explains as many
-  objects (:func:`chance_confidence`, from the other hypotheses' inlier counts in the same
-  maps). :class:`Relocalizer` re-estimates as the repeat map
+  objects at distinct places (:func:`chance_confidence`, from the other hypotheses' inlier
+  counts in the same maps). :class:`Relocalizer` re-estimates as the repeat map
   grows, with the previous estimate as a prior that is never locked in.
 
 Distances are in teach-map units; thresholds are relative to the teach map's size unless a
@@ -723,7 +723,11 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
         yaw_std = sigma / math.sqrt(max(spread2, 1e-18))
         pos_std = sigma / math.sqrt(n_in)
     null = ~_agrees(sc, yaw, tr, best[3], probe, tau, cfg.distinct_yaw_rad)
-    confidence = chance_confidence(inl[null], n_in)
+    # one thing under two labels (a plant also taken for a vase) is one piece of evidence
+    # here too: counted twice, a chance fit of 4 places on the far walls of world 1 reached a
+    # confidence of 0.98 with 5 "objects" (0.20 with its 4)
+    places = distinct_places(matched_t, cfg.same_place_rel * tau)
+    confidence = chance_confidence(inl[null], places)
     common_kwargs = dict(transform=sim, confidence=confidence, matches=matches, inliers=n_in,
                          residual_rms=rms, second_best_inliers=second_inliers,
                          hypotheses=len(sc), yaw_std_rad=yaw_std, position_std=pos_std)
@@ -731,7 +735,6 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
         return RelocalizationResult(RelocState.NOT_RELOCALISED,
                                     f'only {n_in} consistent objects (need {cfg.min_inliers})'
                                     f'{note}', **common_kwargs)  # type: ignore
-    places = distinct_places(matched_t, cfg.same_place_rel * tau)
     if places < cfg.min_inliers:
         return RelocalizationResult(RelocState.NOT_RELOCALISED,
                                     f'{n_in} objects agree but at only {places} distinct places '
