@@ -265,11 +265,7 @@ def test_node_publishes_zero_until_relocalised_and_on_stop(ros_context):
             sent.append(node.core.state)
             return out.on('cmd_vel')[-1]
         node.timer.cancel()  # the steps below are the only ones
-        p = l_path()
-        node._on_path(cv.keyframes_to_path(
-            np.c_[p.xy, np.zeros(len(p.xy))],
-            np.array([[0, 0, math.sin(h / 2), math.cos(h / 2)] for h in p.heading]),
-            list(range(len(p.xy))), 'teach_map'))
+        _give_l_path(node)
         assert node.core is not None
         # a new relocalisation state is acted on at once: initial motion, turning slowly
         twists.append(latest(lambda: node._on_reloc(String(data=RelocalizationMessage(
@@ -292,12 +288,14 @@ def test_node_publishes_zero_until_relocalised_and_on_stop(ros_context):
                     FollowerState.STOPPED]
 
 
-def _pose_msg(x: float, y: float, yaw: float, stamp_ns: int):
+def _give_l_path(node) -> None:
+    """The L route on ``vtr/teach_path``, as the relocaliser sends it."""
     from semantic_vtr import conversions as cv
-    T = np.eye(4)
-    T[:2, :2] = [[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]]
-    T[:2, 3] = (x, y)
-    return cv.pose_stamped(T, stamp_ns, 'teach_map')
+    p = l_path()
+    node._on_path(cv.keyframes_to_path(
+        np.c_[p.xy, np.zeros(len(p.xy))],
+        np.array([[0, 0, math.sin(h / 2), math.cos(h / 2)] for h in p.heading]),
+        list(range(len(p.xy))), 'teach_map'))
 
 
 @pytest.mark.parametrize('sim_time', [False, True])
@@ -309,6 +307,7 @@ def test_node_acts_on_a_new_pose_at_once_where_its_clock_moved(ros_context, sim_
     from std_msgs.msg import String
 
     from semantic_vtr import conversions as cv
+    from semantic_vtr.core.frames import planar_matrix
     from semantic_vtr.core.schemas import RelocalizationMessage
     from semantic_vtr.nodes.path_follower import PathFollowerNode
     from semantic_vtr.testing import GraphRunner, TopicCollector
@@ -317,11 +316,7 @@ def test_node_acts_on_a_new_pose_at_once_where_its_clock_moved(ros_context, sim_
             rclpy.parameter.Parameter('use_sim_time', value=sim_time)]))
         out = runner.add(TopicCollector({'cmd_vel': 'geometry_msgs/msg/Twist'},
                                         context=ros_context))
-        p = l_path()
-        node._on_path(cv.keyframes_to_path(
-            np.c_[p.xy, np.zeros(len(p.xy))],
-            np.array([[0, 0, math.sin(h / 2), math.cos(h / 2)] for h in p.heading]),
-            list(range(len(p.xy))), 'teach_map'))
+        _give_l_path(node)
         node.timer.cancel()  # the steps below are the only ones
         node.tick()
         steps = node.stage._last[0]
@@ -329,7 +324,7 @@ def test_node_acts_on_a_new_pose_at_once_where_its_clock_moved(ros_context, sim_
                                       translation=(0.0, 0.0, 0.0), confidence=1.0)
         node._on_reloc(String(data=reloc.to_json()))
         now_ns = node.get_clock().now().nanoseconds
-        node._on_pose(_pose_msg(0.3, 0.0, 0.0, now_ns))
+        node._on_pose(cv.pose_stamped(planar_matrix(0.3, 0.0, 0.0), now_ns, 'teach_map'))
         moved = node.stage._last[0] > steps
         expected = 1 if sim_time else 3  # the tick; then the relocalisation and the pose
         assert runner.spin_until(lambda: out.count('cmd_vel') >= expected, 5.0)
