@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from semantic_vtr.core.slam.bundle import bundle_adjust
+from semantic_vtr.core.slam.bundle import _sum_at, bundle_adjust
 
 K = np.array([[300.0, 0.0, 320.0], [0.0, 300.0, 180.0], [0.0, 0.0, 1.0]])
 
@@ -81,3 +81,15 @@ def test_odometry_baselines_are_honoured_not_treated_as_outliers():
                               max_iterations=30, baselines=bl, baseline_weight_px=0.0)
     d = np.linalg.norm(_centres(out)[3] - _centres(out)[2])
     assert d == pytest.approx(true_d, rel=0.05)
+
+
+def test_the_normal_equations_sum_as_add_at_does():
+    """The blocks summed per point and per pose: np.add.at's sums, bit for bit (the same
+    additions in the same order), whatever the block's shape."""
+    rng = np.random.default_rng(2)
+    index = rng.integers(0, 40, 500)
+    for shape in ((500,), (500, 3), (500, 6, 6)):
+        values = rng.normal(size=shape)
+        expected = np.zeros((40,) + shape[1:])
+        np.add.at(expected, index, values)
+        assert np.array_equal(_sum_at(index, values, 40), expected)

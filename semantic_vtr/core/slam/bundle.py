@@ -42,6 +42,17 @@ def _one_blas_thread() -> Any:
                                                                         user_api='blas')
 
 
+def _sum_at(index: NDArray[np.int64], values: NDArray[np.float64], n: int
+            ) -> NDArray[np.float64]:
+    """``out[i] = sum of values[k] where index[k] == i``, ``out`` of shape ``(n,) +
+    values.shape[1:]``: ``np.add.at`` on zeros, the same sums in the same order (one
+    ``bincount``, a third of its time)."""
+    k = int(np.prod(values.shape[1:], dtype=np.int64))
+    flat = (np.asarray(index, dtype=np.int64)[:, None] * k + np.arange(k)).ravel()
+    return np.bincount(flat, weights=values.reshape(-1), minlength=n * k).reshape(
+        (n,) + values.shape[1:])
+
+
 def _skew(p: NDArray[np.float64]) -> NDArray[np.float64]:
     """``(N, 3)`` vectors -> ``(N, 3, 3)`` cross-product matrices."""
     S = np.zeros(p.shape[:-1] + (3, 3))
@@ -207,10 +218,8 @@ def _lm_step(prob: _Problem, Rs: NDArray[np.float64], ts: NDArray[np.float64],
     J_pose = np.concatenate([-Jp @ _skew(pc), Jp], axis=2)  # (N, 2, 6)
     wJ_pt = J_pt * w[:, None, None]
     # point blocks
-    H_ll = np.zeros((n_pt, 3, 3))
-    np.add.at(H_ll, prob.pt, np.einsum('nai,naj->nij', wJ_pt, J_pt))
-    g_l = np.zeros((n_pt, 3))
-    np.add.at(g_l, prob.pt, np.einsum('nai,na->ni', wJ_pt, r))
+    H_ll = _sum_at(prob.pt, np.einsum('nai,naj->nij', wJ_pt, J_pt), n_pt)
+    g_l = _sum_at(prob.pt, np.einsum('nai,na->ni', wJ_pt, r), n_pt)
     H_ll += (lam * np.einsum('pii->pi', H_ll) + 1e-9)[:, :, None] * np.eye(3)
     try:
         H_ll_inv = np.linalg.inv(H_ll)
@@ -220,11 +229,9 @@ def _lm_step(prob: _Problem, Rs: NDArray[np.float64], ts: NDArray[np.float64],
         return np.zeros((0, 6)), -np.einsum('pij,pj->pi', H_ll_inv, g_l)
     s = slot[prob.kf]
     on = s >= 0  # observations from free keyframes
-    H_pp = np.zeros((n_free, 6, 6))
-    g_p = np.zeros((n_free, 6))
     wJ_pose = J_pose[on] * w[on, None, None]
-    np.add.at(H_pp, s[on], np.einsum('nai,naj->nij', wJ_pose, J_pose[on]))
-    np.add.at(g_p, s[on], np.einsum('nai,na->ni', wJ_pose, r[on]))
+    H_pp = _sum_at(s[on], np.einsum('nai,naj->nij', wJ_pose, J_pose[on]), n_free)
+    g_p = _sum_at(s[on], np.einsum('nai,na->ni', wJ_pose, r[on]), n_free)
     # pose-point coupling, one (6, 3) block per observation (a keyframe sees a point once)
     H_pl = np.einsum('nai,naj->nij', wJ_pose, J_pt[on])  # (M, 6, 3)
     H = np.zeros((n_free, 6, n_free, 6))
