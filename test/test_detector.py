@@ -55,18 +55,6 @@ def test_yolov5_layout_decodes_exactly(tmp_path):
     assert res.detections[1].truncated  # touches the top border (y from 0 to 16)
 
 
-
-def test_a_box_within_two_edge_deviations_of_the_border_is_a_partial_view(tmp_path):
-    """A box 3 px above the image's bottom (the floor in front of the robot cut by the border,
-    seen as a table) is truncated; one 15 px inside is not."""
-    out = np.zeros((1, 4 + 2, 20), np.float32)
-    out[0, :, 3] = [32, 51, 10, 20, 0.9, 0.0]  # y 41-61 in a 64 px image
-    out[0, :, 7] = [20, 20, 10, 10, 0.0, 0.8]  # 15-25
-    det = Detector(DetectorConfig(str(constant_model(tmp_path / 'v8.onnx', out)),
-                                  score_threshold=0.3, class_names=('a', 'b')))
-    res = det.detect(np.zeros((64, 64, 3), np.uint8))
-    assert sorted((d.label, d.truncated) for d in res.detections) == [('a', True), ('b', False)]
-
 def test_yolov8_layout_decodes_exactly(tmp_path):
     n, c = 20, 3
     out = np.zeros((1, 4 + c, n), np.float32)

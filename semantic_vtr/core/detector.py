@@ -17,8 +17,7 @@ fastestdet ``[1, 5 + C, H, W]`` obj, tanh  plain resize, BGR / 255
 ========== ============================== ==================================================
 
 The class-aware NMS, score threshold and class filter are common to all layouts. Each detection
-is flagged ``truncated`` when its box comes within ``border_margin_px`` (two standard deviations
-of a box edge) of the image border.
+is flagged ``truncated`` when its box touches the image border.
 
 With ``tiles`` > 1 the detector also runs on that many square crops across the image's long
 side (each as high as the image, overlapping), where small and far objects are 1.5-1.8x larger
@@ -108,11 +107,7 @@ class DetectorConfig:
     num_threads: int = 1
     class_names: tuple[str, ...] = ()
     class_filter: tuple[str, ...] = ()  # labels to keep; empty keeps all
-    # a box within this of the border is 'truncated' (a partial view: its extent and its
-    # ground contact are unknown): two standard deviations of a box edge (the mapper's
-    # box_edge_px, 2.5 px) -- a floor seen as a table, its box 2-3 px above the image's
-    # bottom, is the floor in front of the robot cut by the border
-    border_margin_px: float = 5.0
+    border_margin_px: float = 2.0  # a box within this of the border is 'truncated'
     max_detections: int = 100
     tiles: int = 0  # > 1: also detect in this many overlapping square crops (small objects)
     parallel_inferences: int = 1  # of an image's tiles + 1 inferences, how many run at once
