@@ -146,6 +146,24 @@ def test_with_the_mount_the_floor_tilts_with_the_camera_and_only_its_distance_is
     assert mounted.stats['floor_vs_mount_deg'] < 5.0
 
 
+def test_points_that_agree_on_no_depth_give_way_to_the_ground_contact():
+    """Three tracked points in a couch's box, 2.0, 2.5 and 3.0 m away (triangulated on the
+    short baseline of a turn on the spot, they lie before the couch 3.1 m away): no depth
+    cluster, so no depth from them -- the couch is where its box meets the floor, not a
+    metre nearer (the points taken for an object standing on something)."""
+    rng = np.random.default_rng(5)
+    T = camera_at(0, 0, 0)
+    couch = np.array([3.5, 0.0, 0.4])  # a 0.8 m box on the floor, its front at x = 3.1
+    c = T[:3, 3]
+    stray = np.array([c + d / 3.1 * (np.array([3.1, y, 0.6]) - c)
+                      for d, y in ((2.0, 0.1), (2.5, -0.1), (3.0, 0.05))])
+    xyz, uv = observe(T, np.vstack([floor_points(rng), stray]))
+    mapper = SemanticMapper(CAM)
+    det = box_of(T, corners(couch, 0.8), 'couch', 57)
+    (o,) = mapper.update(T, xyz, uv, DetectionArray(1, 'cam', 640, 360, (det,)))
+    assert o.n_points == 0 and np.linalg.norm(o.position[:2] - couch[:2]) < 0.15
+
+
 def test_ground_contact_keeps_the_points_of_an_object_that_stands_on_something():
     rng = np.random.default_rng(4)
     T = camera_at(0, 0, 0)

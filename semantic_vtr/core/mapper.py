@@ -10,7 +10,8 @@ Two ways of lifting a box (``lifting``):
   (unique labels only, as the paper's map).
 * ``robust`` (default) -- the points inside the (slightly shrunk) box, a depth-consistency test
   that rejects background points seen through the box (the nearest depth cluster is kept), the
-  median of the kept points; and, on a ground robot, the *ground contact*: the floor plane
+  median of the kept points (none where they agree on no depth); and, on a ground robot, the
+  *ground contact*: the floor plane
   (fitted every frame to the tracked points well below the horizon, filtered; near horizontal
   in the gravity-aligned map), and the ray through the middle of the box's
   bottom edge meets it where the object stands. That depth bounds the object's: points farther
@@ -340,19 +341,17 @@ def _front_depth(det: Detection, xyz: NDArray[np.float64], uv: NDArray[np.float6
     depth = depth[depth > 0]
     if len(depth) < cfg.min_points:
         return None, 0
-    # the nearest depth cluster: split the sorted depths at the first large relative gap that
-    # leaves enough points in front (background seen through a chair's back is behind it)
-    order = np.argsort(depth)
-    d = depth[order]
-    ratios = d[1:] / np.maximum(d[:-1], 1e-12)
-    cut = len(d)
-    for i in np.flatnonzero(ratios > cfg.depth_cluster_ratio):
-        if i + 1 >= cfg.min_points:
-            cut = i + 1
-            break
-    if cut < cfg.min_points:
-        return None, 0
-    return float(np.median(d[:cut])), int(cut)
+    # the nearest depth cluster of at least min_points points: the sorted depths split at
+    # every large relative gap (background seen through a chair's back is behind it; a
+    # point or two in front of it, or points that agree on no depth -- triangulated on the
+    # short baseline of a turn on the spot -- make no cluster: no depth from the points)
+    d = np.sort(depth)
+    gaps = np.flatnonzero(d[1:] / np.maximum(d[:-1], 1e-12) > cfg.depth_cluster_ratio) + 1
+    edges = np.concatenate([[0], gaps, [len(d)]])
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        if hi - lo >= cfg.min_points:
+            return float(np.median(d[lo:hi])), int(hi - lo)
+    return None, 0
 
 
 class SemanticMapper:
