@@ -93,3 +93,26 @@ def test_the_normal_equations_sum_as_add_at_does():
         expected = np.zeros((40,) + shape[1:])
         np.add.at(expected, index, values)
         assert np.array_equal(_sum_at(index, values, 40), expected)
+        # no values (a free keyframe that sees no point): float zeros, as np.add.at's
+        none = _sum_at(index[:0], values[:0], 40)
+        assert none.dtype == np.float64 and np.array_equal(none, np.zeros((40,) + shape[1:]))
+        none += 0.5  # the step adds the baselines' terms to it
+
+
+def test_a_free_keyframe_that_sees_no_point_is_held_by_its_baseline():
+    """After a bridge on the wheel odometry the window's last keyframe may see none of its
+    points: only its baseline holds it. The step's pose sums are then over no observation
+    (bincount of nothing is integer: the baselines' += failed, a world 2 repeat stopped on it);
+    the other keyframes' points are refined and the keyframe is pulled to its baseline."""
+    rng = np.random.default_rng(4)
+    poses, X, kf, pt, uv = _scene(rng)
+    seen = kf < 3  # keyframe 3 sees nothing
+    start = [T.copy() for T in poses]
+    start[3][:3, 3] += np.array([-0.1, 0.0, 0.0])  # 0.3 from keyframe 2 instead of 0.2
+    bl = np.array([[2, 3, 0.2]])
+    out, Xo, _ = bundle_adjust(K, start, [True, True, True, False], X.copy(), kf[seen],
+                               pt[seen], uv[seen], max_iterations=20, baselines=bl,
+                               baseline_weight_px=20.0)
+    d = np.linalg.norm(_centres(out)[3] - _centres(out)[2])
+    assert d == pytest.approx(0.2, rel=0.05)
+    assert np.median(np.linalg.norm(Xo - X, axis=1)) < 0.05

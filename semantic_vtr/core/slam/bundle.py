@@ -46,11 +46,13 @@ def _sum_at(index: NDArray[np.int64], values: NDArray[np.float64], n: int
             ) -> NDArray[np.float64]:
     """``out[i] = sum of values[k] where index[k] == i``, ``out`` of shape ``(n,) +
     values.shape[1:]``: ``np.add.at`` on zeros, the same sums in the same order (one
-    ``bincount``, a third of its time)."""
+    ``bincount``, a third of its time). With no values, zeros (``bincount`` of nothing is
+    integer, whatever its weights: a free keyframe that sees no point, after a bridge on the
+    odometry, then failed the step's ``+=`` of its baselines)."""
     k = int(np.prod(values.shape[1:], dtype=np.int64))
     flat = (np.asarray(index, dtype=np.int64)[:, None] * k + np.arange(k)).ravel()
-    return np.bincount(flat, weights=values.reshape(-1), minlength=n * k).reshape(
-        (n,) + values.shape[1:])
+    out = np.bincount(flat, weights=values.reshape(-1), minlength=n * k)
+    return out.astype(np.float64, copy=False).reshape((n,) + values.shape[1:])
 
 
 def _skew(p: NDArray[np.float64]) -> NDArray[np.float64]:
