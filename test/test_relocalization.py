@@ -396,6 +396,9 @@ def test_a_fix_that_leaves_teach_objects_in_view_unseen_is_refused():
     r = reloc.update(behind, keyframes)
     assert r.state == RelocState.NOT_RELOCALISED and r.reason.startswith('contradicted: 5 of')
     assert reloc.last is None
+    # the result names them by teach id (what bench repeat --trace pairs with the truth)
+    assert r.view_expected == r.view_missed == (0, 1, 2, 3, 4)
+    assert r.transform is not None  # the refused estimate's transform is kept, for the trace
     # without keyframes (or camera, or metric scale) there is no view check
     assert Relocalizer(teach).update(behind).ok
     # each missing object counts as reliably as the teach run detected it: with two of the
@@ -407,9 +410,11 @@ def test_a_fix_that_leaves_teach_objects_in_view_unseen_is_refused():
     r = Relocalizer(teach, camera=cam, teach_m_per_unit=1.0,
                     teach_detection_rates=np.full(9, 1.5)).update(some, keyframes)
     assert r.reason.startswith('contradicted: 3 of the 5') and '60% of them' in r.reason
+    assert r.view_missed == (0, 1, 3)
     rare = np.array([0.1, 0.2, 1.0, 0.3, 1.0, 1.0, 1.0, 1.0, 1.0])
-    assert Relocalizer(teach, camera=cam, teach_m_per_unit=1.0,
-                       teach_detection_rates=rare).update(some, keyframes).ok
+    passed = Relocalizer(teach, camera=cam, teach_m_per_unit=1.0,
+                         teach_detection_rates=rare).update(some, keyframes)
+    assert passed.ok and passed.view_missed == (0, 1, 3)  # a fix keeps its check's ids too
 
 
 def test_the_inlier_distance_is_metric_when_the_teach_map_is():

@@ -23,7 +23,8 @@ from semantic_vtr.sim.assets import ensure_assets, load_model_specs
 from semantic_vtr.sim.scenario import load_scenario, resolve_scenario, Scenario
 from semantic_vtr.sim.world import camera_model, default_cache_dir
 
-__all__ = ['ground_truth_objects', 'evaluate_map', 'run']
+__all__ = ['ground_truth_objects', 'map_objects_in_world', 'pair_with_truth', 'evaluate_map',
+           'run']
 
 MIN_CLEAN_VIEWS = 4  # of every third frame: about 1.2 s of the teach run in clean view
 TEACH_TILES = 3  # the detector's crops in the tiled teach run
@@ -170,6 +171,30 @@ def _best_overlap(o: Any, boxes: list[Any]) -> Any:
     return same[best] if iou[best] > 0 else None
 
 
+def map_objects_in_world(run: Any, camera_height_m: float = CameraMount().height_m
+                         ) -> np.ndarray:
+    """The teach map's object positions ``(N, 3)`` in the world, through the run's SLAM ->
+    truth alignment (:func:`~semantic_vtr.io.evaluation.slam_alignment`)."""
+    s, R, t = slam_alignment(run, camera_height_m)
+    return np.array([s * R @ np.array(o.position) + t
+                     for o in run.teach_map.objects]).reshape(-1, 3)
+
+
+def pair_with_truth(pos: np.ndarray, labels: list[str], gt: list[tuple[str, str, np.ndarray]],
+                    max_match_m: float = 0.6) -> list[tuple[int, int, float]]:
+    """One-to-one pairs ``(map object, true object, distance [m])`` of the same label within
+    ``max_match_m`` on the floor, the total distance least (the Hungarian assignment)."""
+    cost = np.full((len(labels), len(gt)), 1e6)
+    for i, label in enumerate(labels):
+        for j, (_, lbl, c) in enumerate(gt):
+            if label == lbl:
+                d = float(np.linalg.norm(pos[i, :2] - c[:2]))
+                if d < max_match_m:
+                    cost[i, j] = d
+    rows, cols = linear_sum_assignment(cost) if len(labels) and len(gt) else ([], [])
+    return [(int(i), int(j), float(cost[i, j])) for i, j in zip(rows, cols) if cost[i, j] < 1e6]
+
+
 def evaluate_map(run: Any, gt: list[tuple[str, str, np.ndarray]], seen: set[str],
                  max_match_m: float = 0.6, hits: dict[str, int] | None = None,
                  min_hits: int = 5, clean: set[str] | None = None,
@@ -179,18 +204,9 @@ def evaluate_map(run: Any, gt: list[tuple[str, str, np.ndarray]], seen: set[str]
     frames; ``clean``: objects in clean view (unoccluded, not truncated, large enough) in
     enough frames -- with it, *detectable* (the issue's "classes the detector recognises, seen
     unoccluded") means in both, and the in-view-only figure is kept as ``in_view_*``."""
-    s, R, t = slam_alignment(run, camera_height_m)
     objs = run.teach_map.objects
-    pos = np.array([s * R @ np.array(o.position) + t for o in objs]).reshape(-1, 3)
-    cost = np.full((len(objs), len(gt)), 1e6)
-    for i, o in enumerate(objs):
-        for j, (_, lbl, c) in enumerate(gt):
-            if o.label == lbl:
-                d = float(np.linalg.norm(pos[i, :2] - c[:2]))
-                if d < max_match_m:
-                    cost[i, j] = d
-    rows, cols = linear_sum_assignment(cost) if len(objs) else ([], [])
-    matches = [(i, j, cost[i, j]) for i, j in zip(rows, cols) if cost[i, j] < 1e6]
+    pos = map_objects_in_world(run, camera_height_m)
+    matches = pair_with_truth(pos, [o.label for o in objs], gt, max_match_m)
     in_view = {n for n, lbl, _ in gt if lbl in DETECTABLE and n in seen}
     detectable = in_view if clean is None else in_view & clean
     mapped = {gt[j][0] for _, j, _ in matches}

@@ -23,7 +23,9 @@ from semantic_vtr.io.offline_teach import teach_from_bag, TeachRun
 from semantic_vtr.io.sim_recorder import plan_runs, record_run, RunSpec
 from semantic_vtr.bench.graph_repeat import GRAPH_SYSTEMS, lockstep_repeat, realtime_repeat
 from semantic_vtr.errors import ConfigError
-from semantic_vtr.pipeline.repeat import RepeatResult, run_repeat, SYSTEMS
+from semantic_vtr.bench.reloc_trace import (summarise_trace, teach_objects_truth, trace_log_line,
+                                            trace_rows)
+from semantic_vtr.pipeline.repeat import node_configs, RepeatResult, run_repeat, SYSTEMS
 from semantic_vtr.sim.scenario import taught_route_goals
 from semantic_vtr.sim.scenario import Scenario
 from semantic_vtr.sim.world import SimWorld
@@ -117,15 +119,16 @@ def _graph_summary(blocks: list[dict[str, Any]]) -> dict[str, Any]:
 
 def repeat_systems(sc: Scenario, teach_run: TeachRun, teach_bag: Path,
                    specs: Iterable[RunSpec], systems: Iterable[str], max_time_s: float,
-                   graph: str | None = None, teach_path: str = '', rtf: float = 1.0
-                   ) -> Iterator[tuple[RunSpec, str, RepeatResult]]:
+                   graph: str | None = None, teach_path: str = '', rtf: float = 1.0,
+                   trace: bool = False) -> Iterator[tuple[RunSpec, str, RepeatResult]]:
     """Closed-loop repeats of each system from each start against the teach run of
     ``teach_bag`` (built with ``image_features_every`` for the image baseline), yielded one by
     one; the goals are where the teach drive ended (forward) and started (backward).
     ``graph``: None (the stages in this process), ``'lockstep'`` (the DDS node graph, the
     teach map read from ``teach_path``) or ``'realtime'`` (the graph in a process of its own,
     the simulator free-running at ``rtf``; each result carries a ``graph`` block), for the
-    systems the node graph runs; the baselines run in this process."""
+    systems the node graph runs; the baselines run in this process. ``trace``: each in-process
+    result keeps its relocalisations (``run_repeat``)."""
     goal = taught_route_goals(teach_run.teach_map.metadata)
     assert goal is not None, 'the teach bag has no ground truth'
     camera = BagStreams(teach_bag).camera
@@ -151,7 +154,7 @@ def repeat_systems(sc: Scenario, teach_run: TeachRun, teach_bag: Path,
                         sc.with_moved_objects() if spec.moved else sc, teach_run.teach_map,
                         detector, spec.start, goal[spec.kind], spec.kind,
                         max_time_s=max_time_s, system=system, image_reloc=image_reloc,
-                        world=world)
+                        world=world, trace=trace)
                 yield spec, system, res
     finally:
         world.close()
@@ -204,6 +207,8 @@ def run_worlds(seeds: Iterable[int], out_dir: Path, log: Any = None,
                        'route_m': round(sc.teach_path_length, 2),
                        'teach_objects': res['teach_objects'],
                        'teach_route_coverage': res['teach_route_coverage'],
+                       **({'teach_objects_truth': res['teach_objects_truth']}
+                          if 'teach_objects_truth' in res else {}),
                        'summary': res['summary'],
                        'plot': str(plot_world_runs(sc, res['runs'], out_dir /
                                                    f'world{seed}.png'))})
@@ -246,13 +251,17 @@ def repeat_time_limit_s(sc: Scenario) -> float:
 def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
         systems: tuple[str, ...] = SYSTEMS, starts: list[str] | None = None,
         log: Any = None, graph: str | None = None, rtf: float = 1.0,
-        against: dict[str, Any] | None = None, teach_tiles: int | None = None
-        ) -> dict[str, Any]:
+        against: dict[str, Any] | None = None, teach_tiles: int | None = None,
+        trace: bool = False) -> dict[str, Any]:
     """Closed-loop repeats of every system from the protocol's starts (``full``), the given
     ``starts``, or by default one forward and one backward start; each run for at most
     ``max_time_s`` of simulated time (default :func:`repeat_time_limit_s`); the teach map
     built by the detector as the ``detector`` node makes it, or on ``teach_tiles`` crops as
-    well if given (0: the whole image only)."""
+    well if given (0: the whole image only). ``trace``: each run of this project's and the
+    paper's system with its relocalisations against the truth (:mod:`~semantic_vtr.bench.
+    reloc_trace`; in process only)."""
+    if trace and graph is not None:
+        raise ConfigError('--trace records the relocalisations in process: not with --graph')
     max_time_s = max_time_s or repeat_time_limit_s(sc)
     runs = plan_runs(sc)
     if starts:
@@ -280,8 +289,10 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
         if graph is not None and set(systems) - set(GRAPH_SYSTEMS):
             raise ConfigError(f'the node graph runs {GRAPH_SYSTEMS}, not '
                               f'{sorted(set(systems) - set(GRAPH_SYSTEMS))}')
+        objects = teach_objects_truth(sc, teach_run) if trace else None
+        min_confidence = node_configs().following.min_confidence
         for spec, system, res in repeat_systems(sc, teach_run, bag, chosen, systems,
-                                                max_time_s, graph, teach_path, rtf):
+                                                max_time_s, graph, teach_path, rtf, trace):
             row = {'system': system, 'run': spec.name, 'moved_objects': spec.moved,
                    'start_distance_to_goal_m': round(math.hypot(
                        spec.start[0] - res.goal_pose[0], spec.start[1] - res.goal_pose[1]),
@@ -290,16 +301,22 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
                    if res.frame_ms else None}
             if res.graph is not None:
                 row['graph'] = res.graph
+            if objects is not None and system in GRAPH_SYSTEMS:
+                row['trace'] = trace_rows(res.relocalisations, teach_run, sc.camera.mount)
+                row['trace_summary'] = summarise_trace(row['trace'], objects, spec.moved,
+                                                       min_confidence)
             rows.append(row)
             if log is not None:
                 log(f"{system:13s} {spec.name:12s} {row['final_state']:9s} end "
-                    f"{row['end_error_m']:.3f} m heading {row['heading_error_deg']:.1f} deg")
+                    f"{row['end_error_m']:.3f} m heading {row['heading_error_deg']:.1f} deg" +
+                    ('\n' + trace_log_line(row['trace_summary']) if 'trace' in row else ''))
     summary = summarize(rows, systems)
     extra = {} if against is None else {'differences': differences(rows, against)}
     return {'scenario': sc.name, 'full_protocol': full, 'graph': graph or 'in-process', **extra,
             'teach_objects': len(teach.objects), 'teach_tiles': teach_detector.config.tiles,
             'teach_route_coverage': None if coverage is None else coverage.to_dict(),
             'teach_image_keyframes': len(teach_run.image_keyframes),
+            **({} if objects is None else {'teach_objects_truth': objects}),
             'systems': {k: SYSTEM_NOTES[k] for k in systems}, 'runs': rows,
             'summary': summary, 'paper_table_i': PAPER_TABLE_I,
             'peak_rss_mb_whole_process': round(resource.getrusage(

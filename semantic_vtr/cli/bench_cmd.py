@@ -60,6 +60,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--lockstep', action='store_true',
                         help='repeat --graph: the simulator steps a frame when the graph has '
                              'answered the last (independent of the machine)')
+    parser.add_argument('--trace', action='store_true',
+                        help='repeat (in process): each run with every relocalisation against '
+                             'the truth (where it puts the robot, its matches, the teach objects '
+                             'its view check found missing) and a summary of them')
     parser.set_defaults(func=run)
 
 
@@ -133,11 +137,12 @@ def _repeat(args: argparse.Namespace) -> dict[str, Any]:
         return repeat_bench.run_worlds(range(args.seed, args.seed + args.worlds),
                                        Path(args.out), log=log, systems=systems, graph=graph,
                                        rtf=args.rtf or 1.0, teach_tiles=args.teach_tiles,
-                                       changes=tuple(c for c in args.changes.split(',') if c))
+                                       changes=tuple(c for c in args.changes.split(',') if c),
+                                       trace=args.trace)
     return repeat_bench.run(load_scenario(resolve_scenario(args.scenario)), full=args.full,
                             systems=systems, starts=args.starts, log=log, graph=graph,
                             rtf=args.rtf or 1.0, against=_load_json(args.against),
-                            teach_tiles=args.teach_tiles)
+                            teach_tiles=args.teach_tiles, trace=args.trace)
 
 
 def _load_json(path: str | None) -> dict[str, Any] | None:

@@ -116,6 +116,11 @@ class RelocalizationResult:
     method: str = 'robust'
     yaw_std_rad: float = float('nan')  # predicted 1-sigma yaw error (residual and geometry)
     position_std: float = float('nan')  # predicted 1-sigma error at the matched objects' centre
+    # the view check's teach object ids: those the transform puts in view of the repeat
+    # keyframes, and of those the ones with no repeat object of their label near (empty where
+    # no check ran)
+    view_expected: tuple[int, ...] = ()
+    view_missed: tuple[int, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -840,6 +845,8 @@ class Relocalizer:
                          list(rep.labels), cams, self.camera, cfg.view_depth_m[0] * upm,
                          cfg.view_depth_m[1] * upm, cfg.view_radius_m * upm,
                          weights=weights[good])
+        result = replace(result, view_expected=tuple(int(teach.ids[i]) for i in vc.expected),
+                         view_missed=tuple(int(teach.ids[i]) for i in vc.missed))
         if len(vc.missed) >= cfg.view_min_missed and \
                 vc.missed_fraction > cfg.view_max_missed_fraction:
             names = ', '.join(teach.labels[i] for i in vc.missed)

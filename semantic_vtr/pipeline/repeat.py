@@ -27,13 +27,26 @@ from semantic_vtr.core.image_relocalization import ImageRelocalizer
 from semantic_vtr.core.mount import base_pose_from_camera, units_of
 from semantic_vtr.core.odometry import carry
 from semantic_vtr.core.params import node_config
+from semantic_vtr.core.relocalization import RelocalizationResult
 from semantic_vtr.core.teach_map import TeachMap
 from semantic_vtr.sim.scenario import Scenario
 from semantic_vtr.sim.simulator import SensorFrame, Simulator
 from semantic_vtr.sim.world import SimWorld
 
-__all__ = ['RepeatResult', 'SYSTEMS', 'NEAR_START_M', 'run_repeat', 'closed_loop_frame',
-           'node_configs', 'OdometryLocaliser', 'ImageLocaliser']
+__all__ = ['RepeatResult', 'RelocalisationEvent', 'SYSTEMS', 'NEAR_START_M', 'run_repeat',
+           'closed_loop_frame', 'node_configs', 'OdometryLocaliser', 'ImageLocaliser']
+
+
+@dataclass(frozen=True)
+class RelocalisationEvent:
+    """One relocalisation of a repeat (``run_repeat(trace=True)``): when, what it said, the
+    SLAM camera pose of the frame whose live map it relocalised (None without one) and the
+    base's true pose at that frame (world)."""
+
+    t_s: float  # since the repeat's start
+    result: RelocalizationResult
+    T_slam_cam: NDArray[np.float64] | None
+    true_pose: tuple[float, float, float]
 
 
 @dataclass
@@ -60,6 +73,7 @@ class RepeatResult:
     # contacts that began beyond NEAR_START_M of the start (a start is only checked free of the
     # base: the first blind arc may graze what stands beside it)
     contacts_away_from_start: int = 0
+    relocalisations: list[RelocalisationEvent] = field(default_factory=list)  # trace=True
 
     def to_dict(self) -> dict[str, Any]:
         return {'start': [round(v, 3) for v in self.start], 'direction': self.direction,
@@ -235,7 +249,7 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
                direction: str = 'forward', system: str = 'semantic_vtr',
                max_time_s: float = 150.0, seed: int = 0, world: SimWorld | None = None,
                image_reloc: ImageRelocalizer | None = None,
-               configs: RepeatConfigs | None = None) -> RepeatResult:
+               configs: RepeatConfigs | None = None, trace: bool = False) -> RepeatResult:
     """Repeat the taught route from ``start`` (world) and score the end against ``goal_pose``
     (the world pose where the route ends in this direction).
 
@@ -243,6 +257,8 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
     controller), ``odometry`` (odometry only, from the route's start) or ``orb_images``
     (image-feature relocalisation; needs ``image_reloc``). ``configs``: the stages' configs
     (default: the nodes' ``config/<node>.yaml``); the scenario's camera mount is applied.
+    ``trace``: keep every relocalisation of this project's and the paper's system with the
+    frame's SLAM and true poses (:class:`RelocalisationEvent`).
     """
     if system not in SYSTEMS:
         raise ValueError(f'unknown system {system!r}; choose from {SYSTEMS}')
@@ -265,6 +281,8 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
     reloc_t = None
     traj, frame_ms = [], []
     estimates: list[tuple[float, float, float] | None] = []
+    events: list[RelocalisationEvent] = []
+    last_result = None
     t0 = sim.time_s
     cmd = Command(0.0, 0.0, FollowerState.WAITING, '')
     tick = sim.time_ns
@@ -277,6 +295,13 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
         s = sim.state
         traj.append((s.x, s.y, s.yaw))
         estimates.append(loop.following.pose)
+        result = getattr(loop, 'result', None)
+        if trace and result is not None and result is not last_result:
+            T = None if loop.last is None else loop.last.frame.T_map_cam
+            events.append(RelocalisationEvent(frame.stamp_ns / 1e9 - t0, result,
+                                              None if T is None else T.copy(),
+                                              frame.true_pose))
+        last_result = result
         if cmd.state in (FollowerState.ARRIVED, FollowerState.GAVE_UP):
             break
     s = sim.state
@@ -289,4 +314,5 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
                         abs(math.degrees(float(wrap_angle(s.yaw - goal_pose[2])))),
                         sim.time_s - t0, reloc_t, loop.objects, loop.status, traj, estimates,
                         frame_ms, sim.contact_events, closest,
-                        contacts_away_from_start=sim.contacts_beyond(start[:2], NEAR_START_M))
+                        contacts_away_from_start=sim.contacts_beyond(start[:2], NEAR_START_M),
+                        relocalisations=events)

@@ -1,0 +1,120 @@
+"""``semantic-vtr bench repeat --trace``: every relocalisation of a closed-loop repeat against
+the simulator's truth -- where each estimate (a fix, or one refused) puts the robot, which teach
+objects it matched, and which teach objects the view check found missing, each teach object
+paired with the true object it maps: moved in this run, in place, or unpaired (no true object
+of its label near: a false find, an object taken for another label, or one placed too far off).
+
+It answers why a run did not arrive where its figures alone cannot: a right transform refused
+(by the view check, or below the follower's confidence), a wrong one accepted, or none found.
+"""
+from __future__ import annotations
+
+from collections import Counter
+import math
+from typing import Any, Iterable
+
+from semantic_vtr.bench.mapping_bench import (ground_truth_objects, map_objects_in_world,
+                                              pair_with_truth)
+from semantic_vtr.core.geometry import wrap_angle
+from semantic_vtr.core.mount import base_pose_from_camera, CameraMount
+from semantic_vtr.io.evaluation import slam_to_world
+from semantic_vtr.pipeline.repeat import RelocalisationEvent
+from semantic_vtr.sim.scenario import Scenario
+
+__all__ = ['RIGHT_M', 'WRONG_M', 'teach_objects_truth', 'trace_rows', 'summarise_trace',
+           'trace_log_line']
+
+RIGHT_M = 0.15  # an estimate within this of the truth is right (the protocol's target)
+WRONG_M = 0.5  # ... beyond this, wrong (the issue's "arrival at a wrong place")
+REASON_CHARS = 200
+
+
+def teach_objects_truth(sc: Scenario, teach_run: Any) -> list[dict[str, Any]]:
+    """Each teach object: its id, label, place in the world (the teach run's SLAM -> truth
+    alignment), the true object it maps (one to one, same label, within 0.6 m; None where
+    unpaired) and whether the moved-objects runs move that object."""
+    objs = teach_run.teach_map.objects
+    pos = map_objects_in_world(teach_run, sc.camera.mount.height_m)
+    gt = ground_truth_objects(sc)
+    pairs = {i: (j, d) for i, j, d in pair_with_truth(pos, [o.label for o in objs], gt)}
+    rows = []
+    for i, o in enumerate(objs):
+        j, d = pairs.get(i, (None, None))
+        name = None if j is None else gt[j][0]
+        rows.append({'id': int(o.id), 'label': o.label,
+                     'world_xy': [round(float(pos[i, 0]), 3), round(float(pos[i, 1]), 3)],
+                     'observations': int(o.observations), 'true_object': name,
+                     'distance_m': None if d is None else round(d, 3),
+                     'moved_in_moved_runs': name is not None and name in sc.moved_objects})
+    return rows
+
+
+def trace_rows(events: Iterable[RelocalisationEvent], teach_run: Any, mount: CameraMount
+               ) -> list[dict[str, Any]]:
+    """One row per relocalisation: its time, state, evidence, the error of the base pose its
+    transform gives the frame (world, metres and degrees; None without a transform or a SLAM
+    pose), its matches' and its view check's teach object ids."""
+    world = slam_to_world(teach_run, mount.height_m)
+    rows = []
+    for e in events:
+        r = e.result
+        err = heading = None
+        if r.transform is not None and e.T_slam_cam is not None:
+            T = world.apply_pose(r.transform.apply_pose(e.T_slam_cam))
+            x, y, yaw = base_pose_from_camera(T, mount.forward_m)
+            err = round(math.hypot(x - e.true_pose[0], y - e.true_pose[1]), 3)
+            heading = round(abs(math.degrees(float(wrap_angle(yaw - e.true_pose[2])))), 2)
+        rows.append({'t_s': round(e.t_s, 2), 'state': r.state.value, 'inliers': r.inliers,
+                     'second_best_inliers': r.second_best_inliers,
+                     'confidence': round(float(r.confidence), 3), 'error_m': err,
+                     'heading_error_deg': heading, 'matched': [int(b) for _, b in r.matches],
+                     'view_expected': list(r.view_expected),
+                     'view_missed': list(r.view_missed), 'reason': r.reason[:REASON_CHARS]})
+    return rows
+
+
+def _kinds(objects: list[dict[str, Any]], moved: bool) -> dict[int, str]:
+    return {o['id']: 'moved' if moved and o['moved_in_moved_runs'] else
+            'in place' if o['true_object'] is not None else 'unpaired' for o in objects}
+
+
+def summarise_trace(rows: list[dict[str, Any]], objects: list[dict[str, Any]], moved: bool,
+                    min_confidence: float) -> dict[str, Any]:
+    """A run's relocalisations in figures: fixes and how many were right (within
+    :data:`RIGHT_M`) or wrong (beyond :data:`WRONG_M`), right fixes the follower does not act
+    on (below ``min_confidence``), estimates the view check refused although right, and the
+    teach objects it counted missing in those (by what became of their true objects)."""
+    kind = _kinds(objects, moved)
+    label = {o['id']: o['label'] for o in objects}
+    fixes = [r for r in rows if r['state'] == 'RELOCALISED']
+
+    def right(r: dict[str, Any]) -> bool:
+        return r['error_m'] is not None and r['error_m'] <= RIGHT_M
+
+    right_fixes = [r for r in fixes if right(r)]
+    refused = [r for r in rows if r['reason'].startswith('contradicted')]
+    right_refused = [r for r in refused if right(r)]
+    missed = Counter(i for r in right_refused for i in r['view_missed'])
+    return {
+        'relocalisations': len(rows), 'fixes': len(fixes),
+        'fixes_within_0_15_m': len(right_fixes),
+        'fixes_beyond_0_5_m': sum(1 for r in fixes
+                                  if r['error_m'] is not None and r['error_m'] > WRONG_M),
+        'first_fix_s': fixes[0]['t_s'] if fixes else None,
+        'first_right_fix_s': right_fixes[0]['t_s'] if right_fixes else None,
+        'right_fixes_below_min_confidence': sum(1 for r in right_fixes
+                                                if r['confidence'] < min_confidence),
+        'contradicted': len(refused), 'contradicted_within_0_15_m': len(right_refused),
+        'missed_in_those_by_kind': dict(Counter(kind.get(i, '?') for i in missed.elements())),
+        'most_missed_in_those': [{'id': i, 'label': label.get(i), 'kind': kind.get(i),
+                                  'checks': n} for i, n in missed.most_common(6)]}
+
+
+def trace_log_line(summary: dict[str, Any]) -> str:
+    """The summary in one line for the benchmark's log."""
+    s = summary
+    by = ', '.join(f'{k} {v}' for k, v in sorted(s['missed_in_those_by_kind'].items()))
+    return (f"  fixes {s['fixes']} ({s['fixes_within_0_15_m']} within 0.15 m, "
+            f"{s['fixes_beyond_0_5_m']} beyond 0.5 m, {s['right_fixes_below_min_confidence']} "
+            f"right below the follower's confidence), contradicted {s['contradicted']} "
+            f"({s['contradicted_within_0_15_m']} right{': missed ' + by if by else ''})")
