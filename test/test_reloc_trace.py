@@ -65,9 +65,9 @@ def test_each_estimate_is_scored_where_its_transform_puts_the_base():
 
 
 def _row(state: str, error: float | None, confidence: float = 0.9, reason: str = 'ok',
-         missed: tuple[int, ...] = ()) -> dict:
+         missed: tuple[int, ...] = (), inliers: int = 5) -> dict:
     return {'t_s': 0.0, 'state': state, 'error_m': error, 'confidence': confidence,
-            'reason': reason, 'view_missed': list(missed)}
+            'reason': reason, 'view_missed': list(missed), 'inliers': inliers}
 
 
 OBJECTS = [{'id': 1, 'label': 'chair', 'true_object': 'chair_1', 'moved_in_moved_runs': True},
@@ -82,11 +82,14 @@ def test_a_summary_tells_right_fixes_refused_from_wrong_ones_and_what_was_missed
             _row('NOT_RELOCALISED', 0.04, reason='contradicted: 3 of 5', missed=(1, 2, 3)),
             _row('NOT_RELOCALISED', 0.06, reason='contradicted: 2 of 4', missed=(1, 2)),
             _row('NOT_RELOCALISED', 1.2, reason='contradicted: 4 of 5', missed=(3,)),
-            _row('RELOCALISED', 0.03)]
+            _row('RELOCALISED', 0.03),
+            _row('NOT_RELOCALISED', 0.05, 0.95, 'only 3 consistent objects (need 4)', inliers=3),
+            _row('NOT_RELOCALISED', 2.0, 0.4, 'only 3 consistent objects (need 4)', inliers=3),
+            _row('NOT_RELOCALISED', 1.0, 0.6, 'only 3 consistent objects (need 4)', inliers=3)]
     rows = [dict(r, t_s=float(k)) for k, r in enumerate(rows)]
     s = summarise_trace(rows, OBJECTS, moved=True, min_confidence=0.5)
     assert (s['relocalisations'], s['fixes'], s['fixes_within_0_15_m'],
-            s['fixes_beyond_0_5_m']) == (7, 3, 2, 1)
+            s['fixes_beyond_0_5_m']) == (10, 3, 2, 1)
     assert (s['first_fix_s'], s['first_right_fix_s']) == (1.0, 2.0)
     assert s['right_fixes_below_min_confidence'] == 1
     assert (s['contradicted'], s['contradicted_within_0_15_m']) == (3, 2)
@@ -97,3 +100,10 @@ def test_a_summary_tells_right_fixes_refused_from_wrong_ones_and_what_was_missed
     still = summarise_trace(rows, OBJECTS, moved=False, min_confidence=0.5)
     assert still['missed_in_those_by_kind'] == {'in place': 3, 'unpaired': 2}
     assert 'contradicted 3 (2 right: missed' in trace_log_line(s)
+    # the refusals by rule and agreeing objects (the one without a transform not among them)
+    refused = {(g['why'], g['inliers']): g for g in s['refused']}
+    assert set(refused) == {('contradicted', 5), ('only N consistent objects', 3)}
+    three = refused['only N consistent objects', 3]
+    assert (three['estimates'], three['within_0_15_m'], three['beyond_0_5_m'],
+            three['wrong_confidence_max']) == (3, 1, 2, 0.6)
+    assert refused['contradicted', 5]['estimates'] == 3

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections import Counter
 import math
+import re
 from typing import Any, Iterable
 
 from semantic_vtr.bench.mapping_bench import (ground_truth_objects, map_objects_in_world,
@@ -82,8 +83,9 @@ def summarise_trace(rows: list[dict[str, Any]], objects: list[dict[str, Any]], m
                     min_confidence: float) -> dict[str, Any]:
     """A run's relocalisations in figures: fixes and how many were right (within
     :data:`RIGHT_M`) or wrong (beyond :data:`WRONG_M`), right fixes the follower does not act
-    on (below ``min_confidence``), estimates the view check refused although right, and the
-    teach objects it counted missing in those (by what became of their true objects)."""
+    on (below ``min_confidence``), the estimates refused by each rule (:func:`_refused`), those
+    the view check refused although right, and the teach objects it counted missing in those
+    (by what became of their true objects)."""
     kind = _kinds(objects, moved)
     label = {o['id']: o['label'] for o in objects}
     fixes = [r for r in rows if r['state'] == 'RELOCALISED']
@@ -97,6 +99,7 @@ def summarise_trace(rows: list[dict[str, Any]], objects: list[dict[str, Any]], m
     missed = Counter(i for r in right_refused for i in r['view_missed'])
     return {
         'relocalisations': len(rows), 'fixes': len(fixes),
+        'refused': _refused(rows),
         'fixes_within_0_15_m': len(right_fixes),
         'fixes_beyond_0_5_m': sum(1 for r in fixes
                                   if r['error_m'] is not None and r['error_m'] > WRONG_M),
@@ -108,6 +111,31 @@ def summarise_trace(rows: list[dict[str, Any]], objects: list[dict[str, Any]], m
         'missed_in_those_by_kind': dict(Counter(kind.get(i, '?') for i in missed.elements())),
         'most_missed_in_those': [{'id': i, 'label': label.get(i), 'kind': kind.get(i),
                                   'checks': n} for i, n in missed.most_common(6)]}
+
+
+def _why(reason: str) -> str:
+    """A refusal's rule: its reason up to the first bracket, colon or semicolon, numbers as N
+    ('only N consistent objects', 'contradicted', 'N objects agree but at only N distinct
+    places')."""
+    return re.sub(r'\d+', 'N', re.split(r'[(:;]', reason, maxsplit=1)[0]).strip()
+
+
+def _refused(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The estimates not acted on as fixes, by rule and by how many objects agreed: how many,
+    how many right (within :data:`RIGHT_M`) and wrong (beyond :data:`WRONG_M`), and the
+    highest chance confidence of a wrong one (what a looser rule would have to stay above)."""
+    groups: dict[tuple[str, int], list[dict[str, Any]]] = {}
+    for r in rows:
+        if r['state'] != 'RELOCALISED' and r['error_m'] is not None:
+            groups.setdefault((_why(r['reason']), r['inliers']), []).append(r)
+    out = []
+    for (why, n), g in sorted(groups.items(), key=lambda kv: -len(kv[1])):
+        wrong = [r for r in g if r['error_m'] > WRONG_M]
+        out.append({'why': why, 'inliers': n, 'estimates': len(g),
+                    'within_0_15_m': sum(1 for r in g if r['error_m'] <= RIGHT_M),
+                    'beyond_0_5_m': len(wrong),
+                    'wrong_confidence_max': max((r['confidence'] for r in wrong), default=None)})
+    return out
 
 
 def trace_log_line(summary: dict[str, Any]) -> str:
