@@ -5,6 +5,7 @@ slam_frontend:
     image_transport: auto      # auto (the first of camera/image_raw, .../compressed to deliver) | raw | compressed
     map_frame_id: slam_map
     image_queue_depth: 2       # images waiting while SLAM is busy: few = fresh poses, more = fewer drops
+    keyframe_adjustment: background  # a keyframe's bundle adjustment beside the next frames | inline (before them)
     max_features: 500
     odometry_bridge_after_frames: 20  # lost this long with odometry: go on dead-reckoned, same map (0: never)
     # the camera on the base (the same in every node's file)

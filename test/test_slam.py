@@ -137,7 +137,7 @@ def test_a_bridge_on_a_search_arc_turns_and_moves_as_the_wheels_do():
     from semantic_vtr.sim.simulator import Simulator
     sc = load_scenario(resolve_scenario('lab')).for_repeat()
     sim = Simulator(sc, start=plan_runs(sc, ['fwd01'])[0].start, seed=0, ground_truth=False)
-    stage = SlamStage(SlamStageConfig(), sim.camera)
+    stage = SlamStage(SlamStageConfig(keyframe_adjustment='inline'), sim.camera)
     after = []
     try:
         sim.command(0.12, 0.3)
@@ -463,3 +463,39 @@ def test_distorted_camera_is_undistorted():
         d = cv2.remap(g, mx.astype(np.float32), my.astype(np.float32), cv2.INTER_LINEAR)
         states.append(slam.process(d, t).state)
     assert states[-1] == SlamState.TRACKING
+
+
+def test_a_keyframe_adjustment_in_the_background_leaves_the_track_as_inline(monkeypatch):
+    """With ``keyframe_adjustment: background`` the next frames are tracked while a keyframe's
+    bundle adjustment runs (here made 0.3 s slow, so that several are: the correction path),
+    and its result is applied later with the current pose moved by the keyframe's correction:
+    the same frames tracked, the same keyframes, the path close to the inline run's (a
+    frame's wait for the adjustment is what it saves, not accuracy)."""
+    import time
+    from semantic_vtr.core.engine import SlamStage, SlamStageConfig
+    from semantic_vtr.core.slam import frontend
+    inline = run_slam(BAGS / 'lab_fwd04.mcap')
+    real = frontend.bundle_adjust
+
+    def slow(*args, **kwargs):
+        time.sleep(0.3)
+        return real(*args, **kwargs)
+    monkeypatch.setattr(frontend, 'bundle_adjust', slow)
+    streams = BagStreams(BAGS / 'lab_fwd04.mcap')
+    stage = SlamStage(SlamStageConfig(keyframe_adjustment='background'), streams.camera)
+    poses, published = [], 0
+    for fr in streams.frames():
+        step = stage.process(cv2.cvtColor(fr.image_bgr, cv2.COLOR_BGR2GRAY), fr.stamp_ns,
+                             fr.odom)
+        poses.append(step.frame.T_map_cam)
+        published += stage.finish() is not None
+    slam = stage.slam
+    assert slam.late_adjustments >= 3  # frames were tracked while adjustments ran
+    assert published >= 3 and published <= len(slam.keyframes)
+    assert [p is None for p in poses] == [f.T_map_cam is None for f in inline.frames]
+    assert abs(len(slam.keyframes) - len(inline.slam.keyframes)) <= 2  # (a decision later)
+    d = [np.linalg.norm(p[:3, 3] - f.T_map_cam[:3, 3]) * inline.slam.metric_scale
+         for p, f in zip(poses, inline.frames) if p is not None]
+    print(f'background vs inline: median {np.median(d):.4f} m, max {max(d):.4f} m')
+    assert np.median(d) < 0.02 and max(d) < 0.06
+    assert slam.metric_scale == pytest.approx(inline.slam.metric_scale, rel=0.02)

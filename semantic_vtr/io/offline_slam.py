@@ -64,7 +64,9 @@ def run_slam(bag: str | Path, config: SlamConfig | None = None,
     refuses it: no camera, out of order, a size other than the camera_info's)."""
     streams = BagStreams(bag)
     assert streams.camera is not None
-    stage = SlamStage(SlamStageConfig(slam=config or SlamConfig()), streams.camera)
+    # one frame after another: each keyframe's work before the next frame
+    stage = SlamStage(SlamStageConfig(slam=config or SlamConfig(), keyframe_adjustment='inline'),
+                      streams.camera)
     run = SlamRun(slam=stage.slam, camera_forward_m=camera_forward_m)
     for fr in streams.frames():
         run.images += 1

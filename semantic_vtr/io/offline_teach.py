@@ -76,8 +76,8 @@ def teach_from_bag(bag: str | Path, detector: Detector | None = None,
     assert streams.camera is not None
     # the teach graph's stages (slam_frontend, semantic_mapper in teach mode), in its order
     mount = mount or CameraMount()
-    slam = SlamStage(SlamStageConfig(slam=replace(slam_config or SlamConfig(), mount=mount)),
-                     streams.camera)
+    slam = SlamStage(SlamStageConfig(slam=replace(slam_config or SlamConfig(), mount=mount),
+                                     keyframe_adjustment='inline'), streams.camera)
     mapping = MappingStage(MappingStageConfig(mapper=mapper_config or MapperConfig(),
                                               mount=mount, mode='teach'), streams.camera)
     det = None

@@ -12,8 +12,9 @@ RELOCALISED); ``slam/free_ahead`` (sensor_msgs/Range in the camera frame: how fa
 drive straight on before SLAM's points that are not the floor, NaN when unknown);
 ``slam/feature_balance`` (std_msgs/Float64: (left - right) / all of the tracked features);
 ``slam/status`` (diagnostic_msgs/DiagnosticArray for people: the state, inliers, latency,
-drops). Latched: ``slam/keyframes`` (nav_msgs/Path, on each new keyframe, after the frame's pose:
-the keyframe's bundle adjustment runs once the pose is out), ``slam/scale``
+drops). Latched: ``slam/keyframes`` (nav_msgs/Path, on each new keyframe once it is adjusted: the
+keyframe's bundle adjustment runs once the frame's pose is out, by default in a thread of its own
+while the next frames are tracked -- ``keyframe_adjustment``), ``slam/scale``
 (std_msgs/Float64, metres per map unit, when it changes) and ``slam/map_id`` (std_msgs/UInt32:
 +1 each time a new map is started after a long loss, so that consumers drop what they built in
 the old frame).

@@ -73,7 +73,8 @@ class RepeatEngine:
                  configs: RepeatConfigs | None = None) -> None:
         cfg = configs or RepeatConfigs()
         self.detector = detector
-        self.slam = SlamStage(cfg.slam, camera)
+        # a frame's work, a keyframe's included, is done before the next (synchronous)
+        self.slam = SlamStage(replace(cfg.slam, keyframe_adjustment='inline'), camera)
         self.mapping = MappingStage(cfg.mapping, camera)
         self.localization = LocalizationStage(teach, cfg.localization)
         self.following = FollowingStage(cfg.following)

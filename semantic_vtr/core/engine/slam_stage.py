@@ -41,6 +41,11 @@ class SlamStageConfig:
         'Camera images kept (keep-last) while SLAM is busy: 1-2 track the newest image (the '
         'pose the follower steers by is fresh; a slow frame drops the next), more smooth a burst '
         'at the cost of that many frames of latency.', '', (1, 30)))
+    keyframe_adjustment: str = field(default='background', metadata=param(
+        "Where a keyframe's bundle adjustment runs: background (a thread of its own while the "
+        'next frames are tracked on the map as it was; the frame after a keyframe does not wait '
+        'for it) or inline (before the next frame: the result independent of timing, as the '
+        'in-process engine and the lockstep graph run it).', choices=('background', 'inline')))
     fx: float = field(default=0.0, metadata=param('Focal length x without camera_info.', 'px',
                                                   _PX))
     fy: float = field(default=0.0, metadata=param('Focal length y without camera_info.', 'px',
@@ -104,7 +109,8 @@ class SlamStage:
                 camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy):
             return False
         self.camera = camera
-        self.slam = MonoSlam(camera, self.config.slam)
+        self.slam = MonoSlam(camera, self.config.slam,
+                             background=self.config.keyframe_adjustment == 'background')
         return True
 
     def refuse(self, stamp_ns: int, width: int, height: int) -> str | None:
@@ -153,7 +159,9 @@ class SlamStage:
         """After a frame's step has gone out: the work of the keyframe it made, if it made
         one (:meth:`MonoSlam.finish <semantic_vtr.core.slam.MonoSlam.finish>`: the bundle
         adjustment and the rest, off the path from the image to the pose the follower steers
-        by); then all of this map's keyframes, else None."""
+        by; with ``keyframe_adjustment: background`` the adjustment is started and a done one
+        applied); then all of this map's keyframes where they changed (a keyframe added and
+        adjusted), else None."""
         slam = self.slam
         if slam is None or not slam.finish():
             return None

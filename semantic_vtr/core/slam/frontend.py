@@ -14,11 +14,13 @@ the initialisation = 1) until wheel odometry gives metres per map unit.
 """
 from __future__ import annotations
 
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 import enum
 import logging
 import math
 import time
+from typing import Any
 
 import cv2
 import numpy as np
@@ -175,6 +177,18 @@ class _Keyframe:
     base_odom: tuple[float, float, float] | None = None  # the base (x, y, yaw) then
 
 
+@dataclass
+class _PendingAdjustment:
+    """A keyframe's bundle adjustment under way: its window, the map points it refines and
+    the frames tracked since it started (on the map as it was)."""
+
+    window: list[_Keyframe]
+    point_ids: NDArray[np.int64]  # the map points it refines
+    obs_point: NDArray[np.int64]  # per observation, its point's index in point_ids
+    result: Future  # of bundle_adjust's (poses, points, per-observation errors)
+    frames: int = 0
+
+
 def _inv(T: NDArray[np.float64]) -> NDArray[np.float64]:
     Ti = np.eye(4)
     Ti[:3, :3] = T[:3, :3].T
@@ -211,10 +225,22 @@ def _moved(T_a: NDArray[np.float64], odom_a: tuple[float, float, float],
 
 
 class MonoSlam:
-    """Feed it gray images in time order with :meth:`process`."""
+    """Feed it gray images in time order with :meth:`process`, and :meth:`finish` after each
+    frame's pose has gone out.
 
-    def __init__(self, camera: PinholeCamera, config: SlamConfig | None = None) -> None:
+    ``background``: a keyframe's bundle adjustment runs in a thread of its own while the next
+    frames are tracked on the map as it was; its result is applied at the first
+    :meth:`finish` after it is done, the current pose moved with the keyframe's correction
+    (waited for before the next keyframe, a relocalisation or an initialisation). Without it
+    (the default) the adjustment is done in :meth:`finish`, before the next frame: the result
+    does not depend on timing."""
+
+    def __init__(self, camera: PinholeCamera, config: SlamConfig | None = None,
+                 background: bool = False) -> None:
         self.cfg = config or SlamConfig()
+        self._executor = ThreadPoolExecutor(1, thread_name_prefix='slam_ba') \
+            if background else None
+        self.late_adjustments = 0  # applied after frames were tracked on the map before it
         self.camera = camera
         self.K = camera.K
         self.T_map_c0 = T_map_c0(self.cfg.mount.pitch_rad)
@@ -265,6 +291,8 @@ class MonoSlam:
         self._baseline_scale: float | None = None  # the first metric scale, held by the BA
         # a tracked frame that makes a keyframe (its image, stamp) until finish() adds it
         self._pending_keyframe: tuple[NDArray[np.uint8], int] | None = None
+        self._adjusting: _PendingAdjustment | None = None  # (one of the old map: dropped)
+        self._keyframes_changed = False  # since finish() last said so
         self._note = ''  # what finish() found, for the next frame's message
 
     # ------------------------------------------------------------------ features
@@ -360,7 +388,12 @@ class MonoSlam:
         stamp, ``(x, y, yaw)`` of the base or ``(x, y)`` of the camera (for the metric scale)."""
         if gray.ndim != 2 or gray.dtype != np.uint8:
             raise ValueError(f'MonoSlam needs uint8 gray images, got {gray.dtype} {gray.shape}')
-        self.finish()
+        self._keyframe_work()
+        if self._adjusting is not None:
+            if self.state in (SlamState.TRACKING, SlamState.RELOCALISED):
+                self._adjusting.frames += 1  # tracked on the map as it was
+            else:  # relocalisation and initialisation use the adjusted map
+                self._collect_adjustment(wait=True)
         t0 = time.perf_counter()
         self.frame_index += 1
         # OpenCV's RANSAC draws from the calling thread's generator: seeded per frame, a frame's
@@ -569,16 +602,35 @@ class MonoSlam:
 
     def finish(self) -> bool:
         """The work a new keyframe leaves after its frame's pose went out (:meth:`process`):
-        its triangulation, the windowed bundle adjustment, the culling, new features, and the
-        check against the wheel odometry -- which, where they disagree, continues the map from
-        the odometry (the next frame initialises). True if a keyframe was added. Called by
+        its triangulation, new features, the windowed bundle adjustment (in the background
+        where so made), the culling, and the check against the wheel odometry -- which, where
+        they disagree, continues the map from the odometry (the next frame initialises). True
+        if the keyframes changed since the last call (a keyframe added and adjusted). Called by
         :meth:`process` itself where the caller did not, before the next frame."""
+        self._keyframe_work()
+        changed, self._keyframes_changed = self._keyframes_changed, False
+        return changed
+
+    def _keyframe_work(self) -> None:
+        """A background adjustment's result applied where done (waited for before a new
+        keyframe), then the pending keyframe added."""
+        if self._adjusting is not None:
+            self._collect_adjustment(wait=self._pending_keyframe is not None)
         if self._pending_keyframe is None:
-            return False
+            return
         gray, stamp_ns = self._pending_keyframe
         self._pending_keyframe = None
         cv2.setRNGSeed(self.frame_index)  # as in process: whatever ran in the thread between
         self._insert_keyframe(gray, stamp_ns)
+
+    def _after_adjustment(self) -> None:
+        """What follows a keyframe's bundle adjustment (or its window too small for one)."""
+        self._cull()
+        pts_c = self.map_xyz[self.mp[self.mp >= 0]] @ self.T_cw[:3, :3].T + self.T_cw[:3, 3]
+        if len(pts_c):
+            self.median_depth = float(np.median(pts_c[:, 2]))
+        self._update_scale()
+        self._keyframes_changed = True
         if self.last_base_odom is not None:  # the dead reckoning starts from the adjusted pose
             self._anchor = (self.T_cw.copy(), self.last_base_odom)
         why, agreed = self._disagrees_with_odometry()
@@ -588,7 +640,6 @@ class MonoSlam:
             self._anchor = (agreed.T_cw.copy(), agreed.base_odom)  # dead reckoned from it
             self._start_bridge()
             self._note = f'tracking lost: {why}, bridging from the wheel odometry'
-        return True
 
     def _need_keyframe(self, n_tracked: int) -> bool:
         cfg = self.cfg
@@ -630,28 +681,51 @@ class MonoSlam:
         self.kf_of[stale] = kf_index
         self.uv0[stale] = self.pts[stale]
         self.keyframes.append(kf)
-        self._local_ba()
-        self._cull()
-        pts_c = self.map_xyz[self.mp[self.mp >= 0]] @ self.T_cw[:3, :3].T + self.T_cw[:3, 3]
-        if len(pts_c):
-            self.median_depth = float(np.median(pts_c[:, 2]))
+        # the keyframe's descriptors and new features need its image and tracks, not the
+        # adjustment (which moves poses and points, and culls points nobody tracks)
         self._describe_keyframe(kf, gray)
         self._refill(gray, kf_index)
         self.frames_since_kf = 0
         self.last_kf_tracked = int((self.mp >= 0).sum())
-        self._update_scale()
+        self._start_adjustment()
 
     def _refill(self, gray: NDArray[np.uint8], kf_index: int) -> None:
         need = self.cfg.max_features - len(self.pts)
         if need > 20:
             self._add_tracks(self._detect(gray, self.pts, need), kf_index)
 
-    def _local_ba(self) -> None:
+    def _start_adjustment(self) -> None:
+        """The windowed bundle adjustment of the newest keyframe: in the background thread,
+        or here and applied at once."""
         cfg = self.cfg
         # within the current segment: one bridged on odometry shares no points with the last
         window = self.keyframes[max(self._segment_start, len(self.keyframes) - cfg.ba_window):]
-        if len(window) < 3:
+        problem = self._adjustment_problem(window) if len(window) >= 3 else None
+        if problem is None:
+            self._after_adjustment()
             return
+        args, point_ids, obs_point = problem
+        if self._executor is not None:
+            result = self._executor.submit(bundle_adjust, *args, **self._ba_options(window))
+        else:
+            result = Future()
+            result.set_result(bundle_adjust(*args, **self._ba_options(window)))
+        self._adjusting = _PendingAdjustment(window, point_ids, obs_point, result)
+        if self._executor is None:
+            self._collect_adjustment(wait=True)
+
+    def _ba_options(self, window: list[_Keyframe]) -> dict[str, Any]:
+        return dict(max_iterations=self.cfg.ba_iterations,
+                    baselines=self._odometry_baselines(window),
+                    baseline_weight_px=self.cfg.odometry_baseline_weight_px)
+
+    def _adjustment_problem(self, window: list[_Keyframe]
+                            ) -> tuple[tuple[Any, ...], NDArray[np.int64],
+                                       NDArray[np.int64]] | None:
+        """``bundle_adjust``'s arguments for ``window`` (copies: the map may be tracked on
+        meanwhile), the ids of the points it refines and each observation's index among
+        them; None with too few points."""
+        cfg = self.cfg
         kf_ids, pt_ids, uvs = [], [], []
         for j, kf in enumerate(window):
             alive = self.map_alive[kf.obs_ids]
@@ -665,23 +739,36 @@ class MonoSlam:
         counts = np.bincount(inv)
         keep = counts[inv] >= 2  # points seen in at least two window keyframes
         if keep.sum() < 30:
-            return
+            return None
         obs_kf, obs_uv = obs_kf[keep], obs_uv[keep]
         uniq2, inv2 = np.unique(obs_pid[keep], return_inverse=True)
         fixed = [j < min(cfg.ba_fixed, len(window) - 1) for j in range(len(window))]
-        poses, X, err = bundle_adjust(self.K, [k.T_cw for k in window], fixed,
-                                      self.map_xyz[uniq2], obs_kf, inv2, obs_uv,
-                                      max_iterations=cfg.ba_iterations,
-                                      baselines=self._odometry_baselines(window),
-                                      baseline_weight_px=cfg.odometry_baseline_weight_px)
+        return (self.K, [k.T_cw.copy() for k in window], fixed, self.map_xyz[uniq2], obs_kf,
+                inv2, obs_uv), uniq2, inv2
+
+    def _collect_adjustment(self, wait: bool) -> None:
+        """Apply the adjustment under way if it is done (or ``wait`` for it): the window's
+        poses and points, the points it could not fit culled, the current pose moved with the
+        newest keyframe's correction (frames were tracked on the old map meanwhile)."""
+        job = self._adjusting
+        if job is None or (not wait and not job.result.done()):
+            return
+        self._adjusting = None
+        poses, X, err = job.result.result()
+        window, uniq2 = job.window, job.point_ids
+        before = window[-1].T_cw
         for kf, T in zip(window, poses):
             kf.T_cw = T
         self.map_xyz[uniq2] = X
         # points with a large error after BA are culled
         bad = np.zeros(len(uniq2), bool)
-        np.logical_or.at(bad, inv2, err > 2.0 * cfg.max_reprojection_px)
+        np.logical_or.at(bad, job.obs_point, err > 2.0 * self.cfg.max_reprojection_px)
         self.map_alive[uniq2[bad]] = False
-        self.T_cw = window[-1].T_cw.copy()
+        # the pose of the keyframe's frame, or one tracked since on the old map, corrected
+        self.T_cw = window[-1].T_cw.copy() if job.frames == 0 else \
+            self.T_cw @ _inv(before) @ window[-1].T_cw
+        self.late_adjustments += job.frames > 0
+        self._after_adjustment()
 
     def _odometry_baselines(self, window: list[_Keyframe]) -> NDArray[np.float64] | None:
         """``(i, j, d)`` rows for the window's keyframe pairs of :meth:`_odometry_pairs`: their
