@@ -438,3 +438,41 @@ def test_the_inlier_distance_is_metric_when_the_teach_map_is():
     relative = Relocalizer(teach).update(objects(labels, rep, id0=10))
     assert metric.ok and relative.ok
     assert (metric.inliers, relative.inliers) == (5, 6)
+
+
+def test_chance_fits_are_counted_in_places_as_the_best_fit_is():
+    """The chance confidence compares the best fit's distinct places with what the other
+    hypotheses explain: those are counted in places too -- a plant and its `vase` double, or
+    two repeat objects on one teach object, once -- and agree with a direct count."""
+    from semantic_vtr.core.relocalization import _places_explained, place_labels, _score
+    T = np.array([[0.0, 0.0], [0.1, 0.0], [3.0, 0.0], [0.0, 3.0]])  # plant, vase, bottle, chair
+    tl = np.array(['potted plant', 'vase', 'bottle', 'chair'], dtype=object)
+    R = np.array([[0.0, 0.0], [0.1, 0.05], [3.0, 0.1], [2.9, -0.1], [5.0, 5.0]])
+    rl = np.array(['potted plant', 'vase', 'bottle', 'bottle', 'chair'], dtype=object)
+    same = rl[:, None] == tl[None, :]
+    one = (np.array([1.0]), np.array([0.0]), np.zeros((1, 2)))
+    places = place_labels(T, 0.45)
+    assert places[0] == places[1] and len(set(places)) == 3
+    _, objects = _score(*one, R, T, same, 0.3)
+    assert objects[0] == 4  # plant, vase and both bottles
+    assert _places_explained(*one, R, T, same, 0.3, places)[0] == 2  # two places
+    rng = np.random.default_rng(1)
+    for _ in range(50):  # against a direct count
+        nr, nt, H = rng.integers(1, 10), rng.integers(1, 12), rng.integers(1, 20)
+        R, T = rng.uniform(-3, 3, (nr, 2)), rng.uniform(-3, 3, (nt, 2))
+        same = rng.integers(0, 3, nr)[:, None] == rng.integers(0, 3, nt)[None, :]
+        sc, yaw = rng.uniform(0.8, 1.2, H), rng.uniform(-3, 3, H)
+        tr = rng.uniform(-1, 1, (H, 2))
+        pl = place_labels(T, 0.9)
+        got = _places_explained(sc, yaw, tr, R, T, same, 0.6, pl)
+        for h in range(H):
+            c, s = np.cos(yaw[h]), np.sin(yaw[h])
+            q = sc[h] * (R @ np.array([[c, s], [-s, c]])) + tr[h]
+            hit = set()
+            for r in range(nr):
+                cand = np.flatnonzero(same[r])
+                if len(cand):
+                    d = ((q[r] - T[cand]) ** 2).sum(axis=1)
+                    if d.min() < 0.36:
+                        hit.add(pl[cand[int(np.argmin(d))]])
+            assert got[h] == len(hit)

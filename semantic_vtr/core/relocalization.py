@@ -494,12 +494,43 @@ def _assign(q: NDArray[np.float64], T: NDArray[np.float64], same: NDArray[np.boo
 def distinct_places(points: NDArray[np.float64], radius: float) -> int:
     """How many groups the points ``(N, 2)`` form when those within ``radius`` of each other
     (transitively) are one group."""
+    return int(place_labels(points, radius).max(initial=-1)) + 1
+
+
+def place_labels(points: NDArray[np.float64], radius: float) -> NDArray[np.int64]:
+    """The group of each point ``(N, 2)`` (0 ..), those within ``radius`` of each other
+    (transitively) in one group."""
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import connected_components
     if len(points) < 2 or radius <= 0:
-        return len(points)
+        return np.arange(len(points), dtype=np.int64)
     near = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2) < radius
-    return int(connected_components(csr_matrix(near), directed=False)[0])
+    return connected_components(csr_matrix(near), directed=False)[1].astype(np.int64)
+
+
+def _places_explained(sc: NDArray[np.float64], yaw: NDArray[np.float64],
+                      tr: NDArray[np.float64], R: NDArray[np.float64], T: NDArray[np.float64],
+                      same: NDArray[np.bool_], tau: float, teach_place: NDArray[np.int64]
+                      ) -> NDArray[np.int64]:
+    """Per hypothesis, how many distinct teach places (``teach_place``: each teach object's
+    group, :func:`place_labels`) the repeat objects it puts within ``tau`` of their nearest
+    same-label teach object reach: its evidence counted as the best fit's is (a thing under two
+    labels, or two repeat objects on one teach object, once)."""
+    ri, ti = np.nonzero(same)  # sorted by ri
+    if len(ri) == 0 or not len(sc):
+        return np.zeros(len(sc), np.int64)
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    rx, ry = R[ri, 0][None, :], R[ri, 1][None, :]
+    dx = sc[:, None] * (c * rx - s * ry) + tr[:, 0:1] - T[ti, 0][None, :]
+    dy = sc[:, None] * (s * rx + c * ry) + tr[:, 1:2] - T[ti, 1][None, :]
+    d2 = dx * dx + dy * dy  # (H, C)
+    starts = np.flatnonzero(np.r_[True, ri[1:] != ri[:-1]])
+    seg = np.cumsum(np.isin(np.arange(len(ri)), starts)) - 1  # each candidate's repeat object
+    nearest = np.minimum.reduceat(d2, starts, axis=1)[:, seg]  # (H, C)
+    h, k = np.nonzero((d2 <= nearest) & (d2 < tau * tau))
+    hit = np.zeros((len(sc), int(teach_place.max()) + 1), bool)
+    hit[h, teach_place[ti[k]]] = True
+    return hit.sum(axis=1).astype(np.int64)
 
 
 def _consistent_heights(assignment: list[tuple[int, int, float]], Rz: NDArray[np.float64],
@@ -558,12 +589,12 @@ def _refine(cand: Transform, geo: _Geometry, iterations: int) -> tuple[Transform
 
 def chance_confidence(null_inliers: NDArray[np.int64], n_in: int) -> float:
     """The probability that no chance alignment explains ``n_in`` objects: the hypotheses
-    whose transform is not the best one (``null_inliers``, their inlier counts: pairs of
-    same-label objects matched wrongly, in *these* maps, with their labels' frequencies, their
-    spread and the inlier threshold) give the chance of an object agreeing beyond the two that
-    make a hypothesis, a Poisson count of mean ``lam``; of ``H`` such hypotheses the expected
-    number that reach ``n_in`` is ``nfa = H * P(X >= n_in - 2)`` (a contrario), and the
-    confidence ``exp(-nfa)``."""
+    whose transform is not the best one (``null_inliers``, what each explains, counted as
+    ``n_in`` is -- in distinct places: pairs of same-label objects matched wrongly, in *these*
+    maps, with their labels' frequencies, their spread and the inlier threshold) give the
+    chance of an object agreeing beyond the two that make a hypothesis, a Poisson count of
+    mean ``lam``; of ``H`` such hypotheses the expected number that reach ``n_in`` is
+    ``nfa = H * P(X >= n_in - 2)`` (a contrario), and the confidence ``exp(-nfa)``."""
     if n_in < 3 or len(null_inliers) == 0:
         return 0.0 if n_in < 3 else 1.0
     lam = max(float(np.mean(np.clip(null_inliers - 2, 0, None))), 1e-6)
@@ -732,7 +763,12 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
     # here too: counted twice, a chance fit of 4 places on the far walls of world 1 reached a
     # confidence of 0.98 with 5 "objects" (0.20 with its 4)
     places = distinct_places(matched_t, cfg.same_place_rel * tau)
-    confidence = chance_confidence(inl[null], places)
+    # ... and the chance fits alike: their places, not their objects (counted in objects, a
+    # chance fit on a plant and its vase double counted 2 where the best counted 1: world 2's
+    # right fixes of 6-7 objects stayed at a confidence of 0.01-0.14 for 33 s, session 22)
+    null_places = _places_explained(sc[null], yaw[null], tr[null], R, T, same, tau,
+                                    place_labels(T, cfg.same_place_rel * tau))
+    confidence = chance_confidence(null_places, places)
     common_kwargs = dict(transform=sim, confidence=confidence, matches=matches, inliers=n_in,
                          residual_rms=rms, second_best_inliers=second_inliers,
                          hypotheses=len(sc), yaw_std_rad=yaw_std, position_std=pos_std)
