@@ -460,14 +460,21 @@ def _nearest_same_label(sc: NDArray[np.float64], yaw: NDArray[np.float64],
     out = np.full((len(sc), len(R)), np.inf)
     if len(ri) == 0:
         return out
+    d2, starts = _pair_distances(sc, yaw, tr, R, T, ri, ti)
+    out[:, ri[starts]] = np.minimum.reduceat(d2, starts, axis=1)
+    return out
+
+
+def _pair_distances(sc: NDArray[np.float64], yaw: NDArray[np.float64], tr: NDArray[np.float64],
+                    R: NDArray[np.float64], T: NDArray[np.float64], ri: NDArray[np.int64],
+                    ti: NDArray[np.int64]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Squared distances ``(H, C)`` of the candidate pairs (repeat ``ri``, teach ``ti``,
+    sorted by ``ri``) under each hypothesis, and where each repeat object's pairs start."""
     c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
     rx, ry = R[ri, 0][None, :], R[ri, 1][None, :]
     dx = sc[:, None] * (c * rx - s * ry) + tr[:, 0:1] - T[ti, 0][None, :]
     dy = sc[:, None] * (s * rx + c * ry) + tr[:, 1:2] - T[ti, 1][None, :]
-    d2 = dx * dx + dy * dy  # (H, C)
-    starts = np.flatnonzero(np.r_[True, ri[1:] != ri[:-1]])
-    out[:, ri[starts]] = np.minimum.reduceat(d2, starts, axis=1)
-    return out
+    return dx * dx + dy * dy, np.flatnonzero(np.r_[True, ri[1:] != ri[:-1]])
 
 
 def _score(sc: NDArray[np.float64], yaw: NDArray[np.float64], tr: NDArray[np.float64],
@@ -519,12 +526,7 @@ def _places_explained(sc: NDArray[np.float64], yaw: NDArray[np.float64],
     ri, ti = np.nonzero(same)  # sorted by ri
     if len(ri) == 0 or not len(sc):
         return np.zeros(len(sc), np.int64)
-    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
-    rx, ry = R[ri, 0][None, :], R[ri, 1][None, :]
-    dx = sc[:, None] * (c * rx - s * ry) + tr[:, 0:1] - T[ti, 0][None, :]
-    dy = sc[:, None] * (s * rx + c * ry) + tr[:, 1:2] - T[ti, 1][None, :]
-    d2 = dx * dx + dy * dy  # (H, C)
-    starts = np.flatnonzero(np.r_[True, ri[1:] != ri[:-1]])
+    d2, starts = _pair_distances(sc, yaw, tr, R, T, ri, ti)
     seg = np.cumsum(np.isin(np.arange(len(ri)), starts)) - 1  # each candidate's repeat object
     nearest = np.minimum.reduceat(d2, starts, axis=1)[:, seg]  # (H, C)
     h, k = np.nonzero((d2 <= nearest) & (d2 < tau * tau))
