@@ -290,7 +290,7 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
             raise ConfigError(f'the node graph runs {GRAPH_SYSTEMS}, not '
                               f'{sorted(set(systems) - set(GRAPH_SYSTEMS))}')
         objects = teach_objects_truth(sc, teach_run) if trace else None
-        min_confidence = node_configs().following.min_confidence
+        min_confidence = node_configs().following.min_confidence if trace else 0.0
         for spec, system, res in repeat_systems(sc, teach_run, bag, chosen, systems,
                                                 max_time_s, graph, teach_path, rtf, trace):
             row = {'system': system, 'run': spec.name, 'moved_objects': spec.moved,

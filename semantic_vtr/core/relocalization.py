@@ -527,7 +527,7 @@ def _places_explained(sc: NDArray[np.float64], yaw: NDArray[np.float64],
     if len(ri) == 0 or not len(sc):
         return np.zeros(len(sc), np.int64)
     d2, starts = _pair_distances(sc, yaw, tr, R, T, ri, ti)
-    seg = np.cumsum(np.isin(np.arange(len(ri)), starts)) - 1  # each candidate's repeat object
+    seg = np.cumsum(np.r_[False, ri[1:] != ri[:-1]])  # each candidate's segment of starts
     nearest = np.minimum.reduceat(d2, starts, axis=1)[:, seg]  # (H, C)
     h, k = np.nonzero((d2 <= nearest) & (d2 < tau * tau))
     hit = np.zeros((len(sc), int(teach_place.max()) + 1), bool)
