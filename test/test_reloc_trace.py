@@ -8,10 +8,12 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from semantic_vtr.bench.reloc_trace import summarise_trace, trace_log_line, trace_rows
+from semantic_vtr.bench.reloc_trace import (repeat_map_truth, summarise_trace, trace_log_line,
+                                            trace_rows)
 from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.core.relocalization import (RelocalizationResult, RelocState,
                                               Similarity4)
+from semantic_vtr.core.schemas import MapObject
 from semantic_vtr.pipeline.repeat import RelocalisationEvent
 
 MOUNT = CameraMount()  # 0.10 m ahead of the base, 0.45 m up
@@ -107,3 +109,41 @@ def test_a_summary_tells_right_fixes_refused_from_wrong_ones_and_what_was_missed
     assert (three['estimates'], three['within_0_15_m'], three['beyond_0_5_m'],
             three['wrong_confidence_max']) == (3, 1, 2, 0.6)
     assert refused['contradicted', 5]['estimates'] == 3
+
+
+def test_the_repeat_map_is_held_against_the_truth_through_its_own_slam_alignment():
+    world = Similarity4(0.8, -1.1, (0.5, 2.0, 0.0))  # the repeat's slam_map -> world
+    to_slam = world.inverse()
+    poses = [(0.0, 0.0, 0.0), (1.0, 0.2, 0.5), (1.5, 1.0, 1.2), (0.5, 1.8, 2.5)]
+
+    def event(t: float, pose: tuple, map_id: int = 1) -> RelocalisationEvent:
+        cam = (pose[0] + MOUNT.forward_m * math.cos(pose[2]),
+               pose[1] + MOUNT.forward_m * math.sin(pose[2]))
+        T = to_slam.apply_pose(_optical(*cam, MOUNT.height_m, pose[2]))
+        return RelocalisationEvent(t, RelocalizationResult(RelocState.NOT_RELOCALISED, 'x'), T,
+                                   pose, map_id)
+    # an earlier map's poses (another frame) are left out of the alignment
+    events = [event(0.5, (9.0, 9.0, 0.0), map_id=0)] + \
+        [event(float(k), p) for k, p in enumerate(poses)]
+    truth = [('chair_1', 'chair', np.array([3.0, 0.0, 0.4])),
+             ('couch_1', 'couch', np.array([0.0, 3.0, 0.3])),
+             ('plant_1', 'potted plant', np.array([-2.0, -1.0, 0.3]))]
+
+    def mapped(label: str, xyz: tuple, k: int) -> MapObject:
+        return MapObject(k, label, 0, tuple(to_slam.apply(np.array([xyz]))[0]))
+    repeat_map = [mapped('chair', (3.1, 0.05, 0.4), 1),  # the moved chair, seen where it is
+                  mapped('couch', (0.0, 2.9, 0.3), 2),  # in place, a teach object
+                  mapped('potted plant', (-2.0, -1.1, 0.3), 3),  # true, not in the teach map
+                  mapped('tv', (5.0, 5.0, 1.0), 4)]  # a false find
+    objects = OBJECTS  # chair_1 (moved in moved runs), an unpaired tv, couch_1
+    m = repeat_map_truth(events, repeat_map, 1, objects, truth, moved=True, mount=MOUNT)
+    assert m is not None and m['alignment_rms_m'] < 1e-6 and m['aligned_on'] == 4
+    assert (m['objects'], m['true'], m['teach_in_place']) == (4, 3, 1)
+    assert m['teach_in_place_names'] == ['couch_1']
+    still = repeat_map_truth(events, repeat_map, 1, objects, truth, moved=False, mount=MOUNT)
+    assert still is not None and still['teach_in_place'] == 2
+    assert still['teach_in_place_places'] == 2
+    assert 'teach objects in place at 2 places' in trace_log_line(
+        dict(summarise_trace([], objects, False, 0.5), repeat_map=still))
+    # too few poses in the map to align it
+    assert repeat_map_truth(events[:3], repeat_map, 1, objects, truth, False, MOUNT) is None

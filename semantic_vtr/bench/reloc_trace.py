@@ -5,7 +5,10 @@ paired with the true object it maps: moved in this run, in place, or unpaired (n
 of its label near: a false find, an object taken for another label, or one placed too far off).
 
 It answers why a run did not arrive where its figures alone cannot: a right transform refused
-(by the view check, or below the follower's confidence), a wrong one accepted, or none found.
+(by the view check, or below the follower's confidence), a wrong one accepted, or none found --
+and, for none found, whether one could have been: the repeat's live map at the end against the
+truth (:func:`repeat_map_truth`: how many of its objects are teach objects in place, the most
+that a right transform can match).
 """
 from __future__ import annotations
 
@@ -14,16 +17,20 @@ import math
 import re
 from typing import Any, Iterable
 
+import numpy as np
+
 from semantic_vtr.bench.mapping_bench import (ground_truth_objects, map_objects_in_world,
                                               pair_with_truth)
-from semantic_vtr.core.geometry import wrap_angle
+from semantic_vtr.core.geometry import umeyama_alignment, wrap_angle
+from semantic_vtr.core.relocalization import distinct_places
+from semantic_vtr.core.schemas import MapObject
 from semantic_vtr.core.mount import base_pose_from_camera, CameraMount
 from semantic_vtr.io.evaluation import slam_to_world
 from semantic_vtr.pipeline.repeat import RelocalisationEvent
 from semantic_vtr.sim.scenario import Scenario
 
 __all__ = ['RIGHT_M', 'WRONG_M', 'teach_objects_truth', 'trace_rows', 'summarise_trace',
-           'trace_log_line']
+           'repeat_map_truth', 'trace_log_line']
 
 RIGHT_M = 0.15  # an estimate within this of the truth is right (the protocol's target)
 WRONG_M = 0.5  # ... beyond this, wrong (the issue's "arrival at a wrong place")
@@ -72,6 +79,39 @@ def trace_rows(events: Iterable[RelocalisationEvent], teach_run: Any, mount: Cam
                      'view_expected': list(r.view_expected),
                      'view_missed': list(r.view_missed), 'reason': r.reason[:REASON_CHARS]})
     return rows
+
+
+def repeat_map_truth(events: Iterable[RelocalisationEvent], repeat_map: Iterable[MapObject],
+                     map_id: int, objects: list[dict[str, Any]],
+                     truth: list[tuple[str, str, Any]], moved: bool, mount: CameraMount,
+                     places_m: float = 0.6) -> dict[str, Any] | None:
+    """The repeat's live map (SLAM map ``map_id``) against the truth: its objects in the
+    world through the repeat's own SLAM -> truth alignment (the camera positions of the
+    relocalisations made in that map against the true ones; None with fewer than 3), each
+    paired one to one with a true object of ``truth`` (the run's scenario: moved objects where
+    they are now); of those, the ones a teach object of ``objects`` (:func:`teach_objects_truth`)
+    maps and that did not move since (``moved`` runs): at how many distinct places
+    (``places_m`` apart) -- with fewer than the relocaliser's ``min_inliers`` no right fix was
+    possible on that map."""
+    ev = [e for e in events if e.map_id == map_id and e.T_slam_cam is not None]
+    if len(ev) < 3:
+        return None
+    est = np.array([e.T_slam_cam[:3, 3] for e in ev])
+    cam = np.array([[x + mount.forward_m * math.cos(yaw), y + mount.forward_m * math.sin(yaw),
+                     mount.height_m] for x, y, yaw in (e.true_pose for e in ev)])
+    s, R, t = umeyama_alignment(est, cam)
+    rms = float(np.sqrt(np.mean(np.sum((s * est @ R.T + t - cam) ** 2, axis=1))))
+    objs = list(repeat_map)
+    pos = np.array([s * R @ np.asarray(o.position) + t for o in objs]).reshape(-1, 3)
+    pairs = pair_with_truth(pos, [o.label for o in objs], truth)
+    in_teach = {o['true_object'] for o in objects if o['true_object'] is not None and
+                not (moved and o['moved_in_moved_runs'])}
+    usable = [truth[j][0] for _, j, _ in pairs if truth[j][0] in in_teach]
+    at = np.array([truth[j][2] for _, j, _ in pairs if truth[j][0] in in_teach]).reshape(-1, 3)
+    return {'objects': len(objs), 'true': len(pairs), 'teach_in_place': len(usable),
+            'teach_in_place_places': distinct_places(at, places_m) if len(at) else 0,
+            'teach_in_place_names': sorted(usable), 'alignment_rms_m': round(rms, 3),
+            'aligned_on': len(ev)}
 
 
 def _kinds(objects: list[dict[str, Any]], moved: bool) -> dict[int, str]:
@@ -142,7 +182,11 @@ def trace_log_line(summary: dict[str, Any]) -> str:
     """The summary in one line for the benchmark's log."""
     s = summary
     by = ', '.join(f'{k} {v}' for k, v in sorted(s['missed_in_those_by_kind'].items()))
+    m = s.get('repeat_map')
+    held = '' if not m else (f"; the repeat map's {m['objects']} objects: {m['true']} true, "
+                             f"{m['teach_in_place']} teach objects in place at "
+                             f"{m['teach_in_place_places']} places")
     return (f"  fixes {s['fixes']} ({s['fixes_within_0_15_m']} within 0.15 m, "
             f"{s['fixes_beyond_0_5_m']} beyond 0.5 m, {s['right_fixes_below_min_confidence']} "
             f"right below the follower's confidence), contradicted {s['contradicted']} "
-            f"({s['contradicted_within_0_15_m']} right{': missed ' + by if by else ''})")
+            f"({s['contradicted_within_0_15_m']} right{': missed ' + by if by else ''}){held}")

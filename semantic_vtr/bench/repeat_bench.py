@@ -23,8 +23,9 @@ from semantic_vtr.io.offline_teach import teach_from_bag, TeachRun
 from semantic_vtr.io.sim_recorder import plan_runs, record_run, RunSpec
 from semantic_vtr.bench.graph_repeat import GRAPH_SYSTEMS, lockstep_repeat, realtime_repeat
 from semantic_vtr.errors import ConfigError
-from semantic_vtr.bench.reloc_trace import (summarise_trace, teach_objects_truth, trace_log_line,
-                                            trace_rows)
+from semantic_vtr.bench.mapping_bench import ground_truth_objects
+from semantic_vtr.bench.reloc_trace import (repeat_map_truth, summarise_trace,
+                                            teach_objects_truth, trace_log_line, trace_rows)
 from semantic_vtr.pipeline.repeat import node_configs, RepeatResult, run_repeat, SYSTEMS
 from semantic_vtr.sim.scenario import taught_route_goals
 from semantic_vtr.sim.scenario import Scenario
@@ -305,6 +306,10 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
                 row['trace'] = trace_rows(res.relocalisations, teach_run, sc.camera.mount)
                 row['trace_summary'] = summarise_trace(row['trace'], objects, spec.moved,
                                                        min_confidence)
+                row['trace_summary']['repeat_map'] = repeat_map_truth(
+                    res.relocalisations, res.repeat_map, res.repeat_map_id, objects,
+                    ground_truth_objects(sc.with_moved_objects() if spec.moved else sc),
+                    spec.moved, sc.camera.mount)
             rows.append(row)
             if log is not None:
                 log(f"{system:13s} {spec.name:12s} {row['final_state']:9s} end "

@@ -28,6 +28,7 @@ from semantic_vtr.core.mount import base_pose_from_camera, units_of
 from semantic_vtr.core.odometry import carry
 from semantic_vtr.core.params import node_config
 from semantic_vtr.core.relocalization import RelocalizationResult
+from semantic_vtr.core.schemas import MapObject
 from semantic_vtr.core.teach_map import TeachMap
 from semantic_vtr.sim.scenario import Scenario
 from semantic_vtr.sim.simulator import SensorFrame, Simulator
@@ -47,6 +48,7 @@ class RelocalisationEvent:
     result: RelocalizationResult
     T_slam_cam: NDArray[np.float64] | None
     true_pose: tuple[float, float, float]
+    map_id: int = 0  # the SLAM map the pose is in (+1 at each new map)
 
 
 @dataclass
@@ -74,6 +76,9 @@ class RepeatResult:
     # base: the first blind arc may graze what stands beside it)
     contacts_away_from_start: int = 0
     relocalisations: list[RelocalisationEvent] = field(default_factory=list)  # trace=True
+    # trace=True: the repeat's live map at the end (SLAM map repeat_map_id's frame)
+    repeat_map: tuple[MapObject, ...] = ()
+    repeat_map_id: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return {'start': [round(v, 3) for v in self.start], 'direction': self.direction,
@@ -300,10 +305,13 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
             T = None if loop.last is None else loop.last.frame.T_map_cam
             events.append(RelocalisationEvent(frame.stamp_ns / 1e9 - t0, result,
                                               None if T is None else T.copy(),
-                                              frame.true_pose))
+                                              frame.true_pose,
+                                              0 if loop.last is None else loop.last.map_id))
         last_result = result
         if cmd.state in (FollowerState.ARRIVED, FollowerState.GAVE_UP):
             break
+    mapper = getattr(getattr(loop, 'mapping', None), 'mapper', None)
+    repeat_map = tuple(mapper.objects()) if trace and mapper is not None else ()
     s = sim.state
     closest = {} if sim.footprints is None else \
         sim.footprints.closest(np.array([p[:2] for p in traj]))
@@ -315,4 +323,5 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
                         sim.time_s - t0, reloc_t, loop.objects, loop.status, traj, estimates,
                         frame_ms, sim.contact_events, closest,
                         contacts_away_from_start=sim.contacts_beyond(start[:2], NEAR_START_M),
-                        relocalisations=events)
+                        relocalisations=events, repeat_map=repeat_map,
+                        repeat_map_id=0 if loop.last is None else loop.last.map_id)
