@@ -53,26 +53,6 @@ def test_shutdown_ends_every_thread(ros_context):
         n.destroy_node()
 
 
-def test_the_nodes_threads_take_shorter_turns_on_the_gil_never_longer(ros_context):
-    import sys
-    from semantic_vtr.nodes.common import NODE_THREADS_SWITCH_INTERVAL_S
-    before = sys.getswitchinterval()
-    try:
-        sys.setswitchinterval(0.005)  # CPython's default
-        a, b = Node('turns_a', context=ros_context), Node('turns_b', context=ros_context)
-        threads = NodeThreads([a], ros_context).start()
-        assert sys.getswitchinterval() == pytest.approx(NODE_THREADS_SWITCH_INTERVAL_S)
-        threads.shutdown(timeout_s=5.0)
-        sys.setswitchinterval(0.0002)  # a process that asked for shorter turns keeps them
-        threads = NodeThreads([b], ros_context).start()
-        assert sys.getswitchinterval() == pytest.approx(0.0002)
-        threads.shutdown(timeout_s=5.0)
-        a.destroy_node()
-        b.destroy_node()
-    finally:
-        sys.setswitchinterval(before)
-
-
 def test_a_node_with_a_niceness_parameter_spins_at_it(ros_context):
     """The detector's ``niceness`` (config/detector.yaml): the thread spinning it yields the
     CPU to the others (SLAM, the follower); a node without the parameter spins as it was."""

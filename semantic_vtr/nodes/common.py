@@ -246,14 +246,6 @@ def _thread_cpu_s(native_id: int) -> float | None:
     return (int(fields[11]) + int(fields[12])) / tick
 
 
-# The threads of one interpreter take turns on the GIL: one that asks for it waits until the
-# holder has run this long (CPython's default: 5 ms), at each of its callbacks' handovers.
-# Several nodes in one process (NodeThreads) spin one thread each, so a pose waited for the
-# SLAM and detector threads at each hop (image -> SLAM pose -> vtr/pose -> cmd_vel); a shorter
-# turn hands the GIL on sooner (the switch costs microseconds). Only ever lowered.
-NODE_THREADS_SWITCH_INTERVAL_S = 0.001
-
-
 class NodeThreads:
     """Several nodes in one process: each on a :class:`SingleThreadedExecutor` of its own,
     spinning in a thread of its own (as rclcpp's isolated component container does), so a slow
@@ -300,12 +292,8 @@ class NodeThreads:
             node.get_logger().fatal(f'callback failed, node stopped: {type(err).__name__}: {err}')
 
     def start(self) -> NodeThreads:
-        """Spin each node in its thread (the process's GIL turn shortened to
-        :data:`NODE_THREADS_SWITCH_INTERVAL_S` where it was longer)."""
         if not self._started:
             self._started = True
-            if sys.getswitchinterval() > NODE_THREADS_SWITCH_INTERVAL_S:
-                sys.setswitchinterval(NODE_THREADS_SWITCH_INTERVAL_S)
             for t in self._threads:
                 t.start()
         return self
