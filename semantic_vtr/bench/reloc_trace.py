@@ -21,11 +21,11 @@ import numpy as np
 
 from semantic_vtr.bench.mapping_bench import (ground_truth_objects, map_objects_in_world,
                                               pair_with_truth)
-from semantic_vtr.core.geometry import umeyama_alignment, wrap_angle
+from semantic_vtr.core.geometry import camera_position_from_base, wrap_angle
 from semantic_vtr.core.relocalization import distinct_places
 from semantic_vtr.core.schemas import MapObject
 from semantic_vtr.core.mount import base_pose_from_camera, CameraMount
-from semantic_vtr.io.evaluation import slam_to_world
+from semantic_vtr.io.evaluation import camera_alignment, slam_to_world
 from semantic_vtr.pipeline.repeat import RelocalisationEvent
 from semantic_vtr.sim.scenario import Scenario
 
@@ -90,28 +90,28 @@ def repeat_map_truth(events: Iterable[RelocalisationEvent], repeat_map: Iterable
     relocalisations made in that map against the true ones; None with fewer than 3), each
     paired one to one with a true object of ``truth`` (the run's scenario: moved objects where
     they are now); of those, the ones a teach object of ``objects`` (:func:`teach_objects_truth`)
-    maps and that did not move since (``moved`` runs): at how many distinct places
-    (``places_m`` apart) -- with fewer than the relocaliser's ``min_inliers`` no right fix was
-    possible on that map."""
+    maps and that did not move since (``moved`` runs): at how many distinct places (their
+    true centres ``places_m`` apart) -- with fewer than the relocaliser's ``min_inliers`` no
+    right fix was possible on that map."""
     ev = [e for e in events if e.map_id == map_id and e.T_slam_cam is not None]
     if len(ev) < 3:
         return None
     est = np.array([e.T_slam_cam[:3, 3] for e in ev])
-    cam = np.array([[x + mount.forward_m * math.cos(yaw), y + mount.forward_m * math.sin(yaw),
-                     mount.height_m] for x, y, yaw in (e.true_pose for e in ev)])
-    s, R, t = umeyama_alignment(est, cam)
+    xy = [camera_position_from_base(e.true_pose, mount.forward_m) for e in ev]
+    s, R, t = camera_alignment(est, xy, mount.height_m)
+    cam = np.c_[np.array(xy), np.full(len(xy), mount.height_m)]
     rms = float(np.sqrt(np.mean(np.sum((s * est @ R.T + t - cam) ** 2, axis=1))))
     objs = list(repeat_map)
-    pos = np.array([s * R @ np.asarray(o.position) + t for o in objs]).reshape(-1, 3)
+    pos = s * np.array([o.position for o in objs]).reshape(-1, 3) @ R.T + t
     pairs = pair_with_truth(pos, [o.label for o in objs], truth)
     in_teach = {o['true_object'] for o in objects if o['true_object'] is not None and
                 not (moved and o['moved_in_moved_runs'])}
-    usable = [truth[j][0] for _, j, _ in pairs if truth[j][0] in in_teach]
-    at = np.array([truth[j][2] for _, j, _ in pairs if truth[j][0] in in_teach]).reshape(-1, 3)
+    usable = [truth[j] for _, j, _ in pairs if truth[j][0] in in_teach]
+    at = np.array([c for _, _, c in usable]).reshape(-1, 3)
     return {'objects': len(objs), 'true': len(pairs), 'teach_in_place': len(usable),
             'teach_in_place_places': distinct_places(at, places_m) if len(at) else 0,
-            'teach_in_place_names': sorted(usable), 'alignment_rms_m': round(rms, 3),
-            'aligned_on': len(ev)}
+            'teach_in_place_names': sorted(name for name, _, _ in usable),
+            'alignment_rms_m': round(rms, 3), 'aligned_on': len(ev)}
 
 
 def _kinds(objects: list[dict[str, Any]], moved: bool) -> dict[int, str]:

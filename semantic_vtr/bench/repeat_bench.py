@@ -291,6 +291,9 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
             raise ConfigError(f'the node graph runs {GRAPH_SYSTEMS}, not '
                               f'{sorted(set(systems) - set(GRAPH_SYSTEMS))}')
         objects = teach_objects_truth(sc, teach_run) if trace else None
+        # the true objects of the runs without and with the objects moved
+        truth = {m: ground_truth_objects(sc.with_moved_objects() if m else sc)
+                 for m in (False, True)} if trace else {}
         min_confidence = node_configs().following.min_confidence if trace else 0.0
         for spec, system, res in repeat_systems(sc, teach_run, bag, chosen, systems,
                                                 max_time_s, graph, teach_path, rtf, trace):
@@ -308,8 +311,7 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
                                                        min_confidence)
                 row['trace_summary']['repeat_map'] = repeat_map_truth(
                     res.relocalisations, res.repeat_map, res.repeat_map_id, objects,
-                    ground_truth_objects(sc.with_moved_objects() if spec.moved else sc),
-                    spec.moved, sc.camera.mount)
+                    truth[spec.moved], spec.moved, sc.camera.mount)
             rows.append(row)
             if log is not None:
                 log(f"{system:13s} {spec.name:12s} {row['final_state']:9s} end "

@@ -12,16 +12,25 @@ from semantic_vtr.core.geometry import umeyama_alignment, wrap_angle
 from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.core.relocalization import RelocalizationResult, Similarity4
 
-__all__ = ['slam_alignment', 'slam_to_world', 'true_repeat_to_teach', 'relocalisation_errors']
+__all__ = ['camera_alignment', 'slam_alignment', 'slam_to_world', 'true_repeat_to_teach',
+           'relocalisation_errors']
+
+
+def camera_alignment(camera_positions: Any, true_camera_xy: Any,
+                     camera_height_m: float = CameraMount().height_m
+                     ) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
+    """Scale, rotation and translation slam_map -> world (Sim(3)) that bring SLAM's camera
+    positions ``(N, 3)`` onto the true ones (``(N, 2)`` on the floor, ``camera_height_m`` up)."""
+    est = np.asarray(camera_positions, dtype=np.float64).reshape(-1, 3)
+    truth = np.array([[x, y, camera_height_m] for x, y in true_camera_xy]).reshape(-1, 3)
+    return umeyama_alignment(est, truth)
 
 
 def slam_alignment(run: Any, camera_height_m: float = CameraMount().height_m
                    ) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
     """Scale, rotation and translation slam_map -> world of an offline run in the simulator
     (Sim(3): its camera positions aligned to the true ones)."""
-    est = np.array(run.camera_positions)
-    truth = np.array([[x, y, camera_height_m] for x, y in run.true_camera_xy])
-    return umeyama_alignment(est, truth)
+    return camera_alignment(run.camera_positions, run.true_camera_xy, camera_height_m)
 
 
 def slam_to_world(run: Any, camera_height_m: float = CameraMount().height_m) -> Similarity4:
