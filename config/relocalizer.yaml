@@ -7,6 +7,7 @@ relocalizer:
     inlier_threshold_metric_m: 0.3  # inlier distance when the teach map has a metric scale
     inlier_threshold_rel: 0.10  # ... else as a fraction of the teach map's size
     min_inliers: 4
+    hypothesis_min_inliers: 3   # short of a fix, this many agreeing at as many places: a search hint (vtr/pose_hypothesis; 0: none)
     min_labels: 2               # fewer labels agreeing (chairs alone, which permute): the rival search
     one_label_margin: 2         # ... must find no distinct transform within this many objects
     one_label_min_confidence: 0.5  # ... and the fit's chance confidence must reach this

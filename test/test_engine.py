@@ -236,3 +236,24 @@ def test_a_fix_of_low_confidence_is_not_acted_on():
     assert not stage.relocalised and stage.step(1.05).state != FollowerState.DRIVING
     stage.on_relocalization('RELOCALISED', 0.97)
     assert stage.relocalised
+
+
+def test_a_search_hypothesis_is_carried_as_a_pose_is_and_only_while_fresh():
+    """The hypothesis's base pose reaches the follower carried by the odometry to the step,
+    within the follower's stale_timeout_s of its stamp; a NaN one is ignored (the last stays)."""
+    stage = following()
+    stage.set_teach_scale(1.0)
+    assert stage.hypothesis_at(5.0) is None
+    stage.on_hypothesis(camera_at(1.0, 0.2), 5.0)
+    base = stage.hypothesis
+    assert base is not None and stage.pose is None  # never a pose to follow
+    stage.on_odometry(4_950_000_000, 0.0, 0.0, 0.0)
+    stage.on_odometry(5_300_000_000, 0.35, 0.0, 0.0)
+    x, y, yaw = stage.hypothesis_at(5.3)
+    assert (x, y, yaw) == pytest.approx((base[0] + 0.3, base[1], base[2]), abs=1e-9)
+    stale = stage.config.follower.stale_timeout_s
+    assert stage.hypothesis_at(5.0 + stale + 0.01) is None
+    bad = camera_at(1.0, 0.2)
+    bad[0, 3] = math.nan
+    stage.on_hypothesis(bad, 5.2)
+    assert stage.hypothesis == base and stage.hypothesis_stamp_s == 5.0

@@ -575,3 +575,72 @@ def test_the_final_turn_goes_on_on_the_wheel_odometry_when_slam_or_the_fix_is_lo
     d.step(0.0, (0.0, 0.0, 0.0), 0.0, relocalised=True)
     c = d.step(0.05, (0.0, 0.0, 0.0), 0.0, relocalised=False, pose_on_odometry=True)
     assert c.state == FollowerState.STOPPED and c.linear_mps == 0.0
+
+
+def _search_with_hypothesis(cfg, start, hypothesis_of, objects_xy=None, seconds=60.0, dt=0.1):
+    """The initial motion on the Kobuki model with a search hypothesis at every step
+    (``hypothesis_of(true pose)``; the teach map is the world, in metres), free room all
+    around; never relocalised."""
+    f = GoalFollower(l_path(), cfg, objects_xy)
+    base = KobukiBase(RobotConfig(), *start)
+    xy, cmds, t = [], [], 0.0
+    for _ in range(int(seconds / dt)):
+        s = base.state
+        c = f.step(t, None, None, relocalised=False, free_ahead_m=3.0,
+                   hypothesis=hypothesis_of((s.x, s.y, s.yaw)))
+        cmds.append(c)
+        base.command(c.linear_mps, c.angular_rps, t)
+        for _ in range(5):
+            base.step(dt / 5, t)
+        t += dt
+        xy.append((base.state.x, base.state.y, base.state.yaw))
+    return np.array(xy), cmds, f
+
+
+def test_the_search_drives_to_the_route_where_a_hypothesis_puts_it():
+    """2 m south of the L's first leg, facing away: with a (right) hypothesis the search turns,
+    drives to the nearest route point, turns to the taught heading there (east), and arcs
+    again -- once; without one, or with one beyond hypothesis_max_m, it only arcs near its
+    start."""
+    cfg = FollowerConfig(initial_motion_max_s=50.0)
+    start = (1.4, -2.0, math.pi)
+    xy, cmds, f = _search_with_hypothesis(cfg, start, lambda p: p)
+    driving = [i for i, c in enumerate(cmds) if c.reason.startswith(
+        'initial motion: driving toward the route')]
+    facing = [i for i, c in enumerate(cmds) if 'turning to the taught heading' in c.reason]
+    assert driving and facing and driving[-1] < facing[0]
+    at = xy[facing[-1] + 1]
+    assert np.hypot(at[0] - 1.5, at[1]) < 0.2  # the keyframe nearest the start: (1.5, 0)
+    assert abs(math.remainder(at[2], 2 * math.pi)) < math.radians(8.0)  # facing east
+    assert f.trips == 1
+    assert cmds[-1].state == FollowerState.INITIAL_MOTION and \
+        cmds[-1].reason.startswith('initial motion: a slow tight arc')
+    # the trip's time is given back: the search still has its 50 s after it
+    assert facing[-1] * 0.1 > 10.0
+    # a hypothesis 1 m north of the truth: the trip goes where it says the route is, 1 m
+    # short of it (the search frame is the robot's own)
+    xy2, cmds2, _ = _search_with_hypothesis(cfg, start, lambda p: (p[0], p[1] + 1.0, p[2]),
+                                            seconds=30.0)
+    end = [i for i, c in enumerate(cmds2) if 'turning to the taught heading' in c.reason][-1]
+    assert np.hypot(xy2[end, 0] - 1.5, xy2[end, 1] + 1.0) < 0.2
+    for name, kwargs in (('none', {}), ('too far', {'hypothesis_max_m': 1.5})):
+        xy3, cmds3, f3 = _search_with_hypothesis(
+            FollowerConfig(initial_motion_max_s=50.0, **kwargs), start,
+            (lambda p: None) if name == 'none' else (lambda p: p), seconds=30.0)
+        assert f3.trips == 0, name
+        assert not any('hypothesis' in c.reason for c in cmds3), name
+        assert np.hypot(xy3[:, 0] - start[0], xy3[:, 1] - start[1]).max() < 1.0, name
+
+
+def test_the_trip_keeps_clear_of_the_teach_objects_and_ignores_bad_hypotheses():
+    """A row of teach objects between the robot and the route (every straight way to it
+    within object_clearance_m of one): no trip; a NaN hypothesis: none either."""
+    cfg = FollowerConfig(initial_motion_max_s=50.0)
+    start = (1.4, -2.0, math.pi)
+    wall = np.array([(x, -1.0) for x in np.arange(-4.0, 8.01, 0.5)])
+    _, cmds, f = _search_with_hypothesis(cfg, start, lambda p: p, objects_xy=wall,
+                                         seconds=20.0)
+    assert f.trips == 0 and not any('hypothesis' in c.reason for c in cmds)
+    _, cmds2, f2 = _search_with_hypothesis(cfg, start, lambda p: (math.nan, p[1], p[2]),
+                                           seconds=5.0)
+    assert f2.trips == 0 and all(math.isfinite(c.linear_mps) for c in cmds2)

@@ -476,3 +476,46 @@ def test_chance_fits_are_counted_in_places_as_the_best_fit_is():
                     if d.min() < 0.36:
                         hit.add(pl[cand[int(np.argmin(d))]])
             assert got[h] == len(hit)
+
+
+def test_three_agreeing_objects_are_a_search_hypothesis_not_a_fix():
+    """An estimate short of a fix (3 objects at 3 places, the node needs 4) is marked a search
+    hypothesis -- where the search may go -- unless the view check contradicts it, fewer
+    objects agree or hypotheses are off; a fix is never one."""
+    from semantic_vtr.core.camera import PinholeCamera
+    cam = PinholeCamera(640, 360, 264.5, 264.5, 319.5, 179.5)
+    teach_pts = [('chair', (2.0, -0.8, 0.3)), ('tv', (2.5, 0.0, 0.8)), ('plant', (2.2, 0.8, 0.4)),
+                 ('couch', (3.0, -0.3, 0.3)), ('bottle', (2.8, 0.4, 0.2)),
+                 ('clock', (-3.0, 0.0, 0.5)), ('vase', (-3.0, 1.0, 0.3)),
+                 ('laptop', (-3.0, -1.0, 0.4))]
+    teach = ObjectSet.from_objects([MapObject(i, lbl, 0, p) for i, (lbl, p) in
+                                    enumerate(teach_pts)])
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+    T[:3, 3] = (0.0, 0.0, 0.45)
+    keyframes = np.array([T] * 4)  # facing the first five
+    yaw, shift = 0.7, np.array([1.0, -2.0, 0.0])
+    Rz = np.array([[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0],
+                   [0, 0, 1]])
+
+    def repeat_of(idx):  # the teach objects idx seen in a repeat map (teach = Rz @ r + shift)
+        return ObjectSet.from_objects([MapObject(k, teach_pts[i][0], 0, Rz.T @ (
+            np.array(teach_pts[i][1]) - shift)) for k, i in enumerate(idx)])
+    cams = np.array([np.linalg.inv(np.block([[Rz, shift[:, None]], [np.zeros((1, 3)), 1]]))
+                     @ K for K in keyframes])
+    three_ahead = repeat_of([0, 1, 2])
+    r = Relocalizer(teach).update(three_ahead)
+    assert r.state == RelocState.NOT_RELOCALISED and r.hypothesis and r.places == 3
+    assert abs(wrap_angle(r.transform.yaw_rad - yaw)) < 1e-6
+    assert not Relocalizer(teach, config=RobustConfig(hypothesis_min_inliers=0)).update(
+        three_ahead).hypothesis
+    assert not Relocalizer(teach).update(repeat_of([0, 1])).hypothesis  # 2 objects
+    assert not Relocalizer(teach).update(repeat_of([0, 1, 2, 3, 4])).hypothesis  # a fix
+    # the view check: facing the five in both runs, three of them found -- a hypothesis when
+    # the view check passes (2 of 5 missed), none when the three are the ones behind the
+    # camera and the five ahead were all missed
+    checked = Relocalizer(teach, camera=cam, teach_m_per_unit=1.0)
+    assert checked.update(three_ahead, cams).hypothesis
+    behind = Relocalizer(teach, camera=cam, teach_m_per_unit=1.0).update(repeat_of([5, 6, 7]),
+                                                                         cams)
+    assert behind.transform is not None and behind.inliers == 3 and not behind.hypothesis

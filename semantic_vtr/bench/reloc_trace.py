@@ -77,7 +77,8 @@ def trace_rows(events: Iterable[RelocalisationEvent], teach_run: Any, mount: Cam
                      'confidence': round(float(r.confidence), 3), 'error_m': err,
                      'heading_error_deg': heading, 'matched': [int(b) for _, b in r.matches],
                      'view_expected': list(r.view_expected),
-                     'view_missed': list(r.view_missed), 'reason': r.reason[:REASON_CHARS]})
+                     'view_missed': list(r.view_missed), 'hypothesis': r.hypothesis,
+                     'reason': r.reason[:REASON_CHARS]})
     return rows
 
 
@@ -137,6 +138,7 @@ def summarise_trace(rows: list[dict[str, Any]], objects: list[dict[str, Any]], m
     refused = [r for r in rows if r['reason'].startswith('contradicted')]
     right_refused = [r for r in refused if right(r)]
     missed = Counter(i for r in right_refused for i in r['view_missed'])
+    hypotheses = [r for r in rows if r.get('hypothesis') and r['error_m'] is not None]
     return {
         'relocalisations': len(rows), 'fixes': len(fixes),
         'refused': _refused(rows),
@@ -148,6 +150,9 @@ def summarise_trace(rows: list[dict[str, Any]], objects: list[dict[str, Any]], m
         'right_fixes_below_min_confidence': sum(1 for r in right_fixes
                                                 if r['confidence'] < min_confidence),
         'contradicted': len(refused), 'contradicted_within_0_15_m': len(right_refused),
+        'search_hypotheses': len(hypotheses),
+        'search_hypotheses_within_0_15_m': sum(1 for r in hypotheses if right(r)),
+        'search_hypotheses_beyond_0_5_m': sum(1 for r in hypotheses if r['error_m'] > WRONG_M),
         'missed_in_those_by_kind': dict(Counter(kind.get(i, '?') for i in missed.elements())),
         'most_missed_in_those': [{'id': i, 'label': label.get(i), 'kind': kind.get(i),
                                   'checks': n} for i, n in missed.most_common(6)]}
@@ -189,4 +194,6 @@ def trace_log_line(summary: dict[str, Any]) -> str:
     return (f"  fixes {s['fixes']} ({s['fixes_within_0_15_m']} within 0.15 m, "
             f"{s['fixes_beyond_0_5_m']} beyond 0.5 m, {s['right_fixes_below_min_confidence']} "
             f"right below the follower's confidence), contradicted {s['contradicted']} "
-            f"({s['contradicted_within_0_15_m']} right{': missed ' + by if by else ''}){held}")
+            f"({s['contradicted_within_0_15_m']} right{': missed ' + by if by else ''}), "
+            f"search hypotheses {s['search_hypotheses']} ({s['search_hypotheses_within_0_15_m']} "
+            f"within 0.15 m, {s['search_hypotheses_beyond_0_5_m']} beyond 0.5 m){held}")

@@ -113,6 +113,18 @@ class FollowerConfig:
         'The drive out toward the most free room seen: at most this far (and half of it).',
         'm', (0.0, 5.0), live=True))
     initial_leave_min_depth_m: float = 1.5  # no direction this deep: stay
+    # an estimate too weak for a fix (3 objects agree) may still be right: the search drives
+    # to the nearest point of the route where it puts the robot (whose straight way keeps
+    # object_clearance_m from the teach objects), turns to the taught heading there -- the
+    # view the teach map was made from -- and arcs again (with its whole turn budget; the
+    # trip's time is not counted). At most hypothesis_trips trips, each to a route point 1 m
+    # or more from the others'; never used to follow
+    hypothesis_max_m: float = field(default=4.0, metadata=param(
+        'The search drives toward the route where a search hypothesis (vtr/pose_hypothesis) '
+        'puts the robot, when that is at most this far (0: never).', 'm', (0.0, 20.0),
+        live=True))
+    hypothesis_trips: int = 2
+    hypothesis_trip_max_s: float = 60.0  # a trip ends after this long wherever it is
     initial_leave_mps: float = 0.2
     # The search moves blind but for the camera: the arcs and the drive out turn in place
     # while SLAM's points (not the floor) are nearer than search_clearance_m ahead (the last
@@ -288,6 +300,12 @@ class GoalFollower:
         self._views: collections.deque[tuple[float, float, float, float, float]] = \
             collections.deque(maxlen=4000)
         self._leave_left_m: float | None = None  # driving out: distance still to go
+        # a trip toward a hypothesis: (route point, taught heading there, facing it now),
+        # in the search's frame; when it began; how many so far
+        self._trip: tuple[NDArray[np.float64], float, bool] | None = None
+        self._trip_t0 = 0.0
+        self._trip_points: list[NDArray[np.float64]] = []  # where the trips went
+        self.trips = 0
         self._left = False  # the search has left its first place
         self.ever_relocalised = False
         self._lost_since: float | None = None
@@ -315,7 +333,8 @@ class GoalFollower:
              pose_stamp_s: float | None, relocalised: bool, slam_ok: bool = True,
              external_stop: bool = False, free_ahead_m: float | None = None,
              feature_balance: float | None = None, bumper: int = 0,
-             pose_on_odometry: bool = False) -> Command:
+             pose_on_odometry: bool = False,
+             hypothesis: tuple[float, float, float] | None = None) -> Command:
         """One control step.
 
         Args:
@@ -333,6 +352,9 @@ class GoalFollower:
             bumper: the bumper bits pressed since the last step (0: none, or no bumper).
             pose_on_odometry: ``pose`` was carried from its stamp to ``now_s`` by the wheel
                 odometry (the final turn may go on on it, ``align_on_odometry_s``).
+            hypothesis: where an estimate short of a fix puts the base (x, y, yaw, teach
+                map) now, if there is a fresh one: the search may drive toward the route
+                with it (``hypothesis_max_m``); nothing else uses it.
         """
         dt = 0.05 if self._last_t is None else max(1e-3, min(0.5, now_s - self._last_t))
         self._last_t = now_s
@@ -355,7 +377,7 @@ class GoalFollower:
         if bumped is not None:
             return bumped
         if not self.ever_relocalised and not relocalised:
-            return self._initial_motion(now_s, dt, slam_ok, feature_balance)
+            return self._initial_motion(now_s, dt, slam_ok, feature_balance, hypothesis)
         aligning = self._align_on_odometry(now_s, pose, pose_stamp_s, relocalised, slam_ok,
                                            pose_on_odometry, dt)
         if aligning is not None:
@@ -414,7 +436,8 @@ class GoalFollower:
         return None
 
     def _initial_motion(self, now_s: float, dt: float, slam_ok: bool,
-                        feature_balance: float | None = None) -> Command:
+                        feature_balance: float | None = None,
+                        hypothesis: tuple[float, float, float] | None = None) -> Command:
         cfg = self.config
         if self._initial_t0 is None:
             self._initial_t0 = now_s
@@ -424,6 +447,9 @@ class GoalFollower:
             if abs(feature_balance) > cfg.initial_turn_feature_balance:
                 self._turn_sign = 1.0 if feature_balance > 0 else -1.0
         self.state = FollowerState.INITIAL_MOTION
+        trip = self._toward_hypothesis(now_s, dt, hypothesis)
+        if trip is not None:
+            return trip
         if self.v > 0.01:  # turning in place (held) is no progress: only arcs use up turns
             self._initial_turned += abs(self.w) * dt
         if now_s - self._initial_t0 > cfg.initial_motion_max_s or \
@@ -454,11 +480,13 @@ class GoalFollower:
                          (f' ({hold}: turning in place)' if hold else '') +
                          ('' if slam_ok else ' (SLAM initialising)'), dt)
 
-    def _hold(self, now_s: float, step_m: float) -> str:
+    def _hold(self, now_s: float, step_m: float, straight: bool = False) -> str:
         """Why the search must not drive on now ('' if it may): the point ahead is where the
         bumper touched something, an obstacle is in SLAM's last view at this heading (within
         3 s), or no view has shown free room ahead and the blind allowance is spent (then
-        ``step_m`` is taken from it)."""
+        ``step_m`` is taken from it). Ahead: the point ``search_lookahead_m`` ahead and, on
+        an arc, those ``search_half_width_m`` beside it; driving ``straight`` on, the point
+        alone (a view's free room is of a corridor wider than the base)."""
         cfg = self.config
         fwd = np.array([math.cos(self._search_yaw), math.sin(self._search_yaw)])
         ahead = self._search_xy + cfg.search_lookahead_m * fwd
@@ -477,7 +505,8 @@ class GoalFollower:
             u = np.stack([np.cos(r[:, 2]), np.sin(r[:, 2])], axis=1)
             left = np.array([-fwd[1], fwd[0]])
             covered = True
-            for side in (0.0, cfg.search_half_width_m, -cfg.search_half_width_m):
+            for side in (0.0,) if straight else \
+                    (0.0, cfg.search_half_width_m, -cfg.search_half_width_m):
                 d = self._search_xy + cfg.search_lookahead_m * fwd + side * left - r[:, :2]
                 along = (d * u).sum(axis=1)
                 lateral = np.abs(d[:, 0] * u[:, 1] - d[:, 1] * u[:, 0])
@@ -513,6 +542,89 @@ class GoalFollower:
             return self._out(cfg.initial_leave_mps, 0.0, 'initial motion: leaving toward the '
                              'most free room seen', dt)
         return None
+
+    def _toward_hypothesis(self, now_s: float, dt: float,
+                           hypothesis: tuple[float, float, float] | None) -> Command | None:
+        """The trip to the route where a search hypothesis puts the robot (turn toward the
+        point, drive there while :meth:`_hold` allows, turn to the taught heading), or None
+        when there is none to make."""
+        cfg = self.config
+        if self._trip is None:
+            if hypothesis is None or cfg.hypothesis_max_m <= 0 or \
+                    self.trips >= cfg.hypothesis_trips or self._leave_left_m is not None or \
+                    not all(math.isfinite(v) for v in hypothesis):
+                return None
+            self._trip = self._trip_target(hypothesis)
+            if self._trip is None:
+                return None
+            point, heading, _ = self._trip
+            if (np.linalg.norm(point - self._search_xy) < 0.3 and
+                    abs(float(wrap_angle(heading - self._search_yaw))) < math.radians(15.0)) or \
+                    any(np.linalg.norm(point - p) < 1.0 for p in self._trip_points):
+                self._trip = None  # there already, or where a trip went: nothing new
+                return None
+            self._trip_points.append(point)
+            self.trips += 1
+            self._trip_t0 = now_s
+        point, heading, facing = self._trip
+        to = point - self._search_xy
+        err = float(wrap_angle(math.atan2(to[1], to[0]) - self._search_yaw))
+        dist = float(np.linalg.norm(to))
+        over = now_s - self._trip_t0 > cfg.hypothesis_trip_max_s
+        if not facing and (dist < 0.1 or (dist < 0.3 and abs(err) > math.pi / 2) or over or
+                           (abs(err) < math.radians(15.0) and
+                            self._hold(now_s, cfg.initial_leave_mps * dt, straight=True))):
+            facing = True  # there (or blocked on the way, or out of time): face the route
+            self._trip = (point, heading, True)
+        if not facing:
+            if abs(err) >= math.radians(15.0):
+                return self._out(0.0, math.copysign(cfg.initial_turn_rps, err),
+                                 'initial motion: turning toward the route where a search '
+                                 'hypothesis puts the robot', dt)
+            return self._out(cfg.initial_leave_mps, float(np.clip(
+                1.5 * err, -cfg.initial_turn_rps, cfg.initial_turn_rps)),
+                f'initial motion: driving toward the route where a search hypothesis puts '
+                f'the robot ({dist:.1f} m to go)', dt)
+        err = float(wrap_angle(heading - self._search_yaw))
+        if abs(err) > math.radians(5.0) and not over:
+            return self._out(0.0, math.copysign(cfg.initial_turn_rps, err),
+                             'initial motion: at the route, turning to the taught heading', dt)
+        # done: the arcs again from here, with the whole turn budget; the trip's time is given
+        # back to the search's
+        self._trip = None
+        self._initial_turned = 0.0
+        self._left = True
+        if self._initial_t0 is not None:
+            self._initial_t0 += now_s - self._trip_t0
+        return None
+
+    def _trip_target(self, hypothesis: tuple[float, float, float]
+                     ) -> tuple[NDArray[np.float64], float, bool] | None:
+        """The nearest keyframe of the taught path within ``hypothesis_max_m`` of where the
+        hypothesis puts the base whose straight way from there keeps ``object_clearance_m``
+        from the teach objects (but those the base is already that near), as (the point,
+        the taught heading there, False) in the search's frame; None if none is."""
+        cfg = self.config
+        xy, yaw = np.array(hypothesis[:2], dtype=np.float64), float(hypothesis[2])
+        P = self.path.xy
+        ok = np.linalg.norm(P - xy, axis=1) <= self._to_units(cfg.hypothesis_max_m)
+        clear = self._to_units(cfg.object_clearance_m)
+        if self.objects_xy is not None and len(self.objects_xy) and clear > 0:
+            obj = self.objects_xy[np.linalg.norm(self.objects_xy - xy, axis=1) > clear]
+            way = P - xy  # (K, 2)
+            t = np.clip(way @ (obj - xy).T / np.maximum((way * way).sum(axis=1), 1e-18)[:, None],
+                        0.0, 1.0)  # (K, M)
+            gap = np.linalg.norm(xy + t[..., None] * way[:, None] - obj[None], axis=2)
+            ok &= (gap >= clear).all(axis=1)
+        if not ok.any():
+            return None
+        k = int(np.flatnonzero(ok)[np.argmin(np.linalg.norm(P[ok] - xy, axis=1))])
+        c, s = math.cos(yaw), math.sin(yaw)
+        d = P[k] - xy
+        ahead, left = self._to_m(c * d[0] + s * d[1]), self._to_m(-s * d[0] + c * d[1])
+        cy, sy = math.cos(self._search_yaw), math.sin(self._search_yaw)
+        point = self._search_xy + np.array([cy * ahead - sy * left, sy * ahead + cy * left])
+        return point, self._search_yaw + float(wrap_angle(self.path.heading[k] - yaw)), False
 
     def _most_free_sector(self) -> tuple[float, float] | None:
         """(search yaw, free room [m]) of the 30-degree sector with the most free room ahead

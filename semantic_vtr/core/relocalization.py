@@ -121,6 +121,9 @@ class RelocalizationResult:
     # no check ran)
     view_expected: tuple[int, ...] = ()
     view_missed: tuple[int, ...] = ()
+    places: int = 0  # distinct places of the matched teach objects (toward min_inliers)
+    # not a fix, but a search hint (Relocalizer: RobustConfig.hypothesis_min_inliers)
+    hypothesis: bool = False
 
     @property
     def ok(self) -> bool:
@@ -151,6 +154,7 @@ class RelocalizationResult:
             'second_best_inliers': self.second_best_inliers, 'hypotheses': self.hypotheses,
             'yaw_std_rad': None if not math.isfinite(self.yaw_std_rad) else self.yaw_std_rad,
             'position_std': None if not math.isfinite(self.position_std) else self.position_std,
+            'places': self.places, 'hypothesis': self.hypothesis,
         }
 
 
@@ -335,6 +339,14 @@ class RobustConfig:
     teach_m_per_unit: float | None = None  # the teach map's scale (Relocalizer sets it)
     min_inliers: int = field(default=4, metadata=param(
         'Objects that must agree on a fix.', '', (2, 100), live=True))
+    # an estimate too weak for a fix steers the search instead (never the pursuit): where the
+    # teach map is seen from, the view that would give the objects it lacks (the worlds' runs
+    # that never relocalised had 1-3 teach objects in place in their repeat maps, session 23)
+    hypothesis_min_inliers: int = field(default=3, metadata=param(
+        'An estimate short of a fix, with this many objects agreeing at as many distinct '
+        'places and not contradicted by the view check, is a search hypothesis '
+        '(vtr/pose_hypothesis): the search drives toward the route where it puts the robot '
+        '(0: none).', '', (0, 100), live=True))
     # an agreement of fewer labels than this (chairs alone) is accepted only when no distinct
     # transform found by an exhaustive search explains nearly as many objects: objects of one
     # label permute among themselves (moved_fwd01 and moved_fwd07 once arrived 3.7 m off on
@@ -773,7 +785,8 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
     confidence = chance_confidence(null_places, places)
     common_kwargs = dict(transform=sim, confidence=confidence, matches=matches, inliers=n_in,
                          residual_rms=rms, second_best_inliers=second_inliers,
-                         hypotheses=len(sc), yaw_std_rad=yaw_std, position_std=pos_std)
+                         hypotheses=len(sc), yaw_std_rad=yaw_std, position_std=pos_std,
+                         places=places)
     if n_in < cfg.min_inliers:
         return RelocalizationResult(RelocState.NOT_RELOCALISED,
                                     f'only {n_in} consistent objects (need {cfg.min_inliers})'
@@ -860,11 +873,28 @@ class Relocalizer:
                 result = self._keep_prior(repeat, prior, result)
             if result.ok and keyframes is not None:
                 result = self._check_views(repeat, result, keyframes)
+            result = self._as_hypothesis(repeat, result, keyframes)
         if result.ok:
             self.last = result
         elif result.reason.startswith('contradicted'):
             self.last = None  # the prior is contradicted too
         return result
+
+    def _as_hypothesis(self, repeat: ObjectSet, result: RelocalizationResult,
+                       keyframes: NDArray[np.float64] | None) -> RelocalizationResult:
+        """A result short of a fix marked as a search hypothesis when enough objects agree at
+        as many places and the view check (where it can run) does not contradict it."""
+        n = self.config.hypothesis_min_inliers
+        if n <= 0 or result.ok or result.state != RelocState.NOT_RELOCALISED or \
+                result.transform is None or result.reason.startswith('contradicted') or \
+                min(result.inliers, result.places) < n:
+            return result
+        if keyframes is not None:
+            checked = self._check_views(repeat, replace(result, state=RelocState.RELOCALISED),
+                                        keyframes)
+            if checked.state != RelocState.RELOCALISED:
+                return result
+        return replace(result, hypothesis=True)
 
     def _check_views(self, repeat: ObjectSet, result: RelocalizationResult,
                      keyframes: NDArray[np.float64]) -> RelocalizationResult:

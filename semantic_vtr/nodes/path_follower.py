@@ -4,6 +4,8 @@
 Subscribes ``vtr/teach_path`` (nav_msgs/Path of the teach keyframes), ``vtr/teach_scale`` (metres
 per teach-map unit) and ``vtr/teach_objects`` (PoseArray: the pursuit passes these objects), all
 transient-local, from the relocalizer; ``vtr/pose`` (the camera pose in ``teach_map``),
+``vtr/pose_hypothesis`` (where an estimate short of a fix puts it: the search drives toward the
+route with it, ``hypothesis_max_m``),
 ``vtr/relocalization`` (JSON: its state), ``slam/tracking`` (std_msgs/Bool: not tracking stops the
 robot, and after ``recovery_after_s`` it searches with the slow arc, as when the relocalisation is
 lost: SLAM needs motion to initialise again), ``slam/free_ahead`` (sensor_msgs/Range: the search
@@ -63,6 +65,8 @@ class PathFollowerNode(GuardedCallbacks, Node):
                                  latched_qos())
         self.create_subscription(Path, 'vtr/teach_path', self._on_path, latched_qos())
         self.create_subscription(PoseStamped, 'vtr/pose', self._on_pose, reliable_qos())
+        self.create_subscription(PoseStamped, 'vtr/pose_hypothesis', self._on_hypothesis,
+                                 reliable_qos())
         self.create_subscription(String, 'vtr/relocalization', self._on_reloc, latched_qos())
         self.create_subscription(Bool, 'slam/tracking', self._on_tracking, reliable_qos())
         self.create_subscription(Range, 'slam/free_ahead', self._on_free_ahead, reliable_qos())
@@ -95,6 +99,15 @@ class PathFollowerNode(GuardedCallbacks, Node):
             T = None  # the follower stops on it
         self.stage.on_pose(T, cv.stamp_to_ns(msg.header.stamp) / 1e9)
         self._act_now()
+
+    def _on_hypothesis(self, msg: PoseStamped) -> None:
+        try:
+            T = cv.pose_to_matrix(msg.pose)
+        except ConversionError as err:
+            self.get_logger().error(f'dropped a search hypothesis: {err}',
+                                    throttle_duration_sec=2.0)
+            return
+        self.stage.on_hypothesis(T, cv.stamp_to_ns(msg.header.stamp) / 1e9)
 
     def _on_reloc(self, msg: String) -> None:
         try:

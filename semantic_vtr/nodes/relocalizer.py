@@ -10,7 +10,9 @@ JSON, transient-local).
 Publishes ``vtr/relocalization`` (JSON: state, reason, transform, matches, inliers, residual,
 confidence; transient-local) on each live map, ``vtr/pose`` (the camera pose in ``teach_map``,
 stamped with the SLAM pose stamp; only while RELOCALISED: placed with the newest estimate from a
-live map of an earlier frame), and, latched at start-up: ``vtr/teach_path`` (nav_msgs/Path of the
+live map of an earlier frame), ``vtr/pose_hypothesis`` (the same, while the newest estimate is
+short of a fix but a search hypothesis: ``hypothesis_min_inliers``; only the search uses it),
+and, latched at start-up: ``vtr/teach_path`` (nav_msgs/Path of the
 teach keyframes), ``vtr/teach_objects`` (geometry_msgs/PoseArray of the teach map's object
 positions in ``teach_map``: the follower passes them) and ``vtr/teach_scale`` (std_msgs/Float64,
 metres per teach-map unit; when the teach map has one).
@@ -67,6 +69,8 @@ class RelocalizerNode(GuardedCallbacks, Node):
         frame = self.config.teach_frame_id
         self.pub_result = self.create_publisher(String, 'vtr/relocalization', latched_qos())
         self.pub_pose = self.create_publisher(PoseStamped, 'vtr/pose', reliable_qos())
+        self.pub_hypothesis = self.create_publisher(PoseStamped, 'vtr/pose_hypothesis',
+                                                    reliable_qos())
         self.pub_path = self.create_publisher(Path, 'vtr/teach_path', latched_qos())
         self.pub_scale = self.create_publisher(Float64, 'vtr/teach_scale', latched_qos())
         self.pub_objects = self.create_publisher(PoseArray, 'vtr/teach_objects', latched_qos())
@@ -213,6 +217,11 @@ class RelocalizerNode(GuardedCallbacks, Node):
         if T_teach is not None:
             self.pub_pose.publish(cv.pose_stamped(T_teach, stamp, self.config.teach_frame_id))
             self._publish_fix(T_teach, stamp)
+            return
+        T_hyp = self.stage.locate_hypothesis(T, stamp)
+        if T_hyp is not None:
+            self.pub_hypothesis.publish(cv.pose_stamped(T_hyp, stamp,
+                                                        self.config.teach_frame_id))
 
 
 def main(args: list[str] | None = None) -> None:

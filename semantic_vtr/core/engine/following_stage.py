@@ -70,6 +70,10 @@ class FollowingStage:
         self.pose: tuple[float, float, float] | None = None  # the base, teach map
         self.pose_stamp_s: float | None = None
         self._pose_odom: tuple[float, float, float] | None = None  # the odometry at its stamp
+        # where a search hypothesis puts the base (teach map), its stamp, the odometry then
+        self.hypothesis: tuple[float, float, float] | None = None
+        self.hypothesis_stamp_s: float | None = None
+        self._hypothesis_odom: tuple[float, float, float] | None = None
         self.relocalised = False
         self.tracking = True
         self.free_ahead_m: float | None = None
@@ -132,6 +136,16 @@ class FollowingStage:
         self.pose_stamp_s = float(stamp_s)
         self._pose_odom = None
 
+    def on_hypothesis(self, T_teach_cam: NDArray[np.float64] | None, stamp_s: float) -> None:
+        """Where a search hypothesis (an estimate short of a fix) puts the camera in the teach
+        map: only the search uses it (ignored unless finite and within ``MAX_COORDINATE``)."""
+        if T_teach_cam is None or not np.isfinite(T_teach_cam).all() or \
+                np.abs(T_teach_cam[:3, 3]).max() > MAX_COORDINATE or not math.isfinite(stamp_s):
+            return
+        self.hypothesis = self.config.mount.base_pose(T_teach_cam, self.metric_scale)
+        self.hypothesis_stamp_s = float(stamp_s)
+        self._hypothesis_odom = None
+
     def on_relocalization(self, state: str, confidence: float = 1.0) -> None:
         """The relocaliser's state and confidence (a baseline without one: 1)."""
         self.relocalised = state == 'RELOCALISED' and confidence >= self.config.min_confidence
@@ -167,19 +181,41 @@ class FollowingStage:
 
     def carried_pose(self, now_s: float) -> tuple[tuple[float, float, float] | None, bool]:
         """:meth:`pose_at`, and whether the odometry carried it to ``now_s``."""
-        p, t, upm = self.pose, self.pose_stamp_s, self.metric_scale
+        p, carried, self._pose_odom = self._carry(self.pose, self.pose_stamp_s,
+                                                  self._pose_odom, now_s)
+        return p, carried
+
+    def hypothesis_at(self, now_s: float) -> tuple[float, float, float] | None:
+        """The search hypothesis's base pose carried to ``now_s`` as :meth:`pose_at` carries a
+        pose; None when there is none or it is older than the follower's
+        ``stale_timeout_s``."""
+        t = self.hypothesis_stamp_s
+        if self.hypothesis is None or t is None or \
+                now_s - t > self.config.follower.stale_timeout_s:
+            return None
+        p, _, self._hypothesis_odom = self._carry(self.hypothesis, t, self._hypothesis_odom,
+                                                  now_s)
+        return p
+
+    def _carry(self, p: tuple[float, float, float] | None, t: float | None,
+               odom_then: tuple[float, float, float] | None, now_s: float
+               ) -> tuple[tuple[float, float, float] | None, bool,
+                          tuple[float, float, float] | None]:
+        """Base pose ``p`` of instant ``t`` carried to ``now_s`` by the wheel odometry: (the
+        pose, whether it was carried, the odometry at ``t`` once bracketed by samples)."""
+        upm = self.metric_scale
         if p is None or t is None or upm is None or not now_s > t or \
                 not all(math.isfinite(v) for v in p):
-            return p, False
+            return p, False, odom_then
         t_ns = int(round(t * 1e9))
-        a = self._pose_odom or self.odometry.at(t_ns)
+        a = odom_then or self.odometry.at(t_ns)
         newest = self.odometry.newest_ns
-        if self._pose_odom is None and a is not None and newest is not None and newest >= t_ns:
-            self._pose_odom = a  # bracketed by samples: it will not change, keep it
+        if odom_then is None and a is not None and newest is not None and newest >= t_ns:
+            odom_then = a  # bracketed by samples: it will not change, keep it
         b = self.odometry.at(int(round(now_s * 1e9)))
         if a is None or b is None:
-            return p, False
-        return carry(p, a, b, 1.0 / upm), True
+            return p, False, odom_then
+        return carry(p, a, b, 1.0 / upm), True, odom_then
 
     def due(self, now_s: float) -> bool:
         """Whether a step at ``now_s`` would be a new one (later than the last step): the
@@ -203,7 +239,7 @@ class FollowingStage:
             cmd = self.follower.step(now_s, pose, self.pose_stamp_s,
                                      self.relocalised, self.tracking, self.stop,
                                      self.free_ahead_m, self.feature_balance, bumper,
-                                     on_odometry)
+                                     on_odometry, self.hypothesis_at(now_s))
         if not (math.isfinite(cmd.linear_mps) and math.isfinite(cmd.angular_rps)):
             cmd = Command(0.0, 0.0, FollowerState.STOPPED, 'non-finite command: stopped')
         self._last = (now_s, cmd)

@@ -155,6 +155,15 @@ class LocalizationStage:
             return None
         return r.transform.apply_pose(T_slam_cam)
 
+    def locate_hypothesis(self, T_slam_cam: NDArray[np.float64], stamp_ns: int
+                          ) -> NDArray[np.float64] | None:
+        """Where the newest estimate (as :meth:`locate` picks it) puts the camera when it is
+        a search hypothesis, not a fix (``RobustConfig.hypothesis_min_inliers``); else None."""
+        r = self.transform_at(stamp_ns)
+        if r is None or r.ok or not r.hypothesis or r.transform is None:
+            return None
+        return r.transform.apply_pose(T_slam_cam)
+
     def on_odometry(self, stamp_ns: int, x: float, y: float, yaw: float) -> bool:
         """A wheel-odometry sample (for ``map -> odom``); False when dropped."""
         return self.odometry.add(stamp_ns, x, y, yaw)

@@ -120,6 +120,10 @@ class RepeatEngine:
         T_teach = self.localization.locate(T, stamp_ns)
         if T_teach is not None:
             f.on_pose(pose_as_sent(T_teach), stamp_ns / 1e9)
+        else:  # as the relocalizer publishes vtr/pose_hypothesis
+            T_hyp = self.localization.locate_hypothesis(T, stamp_ns)
+            if T_hyp is not None:
+                f.on_hypothesis(pose_as_sent(T_hyp), stamp_ns / 1e9)
         live = self.mapping.update(stamp_ns, T, step.frame.points_xyz, step.frame.points_uv,
                                    self.detector.detect(image_bgr, stamp_ns))
         if live is not None:
