@@ -199,3 +199,42 @@ def test_relocalizer_publishes_rep105_tf_and_metric_outputs(ros_context, tmp_pat
     for m, label in zip(spheres, case.teach.labels):
         assert (m.color.r, m.color.g, m.color.b) == pytest.approx(
             (class_colour(label).r, class_colour(label).g, class_colour(label).b))
+
+
+def test_relocalizer_node_publishes_a_search_hypothesis_short_of_a_fix(ros_context, tmp_path):
+    """Three objects of the teach map seen (the node needs four): no vtr/pose, but the pose the
+    estimate gives on vtr/pose_hypothesis, for the search."""
+    labels = ['chair', 'tv', 'plant', 'couch', 'bottle', 'clock', 'vase', 'laptop']
+    xy = [(0, 0), (4, 0), (0, 3), (5, 4), (2, 6), (-3, 5), (-4, -2), (3, -4)]
+    teach = TeachMap(objects=tuple(MapObject(i, lbl, 0, (float(x), float(y), 0.5))
+                                   for i, (lbl, (x, y)) in enumerate(zip(labels, xy))),
+                     keyframes=tuple(Keyframe(k, (0.1 * k, 0.0, 0.0)) for k in range(5)))
+    path = teach.save(tmp_path / 'teach.json')
+    yaw, shift = 0.6, np.array([1.0, -2.0])  # teach = R(yaw) @ repeat + shift
+    R = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+    live = SemanticMapMessage(7_000_000_000, 'slam_map', tuple(
+        MapObject(10 + i, labels[i], 0, (*(R.T @ (np.array(xy[i], float) - shift)), 0.5))
+        for i in (0, 1, 2)))
+    with GraphRunner(ros_context) as runner:
+        node = runner.add(RelocalizerNode(context=ros_context, parameter_overrides=[
+            Parameter('teach_map', value=str(path))]))
+        out = runner.add(TopicCollector({'vtr/pose': 'geometry_msgs/msg/PoseStamped',
+                                         'vtr/pose_hypothesis': 'geometry_msgs/msg/PoseStamped'},
+                                        context=ros_context, qos=reliable_qos()))
+        src = runner.add(Node('mapper_and_slam', context=ros_context))
+        pub_map = src.create_publisher(String, 'semantic_map', latched_qos())
+        pub_pose = src.create_publisher(PoseStamped, 'slam/pose', reliable_qos())
+        pub_map.publish(cv.semantic_map_to_msg(live))
+        assert runner.spin_until(lambda: node.result is not None, 10.0)
+        assert not node.result.ok and node.result.hypothesis, node.result.reason
+        T = np.eye(4)
+        T[:2, 3] = (1.0, 1.0)
+        assert runner.spin_until(lambda: pub_pose.get_subscription_count() > 0, 5.0)
+        pub_pose.publish(cv.pose_stamped(T, 8_000_000_000, 'slam_map'))
+        assert runner.spin_until(lambda: out.count('vtr/pose_hypothesis') >= 1, 10.0)
+        runner.spin_for(0.2)
+    assert out.count('vtr/pose') == 0
+    got = out.on('vtr/pose_hypothesis')[0]
+    assert got.header.frame_id == 'teach_map'
+    p = got.pose.position
+    np.testing.assert_allclose([p.x, p.y], R @ np.array([1.0, 1.0]) + shift, atol=1e-6)
