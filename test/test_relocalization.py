@@ -519,3 +519,38 @@ def test_three_agreeing_objects_are_a_search_hypothesis_not_a_fix():
     behind = Relocalizer(teach, camera=cam, teach_m_per_unit=1.0).update(repeat_of([5, 6, 7]),
                                                                          cams)
     assert behind.transform is not None and behind.inliers == 3 and not behind.hypothesis
+
+
+def test_a_place_the_others_do_not_support_is_dropped_from_a_fix():
+    """World 5's moved-object repeat (session 24): a row of three chairs and, 6 m away, a tv
+    moved 0.875 m along its wall. Least squares bends the fix toward the tv, turning it so that
+    all four agree within the inlier distance -- a fix 0.4 m off at the robot. From the chairs
+    alone the tv is 0.875 m off, over twice the inlier distance: it is dropped, leaving three
+    chairs (a search hypothesis, exact). Unmoved, with noise, the tv stays in the fix."""
+    labels = ['tv', 'chair', 'chair', 'chair']
+    teach = np.array([(3.10, 2.87, 0.65), (-2.19, -2.97, 0.45), (0.22, -2.95, 0.45),
+                      (-3.09, -2.75, 0.45)])
+    truth = Similarity4(1.0, math.radians(90.0), (1.0, -2.0, 0.0))  # teach <- repeat
+    robot = np.array([[1.0, 0.0, 0.0]])  # in the teach map
+    cfg = RobustConfig(inlier_threshold_m=0.3, expected_scale=1.0, scale_tolerance=0.1)
+
+    def fix(world, config):
+        res = relocalize_robust(objects(labels, teach), objects(
+            labels, truth.inverse().apply(world), id0=10), config)
+        err = float(np.linalg.norm((res.transform.apply(truth.inverse().apply(robot)) -
+                                    robot)[0, :2]))
+        return res, err
+    moved = teach.copy()
+    moved[0, 0] += 0.875
+    bent, err = fix(moved, replace(cfg, support_rel=0.0))
+    assert bent.state == RelocState.RELOCALISED and bent.inliers == 4 and err > 0.3
+    res, err = fix(moved, cfg)
+    assert res.state == RelocState.NOT_RELOCALISED and res.inliers == 3 and err < 1e-6
+    assert res.hypothesis is False  # (the Relocalizer marks hypotheses)
+    assert 'dropped (tv)' in res.reason
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        noisy = teach + np.c_[rng.normal(0.0, 0.05, (4, 2)), np.zeros(4)]
+        res, err = fix(noisy, cfg)
+        assert res.state == RelocState.RELOCALISED and res.inliers == 4, res.reason
+        assert err < 0.3

@@ -14,8 +14,9 @@ Two estimators:
 * :func:`relocalize_robust` -- the project's estimator: two-correspondence hypotheses that allow
   repeated labels, scored with a truncated (MSAC) cost over nearest same-label objects, exhaustive
   or sampled within a budget, refined by a closed-form 2D Umeyama fit over a one-to-one
-  (Hungarian) assignment, minimum-evidence rules and a margin over the second-best *distinct*
-  hypothesis; its confidence is the probability that no chance alignment explains as many
+  (Hungarian) assignment from which a place the fit of the others misses by over two inlier
+  distances is dropped (:func:`_supported`), minimum-evidence rules and a margin over the
+  second-best *distinct* hypothesis; its confidence is the probability that no chance alignment explains as many
   objects at distinct places (:func:`chance_confidence`, from the other hypotheses' inlier
   counts in the same maps). :class:`Relocalizer` re-estimates as the repeat map
   grows, with the previous estimate as a prior that is never locked in.
@@ -366,6 +367,15 @@ class RobustConfig:
     # a vase, in the teach and in the repeat run) is one piece of evidence, not two (fwd01 once
     # took a fix 2 m off on two chairs and such a plant/vase pair). 0: every object counts
     same_place_rel: float = 1.5
+    # each place of an agreement of 4+ places must be where the fit of the others (3+ places,
+    # so that fit is over-determined) puts it, within this many inlier distances, or it goes:
+    # an object of ordinary leverage that is an inlier passes by construction (its residual
+    # from the others is at most 1/(1 - leverage) of its inlier residual), so this removes
+    # only a place that carries the fit alone -- a moved object the fit bent toward (world 5's
+    # moved_fwd01: a tv moved 0.875 m along its wall, 6 m from a row of 3 chairs, agreed
+    # within 0.07 m by turning the fix 4 deg; from the chairs it is 0.83 m off; the robot
+    # followed the fix and ended 0.97 m off, session 24). 0: no such test
+    support_rel: float = 2.0
     min_margin: int = 1  # best must explain this many more inliers than any distinct rival
     # ... and this many for a first fix (no prior yet): a wrong first fix sends the robot off,
     # a later one only delays it (the search motion keeps adding objects)
@@ -601,6 +611,43 @@ def _refine(cand: Transform, geo: _Geometry, iterations: int) -> tuple[Transform
     return cand, assignment
 
 
+def _supported(cand: Transform, assignment: Assignment, geo: _Geometry, radius: float,
+               limit: float, iterations: int) -> tuple[Transform, Assignment, list[int]]:
+    """Drop, one at a time, the place (matched teach objects within ``radius`` of each other)
+    whose objects the fit of the other places (3 or more) misses most, by more than ``limit``;
+    refit without it. The transform, the assignment left and the teach indices dropped."""
+    dropped: list[int] = []
+    while limit > 0 and len(assignment) >= 4:
+        t_idx = np.array([a[1] for a in assignment])
+        r_idx = np.array([a[0] for a in assignment])
+        place = place_labels(geo.T[t_idx], radius)
+        if place.max(initial=-1) + 1 < 4:
+            break
+        worst, worst_miss = -1, limit
+        for p in range(int(place.max()) + 1):
+            rest = place != p
+            s_, y_, t_ = _umeyama_2d(geo.R[r_idx[rest]], geo.T[t_idx[rest]])
+            if not geo.scales[0] <= s_ <= geo.scales[1]:
+                continue  # the others alone disagree with the scale: no verdict on this one
+            c_, sn_ = math.cos(y_), math.sin(y_)
+            q = geo.R[r_idx[~rest]]
+            q = s_ * np.stack([c_ * q[:, 0] - sn_ * q[:, 1], sn_ * q[:, 0] + c_ * q[:, 1]],
+                              axis=1) + t_
+            miss = float(np.linalg.norm(q - geo.T[t_idx[~rest]], axis=1).max())
+            if miss > worst_miss:
+                worst, worst_miss = p, miss
+        if worst < 0:
+            break
+        gone = [int(t) for t in t_idx[place == worst]]
+        dropped += gone
+        same = geo.same.copy()
+        same[:, dropped] = False
+        rest = place != worst
+        cand = _umeyama_2d(geo.R[r_idx[rest]], geo.T[t_idx[rest]])
+        cand, assignment = _refine(cand, replace(geo, same=same), iterations)
+    return cand, assignment, dropped
+
+
 def chance_confidence(null_inliers: NDArray[np.int64], n_in: int) -> float:
     """The probability that no chance alignment explains ``n_in`` objects: the hypotheses
     whose transform is not the best one (``null_inliers``, what each explains, counted as
@@ -748,6 +795,14 @@ def relocalize_robust(teach: ObjectSet, repeat: ObjectSet, config: RobustConfig 
             unique.append(r)
     best = unique[0]
     second_inliers = unique[1][1] if len(unique) > 1 else 0
+    cand, kept, unsupported = _supported(best[3], best[4], geo, cfg.same_place_rel * tau,
+                                         cfg.support_rel * tau, cfg.refine_iterations)
+    if unsupported:
+        note += (f'; {len(unsupported)} matched object(s) dropped '
+                 f'({", ".join(teach.labels[t] for t in unsupported)}): the other places put '
+                 f'them over {cfg.support_rel:g} inlier distances away')
+        rss = float(np.sum([a[2] ** 2 for a in kept])) if kept else float('inf')
+        best = (best[0], len(kept), rss, cand, kept)
     s_b, y_b, t_b = best[3]
     assignment = best[4]
     n_in = best[1]
