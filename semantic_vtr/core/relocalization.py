@@ -16,8 +16,8 @@ Two estimators:
   or sampled within a budget, refined by a closed-form 2D Umeyama fit over a one-to-one
   (Hungarian) assignment from which a place the fit of the others misses by over two inlier
   distances is dropped (:func:`_supported`), minimum-evidence rules and a margin over the
-  second-best *distinct* hypothesis; its confidence is the probability that no chance alignment explains as many
-  objects at distinct places (:func:`chance_confidence`, from the other hypotheses' inlier
+  second-best *distinct* hypothesis; its confidence is the probability that no chance
+  alignment explains as many objects at distinct places (:func:`chance_confidence`, from the other hypotheses' inlier
   counts in the same maps). :class:`Relocalizer` re-estimates as the repeat map
   grows, with the previous estimate as a prior that is never locked in.
 
