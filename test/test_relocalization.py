@@ -554,3 +554,21 @@ def test_a_place_the_others_do_not_support_is_dropped_from_a_fix():
         res, err = fix(noisy, cfg)
         assert res.state == RelocState.RELOCALISED and res.inliers == 4, res.reason
         assert err < 0.3
+
+
+def test_the_fits_without_each_place_are_the_fits_of_the_others():
+    """_misses_without_each (every group at once, from sums) against a fit per group."""
+    from semantic_vtr.core.relocalization import _misses_without_each, _umeyama_2d
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        n = int(rng.integers(5, 15))
+        src = rng.uniform(-5, 5, (n, 2))
+        dst = src @ np.array([[0.6, -0.8], [0.8, 0.6]]).T * 1.3 + rng.normal(0, 0.3, (n, 2))
+        group = np.r_[np.arange(4), rng.integers(0, 4, n - 4)]
+        miss = _misses_without_each(src, dst, group, (0.05, 20.0))
+        for g in range(4):
+            s, y, t = _umeyama_2d(src[group != g], dst[group != g])
+            R = np.array([[math.cos(y), -math.sin(y)], [math.sin(y), math.cos(y)]])
+            q = s * src[group == g] @ R.T + t
+            assert miss[g] == pytest.approx(np.linalg.norm(q - dst[group == g], axis=1).max())
+        assert (_misses_without_each(src, dst, group, (0.05, 1.0)) == -np.inf).all()

@@ -611,6 +611,31 @@ def _refine(cand: Transform, geo: _Geometry, iterations: int) -> tuple[Transform
     return cand, assignment
 
 
+def _misses_without_each(src: NDArray[np.float64], dst: NDArray[np.float64],
+                         group: NDArray[np.int64], scales: tuple[float, float]
+                         ) -> NDArray[np.float64]:
+    """Per group ``g`` of the pairs ``src -> dst`` (N, 2): how far the least-squares 2D
+    similarity of the pairs outside ``g`` (the complex form of :func:`_umeyama_2d`, all groups
+    at once from the sums less each group's) puts ``g``'s farthest point from its ``dst``;
+    -inf where that fit's scale is outside ``scales`` (the others disagree with the scale)."""
+    a = src[:, 0] + 1j * src[:, 1]
+    b = dst[:, 0] + 1j * dst[:, 1]
+    n_g = int(group.max()) + 1
+
+    def rest(v: NDArray[np.complex128]) -> NDArray[np.complex128]:  # sums outside each group
+        per = np.bincount(group, v.real, n_g) + 1j * np.bincount(group, v.imag, n_g)
+        return v.sum() - per
+    n = (len(a) - np.bincount(group, minlength=n_g)).astype(np.float64)
+    sa, sb = rest(a), rest(b)
+    var = rest(np.abs(a) ** 2 + 0j).real - np.abs(sa) ** 2 / n
+    z = np.where(var > 1e-18, (rest(np.conj(a) * b) - np.conj(sa) * sb / n) /
+                 np.maximum(var, 1e-18), 1.0 + 0j)
+    t = (sb - z * sa) / n
+    miss = np.full(n_g, -np.inf)
+    np.maximum.at(miss, group, np.abs(z[group] * a + t[group] - b))
+    return np.where((np.abs(z) >= scales[0]) & (np.abs(z) <= scales[1]), miss, -np.inf)
+
+
 def _supported(cand: Transform, assignment: Assignment, geo: _Geometry, radius: float,
                limit: float, iterations: int) -> tuple[Transform, Assignment, list[int]]:
     """Drop, one at a time, the place (matched teach objects within ``radius`` of each other)
@@ -623,23 +648,11 @@ def _supported(cand: Transform, assignment: Assignment, geo: _Geometry, radius: 
         place = place_labels(geo.T[t_idx], radius)
         if place.max(initial=-1) + 1 < 4:
             break
-        worst, worst_miss = -1, limit
-        for p in range(int(place.max()) + 1):
-            rest = place != p
-            s_, y_, t_ = _umeyama_2d(geo.R[r_idx[rest]], geo.T[t_idx[rest]])
-            if not geo.scales[0] <= s_ <= geo.scales[1]:
-                continue  # the others alone disagree with the scale: no verdict on this one
-            c_, sn_ = math.cos(y_), math.sin(y_)
-            q = geo.R[r_idx[~rest]]
-            q = s_ * np.stack([c_ * q[:, 0] - sn_ * q[:, 1], sn_ * q[:, 0] + c_ * q[:, 1]],
-                              axis=1) + t_
-            miss = float(np.linalg.norm(q - geo.T[t_idx[~rest]], axis=1).max())
-            if miss > worst_miss:
-                worst, worst_miss = p, miss
-        if worst < 0:
+        miss = _misses_without_each(geo.R[r_idx], geo.T[t_idx], place, geo.scales)
+        worst = int(np.argmax(miss))
+        if not miss[worst] > limit:
             break
-        gone = [int(t) for t in t_idx[place == worst]]
-        dropped += gone
+        dropped += [int(t) for t in t_idx[place == worst]]
         same = geo.same.copy()
         same[:, dropped] = False
         rest = place != worst
