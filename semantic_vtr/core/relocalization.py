@@ -17,9 +17,9 @@ Two estimators:
   (Hungarian) assignment from which a place the fit of the others misses by over two inlier
   distances is dropped (:func:`_supported`), minimum-evidence rules and a margin over the
   second-best *distinct* hypothesis; its confidence is the probability that no chance
-  alignment explains as many objects at distinct places (:func:`chance_confidence`, from the other hypotheses' inlier
-  counts in the same maps). :class:`Relocalizer` re-estimates as the repeat map
-  grows, with the previous estimate as a prior that is never locked in.
+  alignment explains as many objects at distinct places (:func:`chance_confidence`, from the
+  other hypotheses' inlier counts in the same maps). :class:`Relocalizer` re-estimates as the
+  repeat map grows, with the previous estimate as a prior that is never locked in.
 
 Distances are in teach-map units; thresholds are relative to the teach map's size unless a
 metric scale is given.
