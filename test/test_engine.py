@@ -257,3 +257,8 @@ def test_a_search_hypothesis_is_carried_as_a_pose_is_and_only_while_fresh():
     bad[0, 3] = math.nan
     stage.on_hypothesis(bad, 5.2)
     assert stage.hypothesis == base and stage.hypothesis_stamp_s == 5.0
+    # stamped ahead of the clock by more than the follower trusts a pose: not used
+    ahead = stage.config.follower.max_future_s
+    stage.on_hypothesis(camera_at(1.0, 0.2), 5.0 + ahead + 0.05)
+    assert stage.hypothesis_at(5.0) is None
+    assert stage.hypothesis_at(5.1) is not None

@@ -187,11 +187,11 @@ class FollowingStage:
 
     def hypothesis_at(self, now_s: float) -> tuple[float, float, float] | None:
         """The search hypothesis's base pose carried to ``now_s`` as :meth:`pose_at` carries a
-        pose; None when there is none or it is older than the follower's
-        ``stale_timeout_s``."""
-        t = self.hypothesis_stamp_s
-        if self.hypothesis is None or t is None or \
-                now_s - t > self.config.follower.stale_timeout_s:
+        pose; None when there is none, it is older than the follower's ``stale_timeout_s`` or
+        stamped more than its ``max_future_s`` ahead of ``now_s`` (as a pose would stop it)."""
+        t, cfg = self.hypothesis_stamp_s, self.config.follower
+        if self.hypothesis is None or t is None or now_s - t > cfg.stale_timeout_s or \
+                t - now_s > cfg.max_future_s:
             return None
         p, _, self._hypothesis_odom = self._carry(self.hypothesis, t, self._hypothesis_odom,
                                                   now_s)
