@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from semantic_vtr.core.geometry import wrap_angle
+from semantic_vtr.core.odometry import carry
 from semantic_vtr.core.params import param
 
 __all__ = ['FollowerConfig', 'FollowerState', 'Command', 'TaughtPath', 'GoalFollower']
@@ -619,12 +620,12 @@ class GoalFollower:
         if not ok.any():
             return None
         k = int(np.flatnonzero(ok)[np.argmin(np.linalg.norm(P[ok] - xy, axis=1))])
-        c, s = math.cos(yaw), math.sin(yaw)
-        d = P[k] - xy
-        ahead, left = self._to_m(c * d[0] + s * d[1]), self._to_m(-s * d[0] + c * d[1])
-        cy, sy = math.cos(self._search_yaw), math.sin(self._search_yaw)
-        point = self._search_xy + np.array([cy * ahead - sy * left, sy * ahead + cy * left])
-        return point, self._search_yaw + float(wrap_angle(self.path.heading[k] - yaw)), False
+        # the keyframe as seen from the hypothesis, placed in the search's frame (metres)
+        x, y, heading = carry((float(self._search_xy[0]), float(self._search_xy[1]),
+                               self._search_yaw), (float(xy[0]), float(xy[1]), yaw),
+                              (float(P[k, 0]), float(P[k, 1]), float(self.path.heading[k])),
+                              self._to_m(1.0))
+        return np.array([x, y]), heading, False
 
     def _most_free_sector(self) -> tuple[float, float] | None:
         """(search yaw, free room [m]) of the 30-degree sector with the most free room ahead
