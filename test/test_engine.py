@@ -1,6 +1,7 @@
 """The stages of core/engine: the rules the nodes and the in-process pipeline share."""
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 
 import numpy as np
@@ -8,9 +9,10 @@ import pytest
 
 from semantic_vtr import conversions as cv
 from semantic_vtr.core.camera import PinholeCamera
+from semantic_vtr.core.coverage import route_coverage
 from semantic_vtr.core.engine import (FollowingStage, FollowingStageConfig, LocalizationStage,
                                       MappingStage, MappingStageConfig, repeat_configs,
-                                      RepeatConfigs, SlamStage)
+                                      RepeatConfigs, RepeatEngine, SlamStage)
 from semantic_vtr.core.follower import FollowerState
 from semantic_vtr.core.geometry import pose_as_sent, quat_from_matrix
 from semantic_vtr.core.mount import CameraMount
@@ -262,3 +264,34 @@ def test_a_search_hypothesis_is_carried_as_a_pose_is_and_only_while_fresh():
     stage.on_hypothesis(camera_at(1.0, 0.2), 5.0 + ahead + 0.05)
     assert stage.hypothesis_at(5.0) is None
     assert stage.hypothesis_at(5.1) is not None
+
+
+def test_the_search_trips_go_to_the_keyframes_the_teach_map_relocalises_from():
+    """The localisation stage says from which teach keyframes a fix is possible (the
+    coverage with its own thresholds); the following stage places the base behind each such
+    camera as it does the route's, and the in-process engine hands the one to the other as
+    the relocalizer's latched vtr/teach_path_relocalisable does."""
+    teach = teach_map()
+    stage = LocalizationStage(teach)
+    covered = stage.relocalisable_keyframes()
+    cov = route_coverage(teach, stage.config.robust)
+    np.testing.assert_array_equal(covered, np.flatnonzero(cov.covered))
+    assert LocalizationStage(replace(teach, metric_scale=None)).relocalisable_keyframes() is None
+    engine = RepeatEngine(teach, detector=None, camera=CAM)  # type: ignore[arg-type]
+    assert engine.following.follower is not None
+    np.testing.assert_allclose(engine.following.follower.trip_targets[:, :2],
+                               engine.following.follower.path.xy[covered], atol=1e-12)
+    f = following()
+    assert f.follower is not None and f.follower.trip_targets is None  # not known: any keyframe
+    f.set_trip_targets(np.array([camera_at(0.6), camera_at(1.2, 0.5)]))
+    mount = CameraMount()
+    np.testing.assert_allclose(f.follower.trip_targets,
+                               [[0.6 - mount.forward_m, 0.0, 0.0],
+                                [1.2 - mount.forward_m, 0.5, 0.0]], atol=1e-12)
+    f.set_teach_scale(0.5)  # rebuilt with the scale: the offset in teach units
+    np.testing.assert_allclose(f.follower.trip_targets[:, 0],
+                               [0.6 - 2 * mount.forward_m, 1.2 - 2 * mount.forward_m], atol=1e-12)
+    with pytest.raises(ValueError):
+        f.set_trip_targets(np.full((1, 4, 4), np.nan))
+    f.set_trip_targets(np.zeros((0, 4, 4)))
+    assert f.follower.trip_targets.shape == (0, 3)  # nowhere: no trips

@@ -577,11 +577,12 @@ def test_the_final_turn_goes_on_on_the_wheel_odometry_when_slam_or_the_fix_is_lo
     assert c.state == FollowerState.STOPPED and c.linear_mps == 0.0
 
 
-def _search_with_hypothesis(cfg, start, hypothesis_of, objects_xy=None, seconds=60.0, dt=0.1):
+def _search_with_hypothesis(cfg, start, hypothesis_of, objects_xy=None, seconds=60.0, dt=0.1,
+                            trip_targets=None):
     """The initial motion on the Kobuki model with a search hypothesis at every step
     (``hypothesis_of(true pose)``; the teach map is the world, in metres), free room all
     around; never relocalised."""
-    f = GoalFollower(l_path(), cfg, objects_xy)
+    f = GoalFollower(l_path(), cfg, objects_xy, trip_targets)
     base = KobukiBase(RobotConfig(), *start)
     xy, cmds, t = [], [], 0.0
     for _ in range(int(seconds / dt)):
@@ -644,3 +645,22 @@ def test_the_trip_keeps_clear_of_the_teach_objects_and_ignores_bad_hypotheses():
     _, cmds2, f2 = _search_with_hypothesis(cfg, start, lambda p: (math.nan, p[1], p[2]),
                                            seconds=5.0)
     assert f2.trips == 0 and all(math.isfinite(c.linear_mps) for c in cmds2)
+
+
+def test_the_trip_goes_to_the_nearest_route_point_the_teach_map_can_relocalise_from():
+    """Only the L's second leg relocalisable (trip_targets): from 2 m south of the first leg
+    the trip goes to the nearest point of that leg, (3, 0), and turns north there -- not to the
+    nearer (1.5, 0); with no relocalisable point at all there is no trip."""
+    cfg = FollowerConfig(initial_motion_max_s=50.0)
+    start = (1.4, -2.0, math.pi)
+    path = l_path()
+    leg = np.column_stack([path.xy, path.heading])[12:]
+    xy, cmds, f = _search_with_hypothesis(cfg, start, lambda p: p, trip_targets=leg)
+    facing = [i for i, c in enumerate(cmds) if 'turning to the taught heading' in c.reason]
+    assert f.trips == 1 and facing
+    at = xy[facing[-1] + 1]
+    assert np.hypot(at[0] - 3.0, at[1]) < 0.2
+    assert abs(math.remainder(at[2] - math.pi / 2, 2 * math.pi)) < math.radians(8.0)
+    _, cmds2, f2 = _search_with_hypothesis(cfg, start, lambda p: p, seconds=20.0,
+                                           trip_targets=np.zeros((0, 3)))
+    assert f2.trips == 0 and not any('hypothesis' in c.reason for c in cmds2)

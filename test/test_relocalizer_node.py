@@ -238,3 +238,38 @@ def test_relocalizer_node_publishes_a_search_hypothesis_short_of_a_fix(ros_conte
     assert got.header.frame_id == 'teach_map'
     p = got.pose.position
     np.testing.assert_allclose([p.x, p.y], R @ np.array([1.0, 1.0]) + shift, atol=1e-6)
+
+
+def test_the_follower_hears_where_the_teach_map_can_relocalise(ros_context, tmp_path):
+    """A metric teach map whose objects stand around the first half of a straight route: the
+    relocalizer latches the keyframes it can relocalise from on vtr/teach_path_relocalisable,
+    and the path_follower's search trips go to those (a path it cannot read: to any keyframe,
+    logged)."""
+    from semantic_vtr.core.coverage import route_coverage
+    from semantic_vtr.nodes.path_follower import PathFollowerNode
+    objects = [('chair', 1.0, 1.5), ('chair', 2.0, -1.5), ('tv', 1.5, 2.5),
+               ('potted plant', 0.5, -2.0), ('couch', 2.5, 2.0)]
+    teach = TeachMap(objects=tuple(MapObject(i, lbl, 0, (x, y, 0.3))
+                                   for i, (lbl, x, y) in enumerate(objects)),
+                     keyframes=tuple(Keyframe(k, (0.5 * k, 0.0, 0.45)) for k in range(21)),
+                     metric_scale=1.0)
+    covered = np.flatnonzero(route_coverage(teach).covered)
+    assert 0 < len(covered) < 21
+    with GraphRunner(ros_context) as runner:
+        runner.add(RelocalizerNode(context=ros_context, parameter_overrides=[
+            Parameter('teach_map', value=str(teach.save(tmp_path / 'teach.json')))]))
+        latched = runner.add(TopicCollector(
+            {'vtr/teach_path_relocalisable': 'nav_msgs/msg/Path'}, context=ros_context,
+            qos=latched_qos()))
+        follower = runner.add(PathFollowerNode(context=ros_context))
+        assert runner.spin_until(lambda: latched.count('vtr/teach_path_relocalisable') >= 1 and
+                                 follower.core is not None and
+                                 follower.core.trip_targets is not None, 10.0)
+        msg = latched.on('vtr/teach_path_relocalisable')[0]
+        assert msg.header.frame_id == 'teach_map'
+        np.testing.assert_allclose([p.pose.position.x for p in msg.poses], 0.5 * covered)
+        assert len(follower.core.trip_targets) == len(covered)
+        bad = cv.keyframes_to_path(np.array([[np.nan, 0.0, 0.0]]), np.array([[0, 0, 0, 1.0]]),
+                                   [0], 'teach_map')
+        follower._on_relocalisable(bad)
+        assert follower.core.trip_targets is None

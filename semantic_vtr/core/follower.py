@@ -115,11 +115,12 @@ class FollowerConfig:
         'm', (0.0, 5.0), live=True))
     initial_leave_min_depth_m: float = 1.5  # no direction this deep: stay
     # an estimate too weak for a fix (3 objects agree) may still be right: the search drives
-    # to the nearest point of the route where it puts the robot (whose straight way keeps
-    # object_clearance_m from the teach objects), turns to the taught heading there -- the
-    # view the teach map was made from -- and arcs again (with its whole turn budget; the
-    # trip's time is not counted). At most hypothesis_trips trips, each to a route point 1 m
-    # or more from the others'; never used to follow
+    # to the nearest point of the route where it puts the robot from which the teach map can
+    # relocalise it (GoalFollower.trip_targets, vtr/teach_path_relocalisable) and whose
+    # straight way keeps object_clearance_m from the teach objects, turns to the taught
+    # heading there -- the view the teach map was made from -- and arcs again (with its whole
+    # turn budget; the trip's time is not counted). At most hypothesis_trips trips, each to a
+    # route point 1 m or more from the others'; never used to follow
     hypothesis_max_m: float = field(default=4.0, metadata=param(
         'The search drives toward the route where a search hypothesis (vtr/pose_hypothesis) '
         'puts the robot, when that is at most this far (0: never).', 'm', (0.0, 20.0),
@@ -275,10 +276,16 @@ class GoalFollower:
     path: TaughtPath
     config: FollowerConfig = field(default_factory=FollowerConfig)
     objects_xy: NDArray[np.float64] | None = None  # (M, 2) teach-map objects [map units]
+    # (N, 3) base poses (x, y [map units], heading) of the route where the teach map can
+    # relocalise the robot: the search's trips go to the nearest of these (None: not known,
+    # any keyframe of the path; none: no trips)
+    trip_targets: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         self.objects_xy = None if self.objects_xy is None else \
             np.asarray(self.objects_xy, dtype=np.float64).reshape(-1, 2)
+        self.trip_targets = None if self.trip_targets is None else \
+            np.asarray(self.trip_targets, dtype=np.float64).reshape(-1, 3)
         self.route = self.path if self.config.direction == 'forward' else self.path.reversed()
         self.final_heading = float(self.route.heading[-1])
         self.state = FollowerState.WAITING
@@ -601,13 +608,16 @@ class GoalFollower:
 
     def _trip_target(self, hypothesis: tuple[float, float, float]
                      ) -> tuple[NDArray[np.float64], float, bool] | None:
-        """The nearest keyframe of the taught path within ``hypothesis_max_m`` of where the
-        hypothesis puts the base whose straight way from there keeps ``object_clearance_m``
-        from the teach objects (but those the base is already that near), as (the point,
-        the taught heading there, False) in the search's frame; None if none is."""
+        """The nearest of the :attr:`trip_targets` (without them: the keyframes of the
+        taught path) within ``hypothesis_max_m`` of where the hypothesis puts the base whose
+        straight way from there keeps ``object_clearance_m`` from the teach objects (but those
+        the base is already that near), as (the point, the taught heading there, False) in the
+        search's frame; None if none is."""
         cfg = self.config
         xy, yaw = np.array(hypothesis[:2], dtype=np.float64), float(hypothesis[2])
-        P = self.path.xy
+        targets = self.trip_targets if self.trip_targets is not None else \
+            np.column_stack([self.path.xy, self.path.heading])
+        P, headings = targets[:, :2], targets[:, 2]
         ok = np.linalg.norm(P - xy, axis=1) <= self._to_units(cfg.hypothesis_max_m)
         clear = self._to_units(cfg.object_clearance_m)
         if self.objects_xy is not None and len(self.objects_xy) and clear > 0:
@@ -623,7 +633,7 @@ class GoalFollower:
         # the keyframe as seen from the hypothesis, placed in the search's frame (metres)
         x, y, heading = carry((float(self._search_xy[0]), float(self._search_xy[1]),
                                self._search_yaw), (float(xy[0]), float(xy[1]), yaw),
-                              (float(P[k, 0]), float(P[k, 1]), float(self.path.heading[k])),
+                              (float(P[k, 0]), float(P[k, 1]), float(headings[k])),
                               self._to_m(1.0))
         return np.array([x, y]), heading, False
 

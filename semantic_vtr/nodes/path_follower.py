@@ -2,8 +2,9 @@
 :class:`~semantic_vtr.core.engine.FollowingStage`).
 
 Subscribes ``vtr/teach_path`` (nav_msgs/Path of the teach keyframes), ``vtr/teach_scale`` (metres
-per teach-map unit) and ``vtr/teach_objects`` (PoseArray: the pursuit passes these objects), all
-transient-local, from the relocalizer; ``vtr/pose`` (the camera pose in ``teach_map``),
+per teach-map unit), ``vtr/teach_objects`` (PoseArray: the pursuit passes these objects) and
+``vtr/teach_path_relocalisable`` (the keyframes from which the teach map can relocalise: the
+search's trips go there; without it, to any keyframe), all transient-local, from the relocalizer; ``vtr/pose`` (the camera pose in ``teach_map``),
 ``vtr/pose_hypothesis`` (where an estimate short of a fix puts it: the search drives toward the
 route with it, ``hypothesis_max_m``),
 ``vtr/relocalization`` (JSON: its state), ``slam/tracking`` (std_msgs/Bool: not tracking stops the
@@ -64,6 +65,8 @@ class PathFollowerNode(GuardedCallbacks, Node):
         self.create_subscription(PoseArray, 'vtr/teach_objects', self._on_objects,
                                  latched_qos())
         self.create_subscription(Path, 'vtr/teach_path', self._on_path, latched_qos())
+        self.create_subscription(Path, 'vtr/teach_path_relocalisable', self._on_relocalisable,
+                                 latched_qos())
         self.create_subscription(PoseStamped, 'vtr/pose', self._on_pose, reliable_qos())
         self.create_subscription(PoseStamped, 'vtr/pose_hypothesis', self._on_hypothesis,
                                  reliable_qos())
@@ -91,6 +94,14 @@ class PathFollowerNode(GuardedCallbacks, Node):
             self.stage.set_route(np.array([cv.pose_to_matrix(p.pose) for p in msg.poses]))
         except (ConversionError, ValueError) as err:
             self.get_logger().error(f'unusable taught path ({len(msg.poses)} poses): {err}')
+
+    def _on_relocalisable(self, msg: Path) -> None:
+        try:
+            self.stage.set_trip_targets(np.array([cv.pose_to_matrix(p.pose) for p in msg.poses]))
+        except (ConversionError, ValueError) as err:
+            self.get_logger().error(f'unusable relocalisable path ({len(msg.poses)} poses): '
+                                    f'{err}; the search trips to any keyframe')
+            self.stage.set_trip_targets(None)
 
     def _on_pose(self, msg: PoseStamped) -> None:
         try:

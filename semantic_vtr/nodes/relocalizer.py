@@ -13,7 +13,10 @@ stamped with the SLAM pose stamp; only while RELOCALISED: placed with the newest
 live map of an earlier frame), ``vtr/pose_hypothesis`` (the same, while the newest estimate is
 short of a fix but a search hypothesis: ``hypothesis_min_inliers``; only the search uses it),
 and, latched at start-up: ``vtr/teach_path`` (nav_msgs/Path of the
-teach keyframes), ``vtr/teach_objects`` (geometry_msgs/PoseArray of the teach map's object
+teach keyframes), ``vtr/teach_path_relocalisable`` (those of them around which the teach map
+holds objects enough for a fix with the thresholds set, :func:`~semantic_vtr.core.coverage.
+route_coverage`: the search's trips go there; again when the thresholds change),
+``vtr/teach_objects`` (geometry_msgs/PoseArray of the teach map's object
 positions in ``teach_map``: the follower passes them) and ``vtr/teach_scale`` (std_msgs/Float64,
 metres per teach-map unit; when the teach map has one).
 
@@ -72,6 +75,8 @@ class RelocalizerNode(GuardedCallbacks, Node):
         self.pub_hypothesis = self.create_publisher(PoseStamped, 'vtr/pose_hypothesis',
                                                     reliable_qos())
         self.pub_path = self.create_publisher(Path, 'vtr/teach_path', latched_qos())
+        self.pub_path_relocalisable = self.create_publisher(
+            Path, 'vtr/teach_path_relocalisable', latched_qos())
         self.pub_scale = self.create_publisher(Float64, 'vtr/teach_scale', latched_qos())
         self.pub_objects = self.create_publisher(PoseArray, 'vtr/teach_objects', latched_qos())
         self.pub_tf = self.create_publisher(TFMessage, '/tf', reliable_qos(100))
@@ -106,10 +111,25 @@ class RelocalizerNode(GuardedCallbacks, Node):
             [k.stamp_ns for k in kf], frame))
         self.pub_objects.publish(cv.points_to_pose_array(
             np.array([o.position for o in self.teach_map.objects]).reshape(-1, 3), frame))
+        self._publish_relocalisable()
         self._publish_metric_teach_map()
         self.get_logger().info(f'teach map {self.config.teach_map}: '
                                f'{len(self.teach_map.objects)} objects, {len(kf)} keyframes; '
                                f'method {self.config.method}')
+
+    def _publish_relocalisable(self) -> None:
+        """The teach keyframes from which the teach map can relocalise (with the thresholds
+        now set), latched; nothing when that is not known (no metric scale)."""
+        covered = self.stage.relocalisable_keyframes()
+        if covered is None:
+            return
+        kf = [self.teach_map.keyframes[i] for i in covered]
+        self.pub_path_relocalisable.publish(cv.keyframes_to_path(
+            np.array([k.position for k in kf]).reshape(-1, 3),
+            np.array([k.orientation_xyzw for k in kf]).reshape(-1, 4),
+            [k.stamp_ns for k in kf], self.config.teach_frame_id))
+        self.get_logger().info(f'relocalisable from {len(kf)} of '
+                               f'{len(self.teach_map.keyframes)} teach keyframes')
 
     def _publish_metric_teach_map(self) -> None:
         """The route, the objects and their markers in ``map`` (metres), latched."""
@@ -172,8 +192,11 @@ class RelocalizerNode(GuardedCallbacks, Node):
         return self.stage.result
 
     def _on_config(self, config: LocalizationStageConfig) -> None:
+        robust = self.config.robust
         self.config = config
         self.stage.set_config(config)
+        if config.robust != robust:
+            self._publish_relocalisable()  # the thresholds decide where a fix is possible
 
     def _on_map(self, msg: String) -> None:
         try:

@@ -28,7 +28,8 @@ from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.core.odometry import carry, OdometryHistory
 from semantic_vtr.core.params import group, param
 
-__all__ = ['FollowingStageConfig', 'FollowingStage', 'taught_path', 'MAX_COORDINATE']
+__all__ = ['FollowingStageConfig', 'FollowingStage', 'taught_path', 'base_poses',
+           'MAX_COORDINATE']
 
 # a pose further than this from the teach map's origin (its units) is no place on any route
 MAX_COORDINATE = 1e6
@@ -49,13 +50,19 @@ class FollowingStageConfig:
         'searches as without a fix.', '', (0.0, 1.0), live=True))
 
 
+def base_poses(camera_poses: NDArray[np.float64], metres_per_unit: float | None,
+               mount: CameraMount) -> NDArray[np.float64]:
+    """``(N, 3)`` base poses (x, y, heading) under camera poses ``(N, 4, 4)`` (teach map)."""
+    return np.array([mount.base_pose(T, metres_per_unit) for T in
+                     np.asarray(camera_poses, dtype=np.float64).reshape(-1, 4, 4)],
+                    dtype=np.float64).reshape(-1, 3)
+
+
 def taught_path(camera_poses: NDArray[np.float64], metres_per_unit: float | None,
                 mount: CameraMount) -> TaughtPath:
     """The base's route under the teach keyframes' camera poses ``(K, 4, 4)`` (teach map)."""
-    poses = [mount.base_pose(T, metres_per_unit)
-             for T in np.asarray(camera_poses, dtype=np.float64).reshape(-1, 4, 4)]
-    return TaughtPath(np.array([p[:2] for p in poses]).reshape(-1, 2),
-                      np.array([p[2] for p in poses]), metres_per_unit)
+    poses = base_poses(camera_poses, metres_per_unit, mount)
+    return TaughtPath(poses[:, :2], poses[:, 2], metres_per_unit)
 
 
 class FollowingStage:
@@ -65,6 +72,8 @@ class FollowingStage:
         self.config = config or FollowingStageConfig()
         self.follower: GoalFollower | None = None
         self._route: NDArray[np.float64] | None = None  # teach camera poses
+        # the teach camera poses from which the teach map can relocalise (None: not known)
+        self._trip_targets: NDArray[np.float64] | None = None
         self.metric_scale: float | None = None  # metres per teach-map unit
         self.objects_xy: NDArray[np.float64] | None = None
         self.pose: tuple[float, float, float] | None = None  # the base, teach map
@@ -111,6 +120,24 @@ class FollowingStage:
             assert self.follower is not None
             self.follower.route.metric_scale = self.metric_scale
 
+    def set_trip_targets(self, camera_poses: NDArray[np.float64] | None) -> None:
+        """The teach keyframes' camera poses ``(N, 4, 4)`` around which the teach map can
+        relocalise the robot (vtr/teach_path_relocalisable): the search's trips go to the
+        nearest (None: to any keyframe); ValueError for non-finite poses."""
+        if camera_poses is None:
+            self._trip_targets = None
+        else:
+            poses = np.asarray(camera_poses, dtype=np.float64).reshape(-1, 4, 4)
+            if not np.isfinite(poses).all():
+                raise ValueError('non-finite poses among the relocalisable keyframes')
+            self._trip_targets = poses
+        if self.follower is not None:
+            self.follower.trip_targets = self._base_trip_targets()
+
+    def _base_trip_targets(self) -> NDArray[np.float64] | None:
+        return None if self._trip_targets is None else \
+            base_poses(self._trip_targets, self.metric_scale, self.config.mount)
+
     def set_objects(self, xy: NDArray[np.float64] | None) -> None:
         """The teach map's objects (M, 2): the pursuit passes them."""
         self.objects_xy = None if xy is None else np.asarray(xy, dtype=np.float64).reshape(-1, 2)
@@ -122,7 +149,8 @@ class FollowingStage:
             return
         self.follower = GoalFollower(taught_path(self._route, self.metric_scale,
                                                  self.config.mount),
-                                     self.config.follower, self.objects_xy)
+                                     self.config.follower, self.objects_xy,
+                                     self._base_trip_targets())
 
     # ------------------------------------------------------------------ inputs
     def on_pose(self, T_teach_cam: NDArray[np.float64] | None, stamp_s: float) -> None:

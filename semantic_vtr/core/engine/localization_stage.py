@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from semantic_vtr.core.coverage import route_coverage
 from semantic_vtr.core.frames import (FrameIds, map_to_odom, MetricMap, planar_matrix,
                                       pose_covariance)
 from semantic_vtr.core.mount import CameraMount
@@ -163,6 +164,14 @@ class LocalizationStage:
         if r is None or r.ok or not r.hypothesis or r.transform is None:
             return None
         return r.transform.apply_pose(T_slam_cam)
+
+    def relocalisable_keyframes(self) -> NDArray[np.int64] | None:
+        """The indices of the teach keyframes around which the teach map holds objects enough
+        for a fix with this stage's thresholds (:func:`~semantic_vtr.core.coverage.
+        route_coverage`: the search's trips go to these); None when that is not known (a teach
+        map without a metric scale)."""
+        cov = route_coverage(self.teach, self.config.robust)
+        return None if cov is None else np.flatnonzero(cov.covered)
 
     def on_odometry(self, stamp_ns: int, x: float, y: float, yaw: float) -> bool:
         """A wheel-odometry sample (for ``map -> odom``); False when dropped."""

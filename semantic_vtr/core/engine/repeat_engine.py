@@ -82,6 +82,9 @@ class RepeatEngine:
         self.following.set_teach_scale(teach.metric_scale)
         self.following.set_route(keyframe_matrices(teach.keyframes))
         self.following.set_objects(np.array([o.position[:2] for o in teach.objects]))
+        covered = self.localization.relocalisable_keyframes()
+        self.following.set_trip_targets(
+            None if covered is None else keyframe_matrices(teach.keyframes)[covered])
         self.result: RelocalizationResult | None = None
         self.last: SlamStep | None = None
 
