@@ -21,7 +21,7 @@ path_follower:
     initial_flip_after_s: 3.0   # SLAM not tracking this long: turn the other way (once; 0: never)
     initial_leave_after_turns: 1.0  # then leave toward the most free room seen (free_ahead_m on slam/status; 0: never)
     initial_leave_max_m: 1.2    # ... for half that depth, at most this far; then the tight arc again
-    hypothesis_max_m: 4.0       # the search drives to the route where a search hypothesis (vtr/pose_hypothesis) puts it, this near (0: never)
+    hypothesis_max_m: 4.0       # the search drives to the route where a search hypothesis (vtr/pose_hypothesis) puts it, this near (0: never), to a keyframe of vtr/teach_path_relocalisable
     search_clearance_m: 0.5     # the search turns in place while SLAM sees something this near ahead (free_ahead_m)
     bump_back_off_m: 0.15       # a bumper press (bumper: std_msgs/UInt8, 1 right 2 centre 4 left): back off this far, turn away 45 deg
     bump_max: 8                 # at this many presses the repeat ends (GAVE_UP: blocked)
