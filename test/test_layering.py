@@ -72,3 +72,18 @@ def test_core_and_sim_never_import_ros():
                 top = name.split('.')[0]
                 assert top != 'rclpy' and not top.endswith('_msgs') and \
                     not top.endswith('_srvs'), f'{path} imports {name}'
+
+
+def test_the_nodes_off_sim_time_read_no_clock():
+    """The bringup puts only CLOCK_NODES on /clock with the simulator: every other node of
+    the graph must act on its messages' stamps alone (no clock read, no timer), or it would
+    mix the system clock into a simulated run."""
+    from semantic_vtr.bringup.graph import CLOCK_NODES, REPEAT_ORDER
+    reads = ('get_clock', 'create_timer', 'create_rate')
+    wrong = []
+    for name in set(REPEAT_ORDER) - CLOCK_NODES:
+        path = PACKAGE / 'nodes' / f'{name}.py'
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Attribute) and node.attr in reads:
+                wrong.append(f'{path.name}:{node.lineno} {node.attr}')
+    assert not wrong, wrong

@@ -104,6 +104,14 @@ def uses_sim_time(spec: GraphSpec) -> bool:
     return spec.sim_start is not None if spec.use_sim_time is None else spec.use_sim_time
 
 
+# the nodes that read their own clock (a timer, a stamp of their own making): these run on
+# /clock with the simulator. The others act on their messages' stamps alone and are not put
+# on sim time, as a node on it takes every /clock message (the simulator's 100 Hz cost each
+# such node about 6 % of a core in rclpy's Python, and took the GIL from the nodes beside it:
+# docs/benchmarks.md, session 25); test_layering checks that they read no clock
+CLOCK_NODES = frozenset({'relocalizer', 'path_follower', 'bag_recorder'})
+
+
 # the repeat graph's nodes upstream first: the order the lockstep driver steps them in
 REPEAT_ORDER = ('turtlebot_sim', 'slam_frontend', 'detector', 'semantic_mapper', 'relocalizer',
                 'path_follower')
@@ -125,7 +133,8 @@ def build_node(spec: GraphSpec, name: str, context: Context | None = None, world
         remap['cmd_vel'] = spec.cmd_vel_topic
     cli = ['--ros-args'] + [a for k, v in remap.items() for a in ('-r', f'{k}:={v}')] \
         if remap else None
-    sim_time = [Parameter('use_sim_time', value=True)] if uses_sim_time(spec) else []
+    sim_time = [Parameter('use_sim_time', value=True)] \
+        if uses_sim_time(spec) and name in CLOCK_NODES else []
     # with the simulator, every node knows the simulated camera's mount
     mount = mount_overrides(spec.camera_mount) if spec.camera_mount is not None else \
         mount_overrides(load_scenario(resolve_scenario(spec.scenario)).camera.mount) \
