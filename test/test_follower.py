@@ -601,19 +601,29 @@ def _search_with_hypothesis(cfg, start, hypothesis_of, objects_xy=None, seconds=
 def test_the_search_drives_to_the_route_where_a_hypothesis_puts_it():
     """2 m south of the L's first leg, facing away: with a (right) hypothesis the search turns,
     drives to the nearest route point, turns to the taught heading there (east), and arcs
-    again -- once; without one, or with one beyond hypothesis_max_m, it only arcs near its
-    start."""
+    again; still without a fix after a whole turn there, it makes its second trip, to the
+    nearest route point 1 m or more from the first; without a hypothesis, or with one beyond hypothesis_max_m, it only arcs
+    near its start."""
     cfg = FollowerConfig(initial_motion_max_s=50.0)
     start = (1.4, -2.0, math.pi)
     xy, cmds, f = _search_with_hypothesis(cfg, start, lambda p: p)
     driving = [i for i, c in enumerate(cmds) if c.reason.startswith(
         'initial motion: driving toward the route')]
     facing = [i for i, c in enumerate(cmds) if 'turning to the taught heading' in c.reason]
-    assert driving and facing and driving[-1] < facing[0]
-    at = xy[facing[-1] + 1]
+    assert driving and facing and driving[0] < facing[0]
+    first_end = next(i for i in facing if i + 1 not in facing)  # the first trip's end
+    assert all(i < first_end for i in driving if i < facing[0])
+    at = xy[first_end + 1]
     assert np.hypot(at[0] - 1.5, at[1]) < 0.2  # the keyframe nearest the start: (1.5, 0)
     assert abs(math.remainder(at[2], 2 * math.pi)) < math.radians(8.0)  # facing east
-    assert f.trips == 1
+    assert f.trips == 2
+    first, second = f._trip_keyframes
+    np.testing.assert_allclose(first, [1.5, 0.0])
+    assert 1.0 <= np.linalg.norm(second - first) < 1.3  # the nearest point 1 m on
+    second_start = next(i for i in driving if i > first_end)
+    assert (second_start - first_end) * 0.1 > 15.0  # after the arcs looked around there
+    end = xy[driving[-1] + 1]
+    assert np.hypot(*(end[:2] - second)) < 0.2
     assert cmds[-1].state == FollowerState.INITIAL_MOTION and \
         cmds[-1].reason.startswith('initial motion: a slow tight arc')
     # the trip's time is given back: the search still has its 50 s after it

@@ -119,8 +119,10 @@ class FollowerConfig:
     # relocalise it (GoalFollower.trip_targets, vtr/teach_path_relocalisable) and whose
     # straight way keeps object_clearance_m from the teach objects, turns to the taught
     # heading there -- the view the teach map was made from -- and arcs again (with its whole
-    # turn budget; the trip's time is not counted). At most hypothesis_trips trips, each to a
-    # route point 1 m or more from the others'; never used to follow
+    # turn budget; the trip's time is not counted). At most hypothesis_trips trips, each to
+    # the nearest such point 1 m or more from the earlier trips' (where a trip brought no fix,
+    # the next tries elsewhere, once the arcs there have turned initial_leave_after_turns);
+    # never used to follow
     hypothesis_max_m: float = field(default=4.0, metadata=param(
         'The search drives toward the route where a search hypothesis (vtr/pose_hypothesis) '
         'puts the robot, when that is at most this far (0: never).', 'm', (0.0, 20.0),
@@ -313,6 +315,7 @@ class GoalFollower:
         self._trip: tuple[NDArray[np.float64], float, bool] | None = None
         self._trip_t0 = 0.0
         self._trip_points: list[NDArray[np.float64]] = []  # where the trips went
+        self._trip_keyframes: list[NDArray[np.float64]] = []  # ... their targets (map units)
         self.trips = 0
         self._left = False  # the search has left its first place
         self.ever_relocalised = False
@@ -562,9 +565,12 @@ class GoalFollower:
                     self.trips >= cfg.hypothesis_trips or self._leave_left_m is not None or \
                     not all(math.isfinite(v) for v in hypothesis):
                 return None
-            self._trip = self._trip_target(hypothesis)
-            if self._trip is None:
+            if self.trips and self._initial_turned < cfg.initial_leave_after_rad:
+                return None  # the arcs at the last trip's place have not looked around yet
+            target = self._trip_target(hypothesis)
+            if target is None:
                 return None
+            self._trip, keyframe = target
             point, heading, _ = self._trip
             if (np.linalg.norm(point - self._search_xy) < 0.3 and
                     abs(float(wrap_angle(heading - self._search_yaw))) < math.radians(15.0)) or \
@@ -572,6 +578,7 @@ class GoalFollower:
                 self._trip = None  # there already, or where a trip went: nothing new
                 return None
             self._trip_points.append(point)
+            self._trip_keyframes.append(keyframe)
             self.trips += 1
             self._trip_t0 = now_s
         point, heading, facing = self._trip
@@ -607,18 +614,22 @@ class GoalFollower:
         return None
 
     def _trip_target(self, hypothesis: tuple[float, float, float]
-                     ) -> tuple[NDArray[np.float64], float, bool] | None:
+                     ) -> tuple[tuple[NDArray[np.float64], float, bool],
+                                NDArray[np.float64]] | None:
         """The nearest of the :attr:`trip_targets` (without them: the keyframes of the
-        taught path) within ``hypothesis_max_m`` of where the hypothesis puts the base whose
-        straight way from there keeps ``object_clearance_m`` from the teach objects (but those
-        the base is already that near), as (the point, the taught heading there, False) in the
-        search's frame; None if none is."""
+        taught path) within ``hypothesis_max_m`` of where the hypothesis puts the base, 1 m
+        or more from the targets of the trips so far, whose straight way from there keeps
+        ``object_clearance_m`` from the teach objects (but those the base is already that
+        near): (the point, the taught heading there, False) in the search's frame, and the
+        point in the map; None if none is."""
         cfg = self.config
         xy, yaw = np.array(hypothesis[:2], dtype=np.float64), float(hypothesis[2])
         targets = self.trip_targets if self.trip_targets is not None else \
             np.column_stack([self.path.xy, self.path.heading])
         P, headings = targets[:, :2], targets[:, 2]
         ok = np.linalg.norm(P - xy, axis=1) <= self._to_units(cfg.hypothesis_max_m)
+        for tried in self._trip_keyframes:
+            ok &= np.linalg.norm(P - tried, axis=1) >= self._to_units(1.0)
         clear = self._to_units(cfg.object_clearance_m)
         if self.objects_xy is not None and len(self.objects_xy) and clear > 0:
             obj = self.objects_xy[np.linalg.norm(self.objects_xy - xy, axis=1) > clear]
@@ -635,7 +646,7 @@ class GoalFollower:
                                self._search_yaw), (float(xy[0]), float(xy[1]), yaw),
                               (float(P[k, 0]), float(P[k, 1]), float(headings[k])),
                               self._to_m(1.0))
-        return np.array([x, y]), heading, False
+        return (np.array([x, y]), heading, False), P[k].copy()
 
     def _most_free_sector(self) -> tuple[float, float] | None:
         """(search yaw, free room [m]) of the 30-degree sector with the most free room ahead
