@@ -310,3 +310,64 @@ def test_bad_scenarios_give_one_line_and_exit_1(tmp_path, capsys):
         assert rc == 1, (name, err)
     assert not problems, f'{len(problems)} bad outcomes: {problems[:8]}'
     assert refused >= 200, refused
+
+
+def _reloc_record_lines(tmp_path: Path) -> list[dict[str, Any]]:
+    """A valid relocalisation record's lines (header, then two relocalisations)."""
+    import gzip
+    from test_engine import camera_at, live_map
+    from semantic_vtr.bench.reloc_record import RelocRecord, write_record
+    from semantic_vtr.bench.reloc_trace import trace_rows
+    from semantic_vtr.core.engine import LocalizationStageConfig
+    from semantic_vtr.core.mount import CameraMount
+    from semantic_vtr.core.relocalization import (RelocalizationResult, RelocState,
+                                                  Similarity4)
+    from semantic_vtr.pipeline.repeat import RelocalisationEvent
+    m = teach_map()
+    events = tuple(RelocalisationEvent(float(k), RelocalizationResult(RelocState.NOT_RELOCALISED,
+                                                                      'x'),
+                                       camera_at(0.3 * k), (0.3 * k, 0.0, 0.0), 0,
+                                       live_map(m, 1_000_000_000 * (k + 1)),
+                                       np.array([camera_at(0.3 * k)]))
+                   for k in range(2))
+    world = Similarity4(1.0, 0.0, (0.0, 0.0, 0.0))
+    rows = tuple(trace_rows(events, world, CameraMount()))
+    path = write_record(tmp_path / 'good.reloc.jsonl.gz', RelocRecord(
+        'lab', 'fwd01', 'semantic_vtr', False, m, LocalizationStageConfig(), world,
+        CameraMount(), [{'id': 0, 'label': 'chair', 'true_object': 'chair_1',
+                         'moved_in_moved_runs': False}], 0.5, events, rows))
+    with gzip.open(path, 'rt') as f:
+        return [json.loads(line) for line in f]
+
+
+def test_bad_relocalisation_records_give_one_line_and_exit_1(tmp_path, capsys):
+    """reloc-replay on damaged records (bench repeat --record-reloc): each field of the header
+    and of a relocalisation set to each odd value or left out, damaged files."""
+    import gzip
+    lines = _reloc_record_lines(tmp_path)
+    rc, err = _run(['reloc-replay', str(tmp_path / 'good.reloc.jsonl.gz')], capsys)
+    assert rc == 0, err
+    cases: list[tuple[str, bytes]] = [('empty', b''), ('not gzip', b'{"schema": 1}'),
+                                      ('gzip of garbage', gzip.compress(b'\xff\x00[[['))]
+    for i in (0, 1):
+        for key in list(lines[i]):
+            for value in ODD[:8] + ('missing',):
+                doc = copy.deepcopy(lines[i])
+                if value == 'missing':
+                    del doc[key]
+                else:
+                    doc[key] = value
+                out = copy.deepcopy(lines)
+                out[i] = doc
+                text = '\n'.join(json.dumps(d, allow_nan=True) for d in out) + '\n'
+                cases.append((f'line {i}: {key}={_short(value)}', gzip.compress(text.encode())))
+    problems, refused = [], 0
+    for n, (name, data) in enumerate(cases):
+        p = tmp_path / f'r{n}.gz'
+        p.write_bytes(data)
+        argv = ['reloc-replay', str(p)]
+        rc, err = _run(argv, capsys)
+        _check(name, argv, rc, err, problems)
+        refused += rc == 1
+    assert not problems, f'{len(problems)} bad outcomes: {problems[:8]}'
+    assert refused >= 0.5 * len(cases), (refused, len(cases))

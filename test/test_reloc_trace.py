@@ -8,8 +8,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from semantic_vtr.bench.reloc_trace import (repeat_map_truth, summarise_trace, trace_log_line,
-                                            trace_rows)
+from semantic_vtr.bench.reloc_trace import (repeat_map_truth, summarise_trace, teach_to_world,
+                                            trace_log_line, trace_rows)
 from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.core.relocalization import (RelocalizationResult, RelocState,
                                               Similarity4)
@@ -57,7 +57,7 @@ def test_each_estimate_is_scored_where_its_transform_puts_the_base():
               RelocalisationEvent(3.0, RelocalizationResult(RelocState.NOT_RELOCALISED, 'x'),
                                   T_slam_cam, base),
               RelocalisationEvent(4.0, right, None, base)]
-    rows = trace_rows(events, run, MOUNT)
+    rows = trace_rows(events, teach_to_world(run, MOUNT), MOUNT)
     assert rows[0]['error_m'] == pytest.approx(0.0, abs=2e-3)
     assert rows[0]['heading_error_deg'] == pytest.approx(0.0, abs=0.1)
     assert rows[0]['matched'] == [3, 4] and rows[0]['view_missed'] == [5]

@@ -22,15 +22,15 @@ import numpy as np
 from semantic_vtr.bench.mapping_bench import (ground_truth_objects, map_objects_in_world,
                                               pair_with_truth)
 from semantic_vtr.core.geometry import camera_position_from_base, wrap_angle
-from semantic_vtr.core.relocalization import distinct_places
+from semantic_vtr.core.relocalization import distinct_places, Similarity4
 from semantic_vtr.core.schemas import MapObject
 from semantic_vtr.core.mount import base_pose_from_camera, CameraMount
 from semantic_vtr.io.evaluation import camera_alignment, slam_to_world
 from semantic_vtr.pipeline.repeat import RelocalisationEvent
 from semantic_vtr.sim.scenario import Scenario
 
-__all__ = ['RIGHT_M', 'WRONG_M', 'teach_objects_truth', 'trace_rows', 'summarise_trace',
-           'repeat_map_truth', 'trace_log_line']
+__all__ = ['RIGHT_M', 'WRONG_M', 'teach_objects_truth', 'teach_to_world', 'trace_rows',
+           'summarise_trace', 'repeat_map_truth', 'trace_log_line']
 
 RIGHT_M = 0.15  # an estimate within this of the truth is right (the protocol's target)
 WRONG_M = 0.5  # ... beyond this, wrong (the issue's "arrival at a wrong place")
@@ -57,12 +57,12 @@ def teach_objects_truth(sc: Scenario, teach_run: Any) -> list[dict[str, Any]]:
     return rows
 
 
-def trace_rows(events: Iterable[RelocalisationEvent], teach_run: Any, mount: CameraMount
+def trace_rows(events: Iterable[RelocalisationEvent], world: Similarity4, mount: CameraMount
                ) -> list[dict[str, Any]]:
     """One row per relocalisation: its time, state, evidence, the error of the base pose its
-    transform gives the frame (world, metres and degrees; None without a transform or a SLAM
+    transform gives the frame (in the world, through ``world``: the teach map -> world
+    similarity, :func:`teach_to_world`; metres and degrees; None without a transform or a SLAM
     pose), its matches' and its view check's teach object ids."""
-    world = slam_to_world(teach_run, mount.height_m)
     rows = []
     for e in events:
         r = e.result
@@ -80,6 +80,11 @@ def trace_rows(events: Iterable[RelocalisationEvent], teach_run: Any, mount: Cam
                      'view_missed': list(r.view_missed), 'hypothesis': r.hypothesis,
                      'reason': r.reason[:REASON_CHARS]})
     return rows
+
+
+def teach_to_world(teach_run: Any, mount: CameraMount) -> Similarity4:
+    """The teach map -> world similarity of a teach run (its SLAM poses against the truth)."""
+    return slam_to_world(teach_run, mount.height_m)
 
 
 def repeat_map_truth(events: Iterable[RelocalisationEvent], repeat_map: Iterable[MapObject],

@@ -24,8 +24,10 @@ from semantic_vtr.io.sim_recorder import plan_runs, record_run, RunSpec
 from semantic_vtr.bench.graph_repeat import GRAPH_SYSTEMS, lockstep_repeat, realtime_repeat
 from semantic_vtr.errors import ConfigError
 from semantic_vtr.bench.mapping_bench import ground_truth_objects
+from semantic_vtr.bench.reloc_record import record_path, RelocRecord, write_record
 from semantic_vtr.bench.reloc_trace import (repeat_map_truth, summarise_trace,
-                                            teach_objects_truth, trace_log_line, trace_rows)
+                                            teach_objects_truth, teach_to_world,
+                                            trace_log_line, trace_rows)
 from semantic_vtr.pipeline.repeat import node_configs, RepeatResult, run_repeat, SYSTEMS
 from semantic_vtr.sim.scenario import taught_route_goals
 from semantic_vtr.sim.scenario import Scenario
@@ -253,16 +255,20 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
         systems: tuple[str, ...] = SYSTEMS, starts: list[str] | None = None,
         log: Any = None, graph: str | None = None, rtf: float = 1.0,
         against: dict[str, Any] | None = None, teach_tiles: int | None = None,
-        trace: bool = False) -> dict[str, Any]:
+        trace: bool = False, record_reloc: str | None = None) -> dict[str, Any]:
     """Closed-loop repeats of every system from the protocol's starts (``full``), the given
     ``starts``, or by default one forward and one backward start; each run for at most
     ``max_time_s`` of simulated time (default :func:`repeat_time_limit_s`); the teach map
     built by the detector as the ``detector`` node makes it, or on ``teach_tiles`` crops as
     well if given (0: the whole image only). ``trace``: each run of this project's and the
     paper's system with its relocalisations against the truth (:mod:`~semantic_vtr.bench.
-    reloc_trace`; in process only)."""
+    reloc_trace`; in process only); ``record_reloc``: a directory where each traced run's
+    relocaliser inputs are written, to replay them (:mod:`~semantic_vtr.bench.reloc_record`;
+    with ``trace``)."""
     if trace and graph is not None:
         raise ConfigError('--trace records the relocalisations in process: not with --graph')
+    if record_reloc and not trace:
+        raise ConfigError('--record-reloc goes with --trace')
     max_time_s = max_time_s or repeat_time_limit_s(sc)
     runs = plan_runs(sc)
     if starts:
@@ -291,6 +297,7 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
             raise ConfigError(f'the node graph runs {GRAPH_SYSTEMS}, not '
                               f'{sorted(set(systems) - set(GRAPH_SYSTEMS))}')
         objects = teach_objects_truth(sc, teach_run) if trace else None
+        world = teach_to_world(teach_run, sc.camera.mount) if trace else None
         # the true objects of the runs without and with the objects moved
         truth = {m: ground_truth_objects(sc.with_moved_objects() if m else sc)
                  for m in (False, True)} if trace else {}
@@ -306,12 +313,18 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
             if res.graph is not None:
                 row['graph'] = res.graph
             if objects is not None and system in GRAPH_SYSTEMS:
-                row['trace'] = trace_rows(res.relocalisations, teach_run, sc.camera.mount)
+                row['trace'] = trace_rows(res.relocalisations, world, sc.camera.mount)
                 row['trace_summary'] = summarise_trace(row['trace'], objects, spec.moved,
                                                        min_confidence)
                 row['trace_summary']['repeat_map'] = repeat_map_truth(
                     res.relocalisations, res.repeat_map, res.repeat_map_id, objects,
                     truth[spec.moved], spec.moved, sc.camera.mount)
+                if record_reloc and res.localization is not None:
+                    row['reloc_record'] = str(write_record(
+                        record_path(record_reloc, sc.name, system, spec.name), RelocRecord(
+                            sc.name, spec.name, system, spec.moved, teach, res.localization,
+                            world, sc.camera.mount, objects, min_confidence,
+                            tuple(res.relocalisations), tuple(row['trace']))))
             rows.append(row)
             if log is not None:
                 log(f"{system:13s} {spec.name:12s} {row['final_state']:9s} end "

@@ -64,6 +64,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='repeat (in process): each run with every relocalisation against '
                              'the truth (where it puts the robot, its matches, the teach objects '
                              'its view check found missing) and a summary of them')
+    parser.add_argument('--record-reloc', default=None, metavar='DIR',
+                        help='repeat --trace: write each traced run\'s relocaliser inputs into '
+                             'DIR (one .reloc.jsonl.gz a run) to replay them through other code '
+                             'or parameters: semantic-vtr reloc-replay')
     parser.set_defaults(func=run)
 
 
@@ -138,11 +142,12 @@ def _repeat(args: argparse.Namespace) -> dict[str, Any]:
                                        Path(args.out), log=log, systems=systems, graph=graph,
                                        rtf=args.rtf or 1.0, teach_tiles=args.teach_tiles,
                                        changes=tuple(c for c in args.changes.split(',') if c),
-                                       trace=args.trace)
+                                       trace=args.trace, record_reloc=args.record_reloc)
     return repeat_bench.run(load_scenario(resolve_scenario(args.scenario)), full=args.full,
                             systems=systems, starts=args.starts, log=log, graph=graph,
                             rtf=args.rtf or 1.0, against=_load_json(args.against),
-                            teach_tiles=args.teach_tiles, trace=args.trace)
+                            teach_tiles=args.teach_tiles, trace=args.trace,
+                            record_reloc=args.record_reloc)
 
 
 def _load_json(path: str | None) -> dict[str, Any] | None:

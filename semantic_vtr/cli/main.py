@@ -30,6 +30,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
                                              'cmd_vel (simulator or robot)'),
     'relocalize': ('semantic_vtr.cli.relocalize_cmd',
                    'relocalise a repeat object map against a teach map (exit 3: not relocalised)'),
+    'reloc-replay': ('semantic_vtr.cli.reloc_replay_cmd',
+                     "a recorded repeat's relocalisations made again by this code "
+                     '(bench repeat --record-reloc), scored against the truth'),
     'bench': ('semantic_vtr.cli.bench_cmd', 'benchmarks that print measured figures (JSON)'),
     'demo': ('semantic_vtr.cli.demo_cmd', 'the main job: run the pipeline in the simulator'),
 }

@@ -4,9 +4,10 @@
 Subscribes ``vtr/teach_path`` (nav_msgs/Path of the teach keyframes), ``vtr/teach_scale`` (metres
 per teach-map unit), ``vtr/teach_objects`` (PoseArray: the pursuit passes these objects) and
 ``vtr/teach_path_relocalisable`` (the keyframes from which the teach map can relocalise: the
-search's trips go there; without it, to any keyframe), all transient-local, from the relocalizer; ``vtr/pose`` (the camera pose in ``teach_map``),
-``vtr/pose_hypothesis`` (where an estimate short of a fix puts it: the search drives toward the
-route with it, ``hypothesis_max_m``),
+search's trips go there; without it, to any keyframe), all transient-local, from the
+relocalizer; ``vtr/pose`` (the camera pose in ``teach_map``), ``vtr/pose_hypothesis`` (where an
+estimate short of a fix puts it: the search drives toward the route with it,
+``hypothesis_max_m``),
 ``vtr/relocalization`` (JSON: its state), ``slam/tracking`` (std_msgs/Bool: not tracking stops the
 robot, and after ``recovery_after_s`` it searches with the slow arc, as when the relocalisation is
 lost: SLAM needs motion to initialise again), ``slam/free_ahead`` (sensor_msgs/Range: the search

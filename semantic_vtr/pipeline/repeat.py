@@ -28,7 +28,7 @@ from semantic_vtr.core.mount import base_pose_from_camera, units_of
 from semantic_vtr.core.odometry import carry
 from semantic_vtr.core.params import node_config
 from semantic_vtr.core.relocalization import RelocalizationResult
-from semantic_vtr.core.schemas import MapObject
+from semantic_vtr.core.schemas import MapObject, SemanticMapMessage
 from semantic_vtr.core.teach_map import TeachMap
 from semantic_vtr.sim.scenario import Scenario
 from semantic_vtr.sim.simulator import SensorFrame, Simulator
@@ -42,13 +42,17 @@ __all__ = ['RepeatResult', 'RelocalisationEvent', 'SYSTEMS', 'NEAR_START_M', 'ru
 class RelocalisationEvent:
     """One relocalisation of a repeat (``run_repeat(trace=True)``): when, what it said, the
     SLAM camera pose of the frame whose live map it relocalised (None without one) and the
-    base's true pose at that frame (world)."""
+    base's true pose at that frame (world); and what it was given -- the live map and the
+    repeat keyframes of the view check -- to replay it (:mod:`~semantic_vtr.bench.
+    reloc_record`)."""
 
     t_s: float  # since the repeat's start
     result: RelocalizationResult
     T_slam_cam: NDArray[np.float64] | None
     true_pose: tuple[float, float, float]
     map_id: int = 0  # the SLAM map the pose is in (+1 at each new map)
+    live: SemanticMapMessage | None = None
+    keyframes: NDArray[np.float64] | None = None  # (K, 4, 4) repeat camera poses
 
 
 @dataclass
@@ -79,6 +83,8 @@ class RepeatResult:
     # trace=True: the repeat's live map at the end (SLAM map repeat_map_id's frame)
     repeat_map: tuple[MapObject, ...] = ()
     repeat_map_id: int = 0
+    # trace=True: the relocaliser's parameters in the run (to replay its relocalisations)
+    localization: LocalizationStageConfig | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {'start': [round(v, 3) for v in self.start], 'direction': self.direction,
@@ -306,7 +312,8 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
             events.append(RelocalisationEvent(frame.stamp_ns / 1e9 - t0, result,
                                               None if T is None else T.copy(),
                                               frame.true_pose,
-                                              0 if loop.last is None else loop.last.map_id))
+                                              0 if loop.last is None else loop.last.map_id,
+                                              loop.live, loop.localization.keyframes))
         last_result = result
         if cmd.state in (FollowerState.ARRIVED, FollowerState.GAVE_UP):
             break
@@ -324,4 +331,5 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
                         frame_ms, sim.contact_events, closest,
                         contacts_away_from_start=sim.contacts_beyond(start[:2], NEAR_START_M),
                         relocalisations=events, repeat_map=repeat_map,
-                        repeat_map_id=0 if loop.last is None else loop.last.map_id)
+                        repeat_map_id=0 if loop.last is None else loop.last.map_id,
+                        localization=cfg.localization if trace else None)

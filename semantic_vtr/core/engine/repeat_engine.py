@@ -23,6 +23,7 @@ from semantic_vtr.core.follower import Command
 from semantic_vtr.core.geometry import pose_as_sent
 from semantic_vtr.core.mount import CameraMount
 from semantic_vtr.core.relocalization import RelocalizationResult
+from semantic_vtr.core.schemas import SemanticMapMessage
 from semantic_vtr.core.teach_map import Keyframe, TeachMap
 
 __all__ = ['REPEAT_SYSTEMS', 'RepeatConfigs', 'repeat_configs', 'keyframe_matrices',
@@ -86,6 +87,7 @@ class RepeatEngine:
         self.following.set_trip_targets(
             None if covered is None else keyframe_matrices(teach.keyframes)[covered])
         self.result: RelocalizationResult | None = None
+        self.live: SemanticMapMessage | None = None  # the live map it was made from
         self.last: SlamStep | None = None
 
     def on_odometry(self, stamp_ns: int, x: float, y: float, yaw: float) -> None:
@@ -130,6 +132,7 @@ class RepeatEngine:
         live = self.mapping.update(stamp_ns, T, step.frame.points_xyz, step.frame.points_uv,
                                    self.detector.detect(image_bgr, stamp_ns))
         if live is not None:
+            self.live = live
             self.result = self.localization.on_map(live)
             f.on_relocalization(self.result.state.value, self.result.confidence)
         return step
