@@ -112,6 +112,13 @@ def uses_sim_time(spec: GraphSpec) -> bool:
 CLOCK_NODES = frozenset({'relocalizer', 'path_follower', 'bag_recorder'})
 
 
+def sim_time_parameters(spec: GraphSpec, name: str) -> list[Parameter]:
+    """``use_sim_time`` for node ``name`` of ``spec``: on /clock where the graph runs on it and
+    the node reads its clock (:data:`CLOCK_NODES`)."""
+    return [Parameter('use_sim_time', value=True)] \
+        if uses_sim_time(spec) and name in CLOCK_NODES else []
+
+
 # the repeat graph's nodes upstream first: the order the lockstep driver steps them in
 REPEAT_ORDER = ('turtlebot_sim', 'slam_frontend', 'detector', 'semantic_mapper', 'relocalizer',
                 'path_follower')
@@ -133,8 +140,6 @@ def build_node(spec: GraphSpec, name: str, context: Context | None = None, world
         remap['cmd_vel'] = spec.cmd_vel_topic
     cli = ['--ros-args'] + [a for k, v in remap.items() for a in ('-r', f'{k}:={v}')] \
         if remap else None
-    sim_time = [Parameter('use_sim_time', value=True)] \
-        if uses_sim_time(spec) and name in CLOCK_NODES else []
     # with the simulator, every node knows the simulated camera's mount
     mount = mount_overrides(spec.camera_mount) if spec.camera_mount is not None else \
         mount_overrides(load_scenario(resolve_scenario(spec.scenario)).camera.mount) \
@@ -142,7 +147,8 @@ def build_node(spec: GraphSpec, name: str, context: Context | None = None, world
     names = {s.name for s in param_specs(NODE_CONFIGS[name])}
     given = {k: v for k, v in mount.items() if k in names}
     given.update(_node_overrides(spec, name))
-    params = node_parameters(name, given, spec.params_file or None) + sim_time
+    params = node_parameters(name, given, spec.params_file or None) + \
+        sim_time_parameters(spec, name)
     if name == 'turtlebot_sim':
         from semantic_vtr.nodes.turtlebot_sim import TurtlebotSim
         return TurtlebotSim(world=world, context=context, cli_args=cli,
@@ -271,9 +277,8 @@ def start_recorder(spec: GraphSpec, context: Context | None, log: Callable[[str]
     """``bag_recorder`` on a thread of its own (in lockstep too: it only listens), recording
     into ``spec.record``."""
     from semantic_vtr.nodes.bag_recorder import BagRecorder
-    params = node_parameters('bag_recorder', {'bag': spec.record}, spec.params_file or None)
-    if uses_sim_time(spec):
-        params.append(Parameter('use_sim_time', value=True))
+    params = node_parameters('bag_recorder', {'bag': spec.record}, spec.params_file or None) + \
+        sim_time_parameters(spec, 'bag_recorder')
     node = BagRecorder(context=context, parameter_overrides=params)
     log(f'recording into {spec.record}')
     return node, NodeThreads([node], context).start()

@@ -33,13 +33,12 @@ def parse_overrides(items: list[str], params_file: str | None) -> dict[str, Any]
     relocalizer's values in ``params_file``; ConfigError for an item without ``=``."""
     import yaml
     from semantic_vtr.core.engine import LocalizationStageConfig
-    from semantic_vtr.core.params import param_specs, params_file_values
+    from semantic_vtr.core.params import file_values
     from semantic_vtr.errors import ConfigError
     values: dict[str, Any] = {}
     if params_file:
-        names = {s.name for s in param_specs(LocalizationStageConfig)}
-        values = {k: v for k, v in params_file_values(params_file, 'relocalizer').items()
-                  if k in names and k != 'teach_map'}
+        values = file_values(LocalizationStageConfig, 'relocalizer', params_file)
+        values.pop('teach_map', None)  # the recorded run's
     for item in items:
         name, eq, text = item.partition('=')
         if not eq or not name.strip():

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ['Param', 'ParamSpec', 'param', 'group', 'param_specs', 'config_from', 'ros_values',
-           'params_file_values', 'node_config']
+           'params_file_values', 'file_values', 'node_config']
 
 
 @dataclass(frozen=True)
@@ -199,16 +199,23 @@ def params_file_values(path: str | os.PathLike[str], node: str) -> dict[str, Any
     return values
 
 
+def file_values(cls: type, node: str, params_file: str | os.PathLike[str] | None = None
+                ) -> dict[str, Any]:
+    """The values of ``cls``'s parameters that ``config/<node>.yaml`` (or ``params_file``)
+    sets for ``node`` (use_sim_time & co. are not ours: left out)."""
+    from semantic_vtr.share import config_path
+    values = params_file_values(params_file or config_path(f'{node}.yaml'), node)
+    names = {s.name for s in param_specs(cls)}
+    return {k: v for k, v in values.items() if k in names}
+
+
 def node_config(cls: type, node: str, overrides: Mapping[str, Any] | None = None,
                 params_file: str | os.PathLike[str] | None = None) -> Any:
     """``cls`` as the node ``node`` gets it from ``config/<node>.yaml`` (or ``params_file``)
     with ``overrides``: what the bringup gives the node, and the in-process pipeline the same
     stage. ConfigError for a parameter the file or an override gets wrong."""
     from semantic_vtr.errors import ConfigError
-    from semantic_vtr.share import config_path
-    values = params_file_values(params_file or config_path(f'{node}.yaml'), node)
-    names = {s.name for s in param_specs(cls)}
-    values = {k: v for k, v in values.items() if k in names}  # use_sim_time & co. are not ours
+    values = file_values(cls, node, params_file)
     values.update(overrides or {})
     try:
         return config_from(cls, values)

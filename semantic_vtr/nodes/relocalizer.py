@@ -34,7 +34,7 @@ per class, a text label each).
 """
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Sequence
 
 from geometry_msgs.msg import PoseArray, PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry, Path
@@ -49,7 +49,7 @@ from visualization_msgs.msg import MarkerArray
 from semantic_vtr import conversions as cv, standard_msgs as sm
 from semantic_vtr.core.engine import LocalizationStage, LocalizationStageConfig
 from semantic_vtr.core.relocalization import RelocalizationResult, RelocState
-from semantic_vtr.core.teach_map import TeachMap
+from semantic_vtr.core.teach_map import Keyframe, TeachMap
 from semantic_vtr.errors import ConfigError, ConversionError, SchemaError
 from semantic_vtr.core.schemas import SemanticMapMessage
 from semantic_vtr.nodes.common import (declare_config, GuardedCallbacks, latched_qos,
@@ -106,9 +106,7 @@ class RelocalizerNode(GuardedCallbacks, Node):
         kf = self.teach_map.keyframes
         if self.teach_map.metric_scale:
             self.pub_scale.publish(Float64(data=float(self.teach_map.metric_scale)))
-        self.pub_path.publish(cv.keyframes_to_path(
-            self.teach_map.keyframe_positions, [k.orientation_xyzw for k in kf],
-            [k.stamp_ns for k in kf], frame))
+        self.pub_path.publish(self._keyframe_path(kf))
         self.pub_objects.publish(cv.points_to_pose_array(
             np.array([o.position for o in self.teach_map.objects]).reshape(-1, 3), frame))
         self._publish_relocalisable()
@@ -117,6 +115,13 @@ class RelocalizerNode(GuardedCallbacks, Node):
                                f'{len(self.teach_map.objects)} objects, {len(kf)} keyframes; '
                                f'method {self.config.method}')
 
+    def _keyframe_path(self, keyframes: Sequence[Keyframe]) -> Path:
+        """Teach keyframes as a nav_msgs/Path in ``teach_frame_id``."""
+        return cv.keyframes_to_path(
+            np.array([k.position for k in keyframes]).reshape(-1, 3),
+            np.array([k.orientation_xyzw for k in keyframes]).reshape(-1, 4),
+            [k.stamp_ns for k in keyframes], self.config.teach_frame_id)
+
     def _publish_relocalisable(self) -> None:
         """The teach keyframes from which the teach map can relocalise (with the thresholds
         now set), latched; nothing when that is not known (no metric scale)."""
@@ -124,10 +129,7 @@ class RelocalizerNode(GuardedCallbacks, Node):
         if covered is None:
             return
         kf = [self.teach_map.keyframes[i] for i in covered]
-        self.pub_path_relocalisable.publish(cv.keyframes_to_path(
-            np.array([k.position for k in kf]).reshape(-1, 3),
-            np.array([k.orientation_xyzw for k in kf]).reshape(-1, 4),
-            [k.stamp_ns for k in kf], self.config.teach_frame_id))
+        self.pub_path_relocalisable.publish(self._keyframe_path(kf))
         self.get_logger().info(f'relocalisable from {len(kf)} of '
                                f'{len(self.teach_map.keyframes)} teach keyframes')
 

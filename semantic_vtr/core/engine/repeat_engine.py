@@ -81,11 +81,11 @@ class RepeatEngine:
         self.following = FollowingStage(cfg.following)
         # what the relocalizer latches for the follower: the teach scale, route and objects
         self.following.set_teach_scale(teach.metric_scale)
-        self.following.set_route(keyframe_matrices(teach.keyframes))
+        route = keyframe_matrices(teach.keyframes)
+        self.following.set_route(route)
         self.following.set_objects(np.array([o.position[:2] for o in teach.objects]))
         covered = self.localization.relocalisable_keyframes()
-        self.following.set_trip_targets(
-            None if covered is None else keyframe_matrices(teach.keyframes)[covered])
+        self.following.set_trip_targets(None if covered is None else route[covered])
         self.result: RelocalizationResult | None = None
         self.live: SemanticMapMessage | None = None  # the live map it was made from
         self.last: SlamStep | None = None
