@@ -83,6 +83,8 @@ def _event_line(e: RelocalisationEvent, row: dict[str, Any]) -> dict[str, Any]:
 
 def write_record(path: str | os.PathLike[str], record: RelocRecord) -> Path:
     """Write ``record`` (atomically: a crash leaves no half file) and return its path."""
+    if len(record.rows) != len(record.events):
+        raise ValueError(f'{len(record.events)} events but {len(record.rows)} rows')
     w = record.world
     header = {'schema': RECORD_SCHEMA, 'version': RECORD_VERSION, 'scenario': record.scenario,
               'run': record.run, 'system': record.system, 'moved': record.moved,
@@ -97,8 +99,6 @@ def write_record(path: str | os.PathLike[str], record: RelocRecord) -> Path:
     fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=p.name, suffix='.tmp')
     try:
         with os.fdopen(fd, 'wb') as raw, gzip.GzipFile(fileobj=raw, mode='wb') as f:
-            if len(record.rows) != len(record.events):
-                raise ValueError(f'{len(record.events)} events but {len(record.rows)} rows')
             for line in [header] + [_event_line(e, r) for e, r in zip(record.events,
                                                                       record.rows)]:
                 f.write((json.dumps(line, separators=(',', ':')) + '\n').encode())
@@ -110,15 +110,17 @@ def write_record(path: str | os.PathLike[str], record: RelocRecord) -> Path:
 
 
 def _lines(path: Path) -> Iterator[dict[str, Any]]:
+    """The file's JSON objects, a line each (MapFormatError without the path: the reader
+    adds it)."""
     try:
         with gzip.open(path, 'rt', encoding='utf-8') as f:
             for n, line in enumerate(f, 1):
                 doc = json.loads(line)
                 if not isinstance(doc, dict):
-                    raise MapFormatError(f'{path}:{n}: not a JSON object')
+                    raise MapFormatError(f'line {n}: not a JSON object')
                 yield doc
     except (OSError, EOFError, ValueError) as err:  # gzip.BadGzipFile is an OSError
-        raise MapFormatError(f'{path}: not a relocalisation record: {err}') from err
+        raise MapFormatError(f'not a relocalisation record: {err}') from err
 
 
 def _poses(values: Any, what: str, one: bool = False) -> np.ndarray | None:
@@ -179,13 +181,13 @@ def read_record(path: str | os.PathLike[str]) -> RelocRecord:
     p = Path(path)
     if not p.is_file():
         raise MapFormatError(f'{path}: no such file')
-    lines = _lines(p)
-    header = next(lines, None)
-    if header is None or header.get('schema') != RECORD_SCHEMA or \
-            header.get('version') != RECORD_VERSION:
-        raise MapFormatError(f'{path}: not a {RECORD_SCHEMA} v{RECORD_VERSION} file')
     E = MapFormatError
     try:
+        lines = _lines(p)
+        header = next(lines, None)
+        if header is None or header.get('schema') != RECORD_SCHEMA or \
+                header.get('version') != RECORD_VERSION:
+            raise E(f'not a {RECORD_SCHEMA} v{RECORD_VERSION} file')
         w = as_dict(require(header, 'world', 'header', E), 'header.world', E)
         world = Similarity4(
             as_float(require(w, 'scale', 'world', E), 'world.scale', E, min_value=1e-12),
@@ -219,9 +221,7 @@ def read_record(path: str | os.PathLike[str]) -> RelocRecord:
                 require(header, 'objects', 'header', E), 'objects', E))],
             as_float(require(header, 'min_confidence', 'header', E), 'min_confidence', E),
             tuple(events), tuple(rows))
-    except SchemaError as err:
-        raise MapFormatError(f'{path}: {err}') from err
-    except (TypeError, ValueError) as err:  # a config that its own checks refuse
+    except (SchemaError, TypeError, ValueError) as err:  # ... or a config its checks refuse
         raise MapFormatError(f'{path}: {err}') from err
 
 
