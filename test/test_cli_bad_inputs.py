@@ -179,6 +179,8 @@ def test_bad_arguments_are_usage_errors(tmp_path, capsys):
                  ['relocalize', 'a.json', 'b.json', '--inlier-threshold', 'nan'],
                  ['relocalize', 'a.json', 'b.json', '--min-inliers', '-3'],
                  ['bench', 'repeat', '--starts', 'nosuch'],
+                 ['bench', 'repeat', '--graph', '--own-process', 'path_follower'],
+                 ['repeat', '--map', 'x.json', '--sim', '--own-process', 'nosuch'],
                  ['sim', 'record', 'lab', '--out', str(tmp_path / 'r'), '--runs', 'nosuch']):
         rc, err = _run(argv, capsys)
         _check(' '.join(argv), argv, rc, err, problems)

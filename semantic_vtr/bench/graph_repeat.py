@@ -33,14 +33,16 @@ GRAPH_SYSTEMS = tuple(REPEAT_SYSTEMS)  # the systems the node graph runs
 
 
 def graph_spec(teach_path: str, spec: RunSpec, system: str, scenario: str,
-               lockstep: bool, real_time_factor: float = 1.0) -> GraphSpec:
-    """The bringup's repeat graph for one protocol run of ``system``."""
+               lockstep: bool, real_time_factor: float = 1.0,
+               own_process: tuple[str, ...] = ()) -> GraphSpec:
+    """The bringup's repeat graph for one protocol run of ``system`` (``own_process``: these
+    nodes each in a process of its own)."""
     if system not in REPEAT_SYSTEMS:
         raise ValueError(f'the node graph runs {GRAPH_SYSTEMS}, not {system!r}')
     method, controller = REPEAT_SYSTEMS[system]
     return GraphSpec('repeat', teach_path, spec.kind, sim_start=spec.name, scenario=scenario,
                      real_time_factor=real_time_factor, controller=controller,
-                     reloc_method=method, lockstep=lockstep)
+                     reloc_method=method, lockstep=lockstep, own_process=own_process)
 
 
 def _result(spec: RunSpec, goal: tuple[float, float, float], state: str, reason: str,
@@ -195,9 +197,11 @@ def _graph_block(sim: Any, seen: Any, child: dict[str, Any], wall_s: float, cont
 
 def realtime_repeat(teach_path: str, spec: RunSpec, system: str,
                     goal: tuple[float, float, float], scenario: Any, rtf: float = 1.0,
-                    max_time_s: float = 120.0) -> tuple[RepeatResult, dict[str, Any]]:
-    """One repeat with the graph in a process of its own and the simulator free-running here at
-    ``rtf`` x real time; the result and the ``graph`` block."""
+                    max_time_s: float = 120.0, own_process: tuple[str, ...] = ()
+                    ) -> tuple[RepeatResult, dict[str, Any]]:
+    """One repeat with the graph in a process of its own (the bringup's; ``own_process``:
+    these nodes each in one more) and the simulator free-running here at ``rtf`` x real time;
+    the result and the ``graph`` block."""
     import multiprocessing as mp
     from dataclasses import replace
     use_large_data_profile()
@@ -207,12 +211,13 @@ def realtime_repeat(teach_path: str, spec: RunSpec, system: str,
     from semantic_vtr.nodes.common import NodeThreads
     from semantic_vtr.nodes.turtlebot_sim import TurtlebotSim
     gspec = replace(graph_spec(teach_path, spec, system, str(scenario.path or scenario.name),
-                               False, rtf), sim_start=None, use_sim_time=True,
+                               False, rtf, own_process), sim_start=None, use_sim_time=True,
                     camera_mount=scenario.camera.mount)
     domain = unique_domain_id()
     spawn = mp.get_context('spawn')
     stop, out = spawn.Event(), spawn.Queue()
-    child = spawn.Process(target=_graph_process, args=(gspec, domain, stop, out), daemon=True)
+    # not a daemon: the bringup starts the own_process nodes' processes (stopped by ``stop``)
+    child = spawn.Process(target=_graph_process, args=(gspec, domain, stop, out))
     child.start()
     with isolated_context(domain) as ctx:
         observer = GraphObserver(keep_series=True, context=ctx)

@@ -123,13 +123,15 @@ def _graph_summary(blocks: list[dict[str, Any]]) -> dict[str, Any]:
 def repeat_systems(sc: Scenario, teach_run: TeachRun, teach_bag: Path,
                    specs: Iterable[RunSpec], systems: Iterable[str], max_time_s: float,
                    graph: str | None = None, teach_path: str = '', rtf: float = 1.0,
-                   trace: bool = False) -> Iterator[tuple[RunSpec, str, RepeatResult]]:
+                   trace: bool = False, own_process: tuple[str, ...] = ()
+                   ) -> Iterator[tuple[RunSpec, str, RepeatResult]]:
     """Closed-loop repeats of each system from each start against the teach run of
     ``teach_bag`` (built with ``image_features_every`` for the image baseline), yielded one by
     one; the goals are where the teach drive ended (forward) and started (backward).
     ``graph``: None (the stages in this process), ``'lockstep'`` (the DDS node graph, the
     teach map read from ``teach_path``) or ``'realtime'`` (the graph in a process of its own,
-    the simulator free-running at ``rtf``; each result carries a ``graph`` block), for the
+    the simulator free-running at ``rtf``, the nodes ``own_process`` each in a process of its
+    own beside the bringup's; each result carries a ``graph`` block), for the
     systems the node graph runs; the baselines run in this process. ``trace``: each in-process
     result keeps its relocalisations (``run_repeat``)."""
     goal = taught_route_goals(teach_run.teach_map.metadata)
@@ -151,7 +153,8 @@ def repeat_systems(sc: Scenario, teach_run: TeachRun, teach_bag: Path,
                                           str(sc.path or sc.name), world, max_time_s)
                 elif mode == 'realtime':  # a renderer of its own, in the timing thread
                     res, res.graph = realtime_repeat(
-                        teach_path, spec, system, goal[spec.kind], sc, rtf, max_time_s)
+                        teach_path, spec, system, goal[spec.kind], sc, rtf, max_time_s,
+                        own_process)
                 else:
                     res = run_repeat(
                         sc.with_moved_objects() if spec.moved else sc, teach_run.teach_map,
@@ -255,7 +258,8 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
         systems: tuple[str, ...] = SYSTEMS, starts: list[str] | None = None,
         log: Any = None, graph: str | None = None, rtf: float = 1.0,
         against: dict[str, Any] | None = None, teach_tiles: int | None = None,
-        trace: bool = False, record_reloc: str | None = None) -> dict[str, Any]:
+        trace: bool = False, record_reloc: str | None = None,
+        own_process: tuple[str, ...] = ()) -> dict[str, Any]:
     """Closed-loop repeats of every system from the protocol's starts (``full``), the given
     ``starts``, or by default one forward and one backward start; each run for at most
     ``max_time_s`` of simulated time (default :func:`repeat_time_limit_s`); the teach map
@@ -303,7 +307,8 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
                  for m in (False, True)} if trace else {}
         min_confidence = node_configs().following.min_confidence if trace else 0.0
         for spec, system, res in repeat_systems(sc, teach_run, bag, chosen, systems,
-                                                max_time_s, graph, teach_path, rtf, trace):
+                                                max_time_s, graph, teach_path, rtf, trace,
+                                                own_process):
             row = {'system': system, 'run': spec.name, 'moved_objects': spec.moved,
                    'start_distance_to_goal_m': round(math.hypot(
                        spec.start[0] - res.goal_pose[0], spec.start[1] - res.goal_pose[1]),

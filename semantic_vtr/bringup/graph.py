@@ -34,6 +34,7 @@ from semantic_vtr.errors import ConfigError, MapFormatError
 from semantic_vtr.io.playback import PlaybackConfig
 from semantic_vtr.io.recording import RecordConfig
 from semantic_vtr.bringup.observer import GraphObserver, Observed
+from semantic_vtr.bringup.processes import domain_of, NodeProcesses
 from semantic_vtr.nodes.common import NodeThreads
 from semantic_vtr.sim.scenario import load_scenario, resolve_scenario, taught_route_goals
 from semantic_vtr.sim.simulator import SimNodeConfig
@@ -88,6 +89,9 @@ class GraphSpec:
     camera_mount: CameraMount | None = None
     record: str = ''  # an .mcap file: bag_recorder records the graph's topics into it
     params_file: str = ''  # a ROS 2 parameters file over config/<node>.yaml (every node)
+    # nodes that run each in a process of their own (bringup/processes.py), the others in the
+    # bringup's; not the simulator, not in lockstep (one thread steps the graph there)
+    own_process: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.mode not in ('teach', 'repeat'):
@@ -97,6 +101,15 @@ class GraphSpec:
                               f'{self.direction!r}')
         if self.lockstep and self.sim_start is None:
             raise ConfigError('lockstep needs the simulator (a sim start)')
+        self.own_process = tuple(self.own_process)
+        if self.own_process and self.lockstep:
+            raise ConfigError('in lockstep every node runs in the bringup\'s process '
+                              '(own_process must be empty)')
+        separable = set(graph_nodes(self)) - {'turtlebot_sim'}
+        unknown = sorted(set(self.own_process) - separable)
+        if unknown:
+            raise ConfigError(f'own_process: {unknown} is no node of the {self.mode} graph '
+                              f'that can run apart (one of {sorted(separable)})')
 
 
 def uses_sim_time(spec: GraphSpec) -> bool:
@@ -189,14 +202,23 @@ def _node_class(name: str) -> Callable[..., Node]:
             'path_follower': PathFollowerNode}[name]
 
 
+def with_mount(spec: GraphSpec) -> GraphSpec:
+    """``spec`` with the simulated camera's mount where it runs the simulator and names none
+    (the scenario read once for every node)."""
+    if spec.camera_mount is None and spec.sim_start is not None:
+        return replace(spec, camera_mount=load_scenario(resolve_scenario(spec.scenario)
+                                                        ).camera.mount)
+    return spec
+
+
 def build_graph(spec: GraphSpec, context: Context | None = None, world: Any = None
                 ) -> dict[str, Node]:
-    """Create the nodes of ``spec`` (in ``context``), keyed by node name, upstream first;
-    ``world``: a compiled SimWorld for the simulator to render in (a benchmark's runs)."""
-    if spec.camera_mount is None and spec.sim_start is not None:  # the scenario read once
-        spec = replace(spec, camera_mount=load_scenario(resolve_scenario(spec.scenario)
-                                                        ).camera.mount)
-    return {name: build_node(spec, name, context, world) for name in graph_nodes(spec)}
+    """Create the nodes of ``spec`` (in ``context``) but those it runs in processes of their
+    own, keyed by node name, upstream first; ``world``: a compiled SimWorld for the simulator
+    to render in (a benchmark's runs)."""
+    spec = with_mount(spec)
+    return {name: build_node(spec, name, context, world) for name in graph_nodes(spec)
+            if name not in spec.own_process}
 
 
 def run_over(spec: GraphSpec, follower_state: str, route_done: bool) -> str | None:
@@ -286,21 +308,56 @@ def start_recorder(spec: GraphSpec, context: Context | None, log: Callable[[str]
 
 def _run_free(spec: GraphSpec, timeout_s: float | None, context: Context | None,
               log: Callable[[str], None], stop: Any) -> dict[str, Any]:
-    nodes = build_graph(spec, context)
+    spec = with_mount(spec)
+    apart = NodeProcesses(spec, spec.own_process, domain_of(context)).start() \
+        if spec.own_process else None
+    try:
+        nodes = build_graph(spec, context)
+    except BaseException:
+        if apart is not None:
+            apart.stop()
+        raise
     observer = GraphObserver(context=context)
     threads = NodeThreads(list(nodes.values()) + [observer], context).start()
     sim = nodes.get('turtlebot_sim')
     t0 = time.monotonic()
+    try:
+        reason = _wait_over(spec, timeout_s, threads, apart, observer, sim, log, stop, t0)
+        summary = summary_of(spec, observer.seen, reason, time.monotonic() - t0, sim)
+        cpu, rss = threads.cpu_seconds(), {'bringup': peak_rss_mb()}
+    finally:
+        threads.shutdown(timeout_s=2.0)
+        for n in list(nodes.values()) + [observer]:
+            n.destroy_node()  # the mapper writes the teach map here in teach mode
+        if apart is not None:
+            apart.stop()  # ... or there, in its own process
+    if apart is not None:
+        cpu.update(apart.cpu_seconds())
+        rss.update(apart.peak_rss_mb())
+    known = [v for v in rss.values() if v is not None]
+    summary['graph'] = {'cpu_s': {k: round(v, 2) for k, v in cpu.items()},
+                        # the processes' peaks summed: at most what they held together
+                        'peak_rss_mb': round(sum(known), 1) if known else None,
+                        'processes_peak_rss_mb': rss}
+    if spec.mode == 'teach':
+        summary.update(teach_summary(spec.map_path, sim))
+    return summary
+
+
+def _wait_over(spec: GraphSpec, timeout_s: float | None, threads: NodeThreads,
+               apart: NodeProcesses | None, observer: GraphObserver, sim: Any,
+               log: Callable[[str], None], stop: Any, t0: float) -> str:
+    """Wait until the run is over (:func:`run_over`), a node stopped, ``stop`` is set,
+    ``timeout_s`` passed or Ctrl-C; why."""
     done_at: float | None = None
-    reason = 'timeout'
     last_state = ''
     try:
         while timeout_s is None or time.monotonic() - t0 < timeout_s:
             time.sleep(0.1)
-            if not threads.alive():
-                name, err = threads.errors[0] if threads.errors else ('?', 'shut down')
-                reason = f'node {name} stopped: {err}'
-                break
+            if not threads.alive() or (apart is not None and not apart.alive()):
+                errors = threads.errors + (apart.errors if apart is not None else [])
+                name, err = errors[0] if errors else ('?', 'shut down')
+                return f'node {name} stopped: {err}'
             state = observer.seen.follower_state
             if spec.mode == 'repeat' and state != last_state:
                 log(f'[{time.monotonic() - t0:6.1f} s] path_follower: {state}')
@@ -308,29 +365,16 @@ def _run_free(spec: GraphSpec, timeout_s: float | None, context: Context | None,
             over = run_over(spec, state, sim is not None and
                             sim.route_done.is_set())  # type: ignore[attr-defined]
             if stop is not None and stop.is_set():
-                reason = 'stopped'
-                break
+                return 'stopped'
             if over == 'teach route done':
                 done_at = done_at or time.monotonic()
                 if time.monotonic() - done_at > 2.0:  # let the last frames through
-                    reason = over
-                    break
+                    return over
             elif over is not None:
-                reason = over
-                break
+                return over
     except KeyboardInterrupt:
-        reason = 'interrupted'
-    try:
-        summary = summary_of(spec, observer.seen, reason, time.monotonic() - t0, sim)
-        summary['graph'] = {'cpu_s': {k: round(v, 2) for k, v in threads.cpu_seconds().items()},
-                            'peak_rss_mb': peak_rss_mb()}
-    finally:
-        threads.shutdown(timeout_s=2.0)
-        for n in list(nodes.values()) + [observer]:
-            n.destroy_node()  # the mapper writes the teach map here in teach mode
-    if spec.mode == 'teach':
-        summary.update(teach_summary(spec.map_path, sim))
-    return summary
+        return 'interrupted'
+    return 'timeout'
 
 
 def teach_summary(map_path: str, sim: Any = None) -> dict[str, Any]:

@@ -10,6 +10,7 @@ import sys
 from typing import Any, Callable
 
 from semantic_vtr.cli.argtypes import positive_float
+from semantic_vtr.cli.teach_cmd import add_own_process_argument
 
 BENCHES: dict[str, str] = {
     'sim': 'render rates and the real detector recall on rendered views',
@@ -41,6 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='repeat --graph: free running at this fraction of real time (1.0: '
                              'real time, the 10 Hz camera), with per-node frames, latency and '
                              'CPU, and the graph\'s peak RSS')
+    add_own_process_argument(parser)
     parser.add_argument('--against', metavar='JSON', default=None,
                         help='repeat: another bench repeat result (e.g. the in-process run): '
                              'the per-run differences of the end errors beside the runs')
@@ -125,6 +127,8 @@ def _repeat(args: argparse.Namespace) -> dict[str, Any]:
         if args.graph else None
     if not args.graph and (args.lockstep or args.rtf is not None):
         raise ConfigError('--lockstep and --rtf go with --graph')
+    if args.own_process and graph != 'realtime':
+        raise ConfigError('--own-process goes with --graph --rtf (the free-running graph)')
     if graph == 'realtime':
         from semantic_vtr.bench.graph_repeat import use_large_data_profile
         use_large_data_profile()  # before this process's first DDS participant
@@ -142,12 +146,13 @@ def _repeat(args: argparse.Namespace) -> dict[str, Any]:
                                        Path(args.out), log=log, systems=systems, graph=graph,
                                        rtf=args.rtf or 1.0, teach_tiles=args.teach_tiles,
                                        changes=tuple(c for c in args.changes.split(',') if c),
-                                       trace=args.trace, record_reloc=args.record_reloc)
+                                       trace=args.trace, record_reloc=args.record_reloc,
+                                       own_process=tuple(args.own_process))
     return repeat_bench.run(load_scenario(resolve_scenario(args.scenario)), full=args.full,
                             systems=systems, starts=args.starts, log=log, graph=graph,
                             rtf=args.rtf or 1.0, against=_load_json(args.against),
                             teach_tiles=args.teach_tiles, trace=args.trace,
-                            record_reloc=args.record_reloc)
+                            record_reloc=args.record_reloc, own_process=tuple(args.own_process))
 
 
 def _load_json(path: str | None) -> dict[str, Any] | None:

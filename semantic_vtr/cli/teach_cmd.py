@@ -54,9 +54,19 @@ def add_live_arguments(parser: argparse.ArgumentParser) -> None:
                       help="a ROS 2 parameters file (sections per node, or /**) used instead "
                            "of config/<node>.yaml; what it leaves out keeps its default (teach "
                            "--bag: the camera_* mount of its semantic_mapper section)")
+    add_own_process_argument(live)
     live.add_argument('--record', default='', metavar='BAG.mcap',
                       help="record the graph's topics (/tf, poses, maps, markers, status; "
                            'config/bag_recorder.yaml) into this MCAP bag')
+
+
+def add_own_process_argument(parser: argparse._ActionsContainer) -> None:
+    """``--own-process NODE...``: these nodes each in a process of its own (checked by
+    ``GraphSpec``: a ConfigError names a node the graph has not)."""
+    parser.add_argument('--own-process', nargs='*', default=[], metavar='NODE',
+                        help='run these nodes each in a process of its own beside the '
+                             "bringup's (not in lockstep), e.g. path_follower slam_frontend: "
+                             'a node alone waits for no other\'s Python')
 
 
 def remappings(items: list[str]) -> dict[str, str]:
@@ -90,6 +100,7 @@ def run_live(args: argparse.Namespace, spec_kwargs: dict[str, object]) -> int:
                      model_path=args.model or '', cmd_vel_topic=args.cmd_vel,
                      remap=remappings(args.remap), lockstep=args.lockstep,
                      params_file=args.params_file, record=args.record,
+                     own_process=tuple(args.own_process),
                      **spec_kwargs)  # type: ignore[arg-type]
     rclpy.init()
     try:

@@ -1,0 +1,72 @@
+"""Nodes of the graph in processes of their own (``GraphSpec.own_process``): built as the
+bringup builds them, on the same ROS domain, talking over topics; a node that cannot start
+raises its error in the bringup's process; one whose process ends is reported by name."""
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from semantic_vtr.bringup.graph import GraphSpec
+from semantic_vtr.bringup.observer import GraphObserver
+from semantic_vtr.bringup.processes import domain_of, NodeProcesses
+from semantic_vtr.errors import ConfigError, MapFormatError
+from semantic_vtr.nodes.common import NodeThreads
+
+
+def _wait(cond, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_a_node_in_its_own_process_is_heard_and_reports_what_it_used(ros_context, tmp_path):
+    spec = GraphSpec('repeat', str(tmp_path / 'none.json'), own_process=('path_follower',))
+    observer = GraphObserver(context=ros_context)
+    threads = NodeThreads([observer], ros_context).start()
+    procs = NodeProcesses(spec, spec.own_process, domain_of(ros_context)).start()
+    try:
+        # the follower, with no teach path yet, says so on vtr/status
+        assert _wait(lambda: observer.seen.follower_state != '', 60.0)
+        assert procs.alive() and not procs.errors
+    finally:
+        reports = procs.stop()
+        threads.shutdown(timeout_s=2.0)
+        observer.destroy_node()
+    assert set(reports) == {'path_follower'} and 'error' not in reports['path_follower']
+    assert procs.cpu_seconds()['path_follower'] >= 0.0
+    assert reports['path_follower']['process_cpu_s'] > 0.0
+    assert procs.peak_rss_mb()['path_follower'] > 20.0
+
+
+def test_a_node_that_cannot_start_raises_its_error_in_the_bringup(ros_context, tmp_path):
+    spec = GraphSpec('repeat', str(tmp_path / 'missing.json'), own_process=('relocalizer',))
+    with pytest.raises(MapFormatError, match='missing.json'):
+        NodeProcesses(spec, spec.own_process, domain_of(ros_context)).start()
+
+
+def test_a_node_whose_process_ends_is_named(ros_context, tmp_path):
+    spec = GraphSpec('repeat', str(tmp_path / 'none.json'), own_process=('path_follower',))
+    procs = NodeProcesses(spec, spec.own_process, domain_of(ros_context)).start()
+    try:
+        procs._procs['path_follower'].kill()  # noqa: SLF001 (as the OOM killer would)
+        assert _wait(lambda: not procs.alive(), 10.0)
+        assert procs.errors and procs.errors[0][0] == 'path_follower', procs.errors
+        assert 'exit code -9' in procs.errors[0][1]
+    finally:
+        procs.stop(timeout_s=2.0)
+
+
+@pytest.mark.parametrize('kwargs, message', [
+    ({'own_process': ('turtlebot_sim',), 'sim_start': 'fwd04'}, 'turtlebot_sim'),
+    ({'own_process': ('relocalizer',), 'mode': 'teach'}, 'relocalizer'),
+    ({'own_process': ('path_follower',), 'sim_start': 'fwd04', 'lockstep': True},
+     'lockstep'),
+])
+def test_own_process_names_nodes_of_the_graph_that_can_run_apart(tmp_path, kwargs, message):
+    kwargs = {'mode': 'repeat', 'map_path': str(tmp_path / 'm.json'), **kwargs}
+    with pytest.raises(ConfigError, match=message):
+        GraphSpec(**kwargs)
