@@ -57,6 +57,55 @@ def test_sim_node_drives_and_publishes(ros_context):
     assert any(d.detections for d in dets)
 
 
+def test_the_clock_goes_on_while_a_frame_renders(ros_context, monkeypatch):
+    """Free running, the physics, odometry and /clock go on while the camera's frame renders
+    (a node on sim time then waits for no renderer): with a renderer taking 3/4 of the camera
+    period (0.3 s of 0.4 s at a quarter of real time), the clock moves on, paced, through the
+    render, and the frames keep the instant they were exposed at."""
+    import threading
+    import time
+    from rosgraph_msgs.msg import Clock
+    from semantic_vtr.sim.simulator import Simulator
+    renders: list[tuple[int, float, float]] = []
+    develop = Simulator.develop
+
+    def slow_develop(self, exposure):  # a slow renderer
+        a = time.monotonic()
+        time.sleep(0.3)
+        frame = develop(self, exposure)
+        renders.append((exposure.stamp_ns, a, time.monotonic()))
+        return frame
+    monkeypatch.setattr(Simulator, 'develop', slow_develop)
+    clock: list[tuple[float, int]] = []
+    lock = threading.Lock()
+    with GraphRunner(ros_context, threaded=True) as runner:
+        listener = runner.add(Node('clock_listener', context=ros_context))
+
+        def on_clock(m: Clock) -> None:
+            with lock:
+                clock.append((time.monotonic(), cv.stamp_to_ns(m.clock)))
+        listener.create_subscription(Clock, '/clock', on_clock, reliable_qos(1000))
+        out = runner.add(TopicCollector({'ground_truth/pose': 'geometry_msgs/msg/PoseStamped'},
+                                        context=ros_context, qos=sensor_qos(100)))
+        sim = runner.add(TurtlebotSim(start_thread=False, context=ros_context,
+                                      parameter_overrides=[
+                                          Parameter('scenario', value='short'),
+                                          Parameter('start', value='0.0,0.0,90.0'),
+                                          Parameter('real_time_factor', value=0.25)]))
+        assert runner.spin_until(lambda: sim.pub_clock.get_subscription_count() >= 1 and
+                                 sim.count_subscribers('ground_truth/pose') >= 1, 10.0)
+        sim.start_thread()
+        assert runner.spin_until(lambda: out.count('ground_truth/pose') >= 5, 60.0)
+    with lock:
+        seen = list(clock)
+    frames = [cv.stamp_to_ns(m.header.stamp) for m in out.on('ground_truth/pose')]
+    assert all(b - a == 100_000_000 for a, b in zip(frames, frames[1:])), frames
+    for stamp, a, b in renders[:4]:
+        during = [s for t, s in seen if a < t < b]
+        # 0.3 s of wall time: 75 ms of sim time, in 10 ms physics steps
+        assert during and max(during) >= stamp + 50_000_000, (stamp, during)
+
+
 def test_record_cli_and_replay(tmp_path, capsys):
     assert cli_main(['sim', 'record', 'short', '--out', str(tmp_path), '--runs', 'fwd01',
                      '--json']) == 0

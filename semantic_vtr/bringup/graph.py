@@ -320,11 +320,12 @@ def _run_free(spec: GraphSpec, timeout_s: float | None, context: Context | None,
     observer = GraphObserver(context=context)
     threads = NodeThreads(list(nodes.values()) + [observer], context).start()
     sim = nodes.get('turtlebot_sim')
-    t0 = time.monotonic()
+    t0, cpu0 = time.monotonic(), time.process_time()
     try:
         reason = _wait_over(spec, timeout_s, threads, apart, observer, sim, log, stop, t0)
         summary = summary_of(spec, observer.seen, reason, time.monotonic() - t0, sim)
         cpu, rss = threads.cpu_seconds(), {'bringup': peak_rss_mb()}
+        process_cpu = {'bringup': time.process_time() - cpu0}  # the run's, not start-up's
     finally:
         threads.shutdown(timeout_s=2.0)
         for n in list(nodes.values()) + [observer]:
@@ -334,11 +335,13 @@ def _run_free(spec: GraphSpec, timeout_s: float | None, context: Context | None,
     if apart is not None:
         cpu.update(apart.cpu_seconds())
         rss.update(apart.peak_rss_mb())
+        process_cpu.update(apart.process_cpu_seconds())
     known = [v for v in rss.values() if v is not None]
     summary['graph'] = {'cpu_s': {k: round(v, 2) for k, v in cpu.items()},
                         # the processes' peaks summed: at most what they held together
                         'peak_rss_mb': round(sum(known), 1) if known else None,
-                        'processes_peak_rss_mb': rss}
+                        'processes_peak_rss_mb': rss,
+                        'processes_cpu_s': {k: round(v, 2) for k, v in process_cpu.items()}}
     if spec.mode == 'teach':
         summary.update(teach_summary(spec.map_path, sim))
     return summary

@@ -12,7 +12,6 @@ from __future__ import annotations
 from collections.abc import Iterable
 import multiprocessing as mp
 import os
-import queue
 import time
 from typing import Any
 
@@ -44,12 +43,11 @@ def _raise(name: str, kind: str, text: str) -> None:
     raise RuntimeError(f'{name}: {kind}: {text}')
 
 
-def _node_main(spec: Any, name: str, domain_id: int, parent_pid: int, stop: Any,
-               out: Any) -> None:
-    """A node's process: build node ``name`` of ``spec``, spin it until ``stop`` is set, its
-    callback fails or the parent is gone; report ``ready`` (or the error that kept it from
-    starting), then its CPU seconds, peak RSS and error after the node is destroyed (a
-    mapper in teach mode has written its map by then)."""
+def _node_main(spec: Any, name: str, domain_id: int, parent_pid: int, conn: Any) -> None:
+    """A node's process: build node ``name`` of ``spec``, spin it until the parent says stop
+    on ``conn`` (or is gone) or its callback fails; report ``ready`` (or the error that kept
+    it from starting), then its CPU seconds, peak RSS and error after the node is destroyed
+    (a mapper in teach mode has written its map by then)."""
     import rclpy
 
     from semantic_vtr.bringup.graph import build_node, peak_rss_mb
@@ -61,38 +59,42 @@ def _node_main(spec: Any, name: str, domain_id: int, parent_pid: int, stop: Any,
     try:
         node = build_node(spec, name, ctx)
         threads = NodeThreads([node], ctx).start()
-        out.put(('ready', name, None))
-        while not stop.is_set() and threads.alive() and os.getppid() == parent_pid:
-            stop.wait(0.1)
-        report.update(cpu_s=threads.cpu_seconds(), process_cpu_s=time.process_time(),
+        conn.send(('ready', None))
+        cpu0 = time.process_time()
+        while threads.alive() and os.getppid() == parent_pid and not conn.poll(0.1):
+            pass
+        report.update(cpu_s=threads.cpu_seconds(), process_cpu_s=time.process_time() - cpu0,
                       peak_rss_mb=peak_rss_mb())
         if threads.errors:
             report['error'] = _error_of(threads.errors[0][1])
         threads.shutdown(timeout_s=2.0)
     except Exception as err:  # noqa: BLE001 (the parent raises it)
-        out.put(('error', name, _error_of(err)))
+        conn.send(('error', _error_of(err)))
         return
     finally:
         if node is not None:
             node.destroy_node()
         ctx.try_shutdown()
-    out.put(('done', name, report))
+    conn.send(('done', report))
 
 
 class NodeProcesses:
     """The nodes ``names`` of ``spec``, each in a process of its own (``spawn``: nothing of
-    this process's rclpy state is inherited), on ``domain_id``.
+    this process's rclpy state is inherited), on ``domain_id``; each talks to this process
+    over a pipe of its own, so that one killed (the OOM killer) leaves no lock held.
 
     >>> # procs = NodeProcesses(spec, ['path_follower'], 0).start(); ...; procs.stop()
     """
 
     def __init__(self, spec: Any, names: Iterable[str], domain_id: int) -> None:
-        self._ctx = mp.get_context('spawn')
-        self._stop = self._ctx.Event()
-        self._out = self._ctx.Queue()
-        self._procs = {n: self._ctx.Process(
-            target=_node_main, args=(spec, n, domain_id, os.getpid(), self._stop, self._out),
-            name=f'node_{n}') for n in names}
+        ctx = mp.get_context('spawn')
+        self._conns: dict[str, Any] = {}
+        self._procs: dict[str, Any] = {}
+        for n in names:
+            mine, theirs = ctx.Pipe()
+            self._conns[n] = mine
+            self._procs[n] = ctx.Process(target=_node_main, name=f'node_{n}',
+                                         args=(spec, n, domain_id, os.getpid(), theirs))
         self.reports: dict[str, dict[str, Any]] = {}
         self.errors: list[tuple[str, str]] = []  # (node, what ended it)
 
@@ -101,65 +103,69 @@ class NodeProcesses:
         built is raised here as it would be in this process (the others are stopped)."""
         for p in self._procs.values():
             p.start()
-        waiting = set(self._procs)
         try:
-            while waiting:
-                try:
-                    kind, name, what = self._out.get(timeout=timeout_s)
-                except queue.Empty:
-                    raise RuntimeError(f'node process(es) {sorted(waiting)} did not start '
-                                       f'within {timeout_s:.0f} s') from None
-                if kind == 'error':
-                    _raise(name, *what)
-                if kind == 'done':  # it ended at once: alive() says why
-                    self.reports[name] = what
-                waiting.discard(name)
+            for name, conn in self._conns.items():
+                what = self._take(name, timeout_s)
+                if what is None:
+                    raise RuntimeError(f'node process {name} did not start within '
+                                       f'{timeout_s:.0f} s')
+                if what[0] == 'error':
+                    _raise(name, *what[1])
         except BaseException:
             self.stop()
             raise
         return self
 
-    def alive(self) -> bool:
-        """True while every node's process runs; else :attr:`errors` says which ended, why."""
-        dead = [n for n, p in self._procs.items() if not p.is_alive()]
-        if dead:
-            while self._take(0.5):
-                pass
-            for n in dead:
-                if n not in {e[0] for e in self.errors}:
-                    why = self.reports.get(n, {}).get('error')
-                    code = self._procs[n].exitcode
-                    self.errors.append((n, ': '.join(why) if why else
-                                        f'its process ended (exit code {code})'))
-        return not dead
-
-    def _take(self, timeout_s: float) -> bool:
-        """One message of the processes into the reports or errors; False when none came."""
+    def _take(self, name: str, timeout_s: float) -> tuple[str, Any] | None:
+        """The next message of ``name``'s process (None: none came, or its pipe closed); a
+        report or an error is kept."""
+        conn = self._conns[name]
         try:
-            kind, name, what = self._out.get(timeout=timeout_s)
-        except queue.Empty:
-            return False
+            if not conn.poll(timeout_s):
+                return None
+            kind, what = conn.recv()
+        except (EOFError, OSError):
+            return None
         if kind == 'done':
             self.reports[name] = what
         elif kind == 'error':
             self.errors.append((name, ': '.join(what)))
-        return True
+        return kind, what
+
+    def alive(self) -> bool:
+        """True while every node's process runs; else :attr:`errors` says which ended, why."""
+        dead = [n for n, p in self._procs.items() if not p.is_alive()]
+        for n in dead:
+            while n not in self.reports and n not in {e[0] for e in self.errors} and \
+                    self._take(n, 0.2) is not None:
+                pass
+            if n not in {e[0] for e in self.errors}:
+                why = self.reports.get(n, {}).get('error')
+                code = self._procs[n].exitcode
+                self.errors.append((n, ': '.join(why) if why else
+                                    f'its process ended (exit code {code})'))
+        return not dead
 
     def stop(self, timeout_s: float = 10.0) -> dict[str, dict[str, Any]]:
         """Stop every node (each destroys its node and reports), wait for the processes;
         the reports by node name (``cpu_s``: its executor's threads; ``process_cpu_s``: its
-        whole process, DDS threads too; ``peak_rss_mb``; ``error`` where one failed)."""
-        self._stop.set()
-        started = {n for n, p in self._procs.items() if p.pid is not None}
-        while not started <= set(self.reports) | {e[0] for e in self.errors} and \
-                self._take(timeout_s):
-            pass
-        for p in self._procs.values():
-            if p.pid is not None:
-                p.join(timeout=timeout_s)
-                if p.is_alive():
-                    p.terminate()
-                    p.join(timeout=2.0)
+        whole process since the node was built, DDS threads too; ``peak_rss_mb``; ``error``
+        where one failed)."""
+        for name, conn in self._conns.items():
+            try:
+                conn.send(('stop', None))
+            except (BrokenPipeError, OSError):
+                pass  # it has ended already
+        for name, p in self._procs.items():
+            if p.pid is None:
+                continue
+            while name not in self.reports and name not in {e[0] for e in self.errors} and \
+                    self._take(name, timeout_s) is not None:
+                pass
+            p.join(timeout=timeout_s)
+            if p.is_alive():
+                p.terminate()
+                p.join(timeout=2.0)
         return self.reports
 
     def cpu_seconds(self) -> dict[str, float]:
@@ -169,6 +175,11 @@ class NodeProcesses:
             for k, v in report.get('cpu_s', {}).items():
                 out[k] = out.get(k, 0.0) + v
         return out
+
+    def process_cpu_seconds(self) -> dict[str, float]:
+        """Each stopped node's whole process's CPU seconds since its node was built (its DDS
+        threads too)."""
+        return {n: r['process_cpu_s'] for n, r in self.reports.items() if 'process_cpu_s' in r}
 
     def peak_rss_mb(self) -> dict[str, float]:
         """Each stopped node's process's peak RSS [MB]."""

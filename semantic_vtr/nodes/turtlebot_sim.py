@@ -7,13 +7,15 @@ since the last one, 1 right, 2 centre, 4 left, as a Kobuki's ``sensors/core``; t
 drive into walls, props or objects), ``ground_truth/pose`` (PoseStamped of base_link in
 ``world``), ``ground_truth/detections`` (detection JSON from the segmentation pass) and
 ``/clock`` (sim time: run the graph with ``use_sim_time:=true``; at each physics step, and at a
-frame's instant before its image is rendered, as time goes on while a camera exposes and sends
-an image). ``real_time_factor`` paces the
-simulation; a machine that renders slower than that runs slower than real time instead of
-dropping frames.
+frame's instant before its image is rendered). ``real_time_factor`` paces the simulation: the
+physics, the odometry and the clock go on on a thread of their own while a frame renders, as
+time goes on while a camera exposes and sends an image (a node on sim time waits for no
+renderer); a machine that renders slower than a camera period runs slower than real time
+instead of dropping frames.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 import math
 import threading
 import time
@@ -227,31 +229,48 @@ class TurtlebotSim(GuardedCallbacks, Node):
                     self._stop.wait(ahead)
         try:
             while not self._stop.is_set():
-                # the clock and the odometry reach the camera instant before the image is
-                # rendered: time goes on while a camera exposes and sends its image
+                # the clock and the odometry reach the camera instant, then the image is
+                # rendered while the physics, the odometry and the clock go on (a camera's
+                # image comes out after its instant, and a node on sim time waits for no
+                # renderer: rendering releases the GIL)
                 with self._lock:
                     self.drive()
                     sim.advance_until(sim.next_frame_ns)
                 self.publish_odometry()
                 self.publish_clock(sim.time_ns)
                 with self._lock:
-                    frame = sim.capture_frame()
-                self.publish_frame(frame)
-                pace()
-                # between frames the physics step by step, the clock with each step (a timer
-                # on sim time fires within a step of its time) and the odometry at its own
-                # rate, as a base's driver has it
-                while not self._stop.is_set() and sim.time_ns + sim.dt_ns < sim.next_frame_ns:
-                    with self._lock:
-                        sim.advance_until(sim.time_ns + sim.dt_ns)
-                    self.publish_clock(sim.time_ns)
-                    self.publish_odometry()
-                    pace()
+                    exposure = sim.expose()
+                failed: list[BaseException] = []
+                between = threading.Thread(target=self._between_frames,
+                                           args=(sim, pace, failed),
+                                           name='turtlebot_sim_physics', daemon=True)
+                between.start()
+                try:
+                    self.publish_frame(sim.develop(exposure))
+                finally:
+                    between.join()
+                if failed:
+                    raise failed[0]
         except SemanticVtrError as err:
             self.get_logger().error(f'simulation stopped: {err}')
         except Exception as err:  # the context went away under the thread at shutdown
             if not self._stop.is_set():
                 self.get_logger().error(f'simulation failed: {type(err).__name__}: {err}')
+
+    def _between_frames(self, sim: Simulator, pace: Callable[[], None],
+                        failed: list[BaseException]) -> None:
+        """Between two frames the physics step by step, the clock with each step (a timer on
+        sim time fires within a step of its time) and the odometry at its own rate, as a
+        base's driver has it, paced to the real-time factor; what raised, into ``failed``."""
+        try:
+            while not self._stop.is_set() and sim.time_ns + sim.dt_ns < sim.next_frame_ns:
+                with self._lock:
+                    sim.advance_until(sim.time_ns + sim.dt_ns)
+                self.publish_clock(sim.time_ns)
+                self.publish_odometry()
+                pace()
+        except Exception as err:  # the simulation thread raises it
+            failed.append(err)
 
     def destroy_node(self) -> None:
         self._stop.set()

@@ -91,6 +91,18 @@ class SensorFrame:
     bumper: int = 0  # bits pressed since the last frame (contacts.BUMPER_*)
 
 
+@dataclass(frozen=True)
+class Exposure:
+    """A camera instant: when, where the base was, its odometry then, the bumper bits pressed
+    since the last frame (:meth:`Simulator.expose`; the image comes from
+    :meth:`Simulator.develop`)."""
+
+    stamp_ns: int
+    true_pose: tuple[float, float, float]
+    odometry: OdometrySample
+    bumper: int
+
+
 class Simulator:
     """Steps the robot and renders the camera; deterministic for a seed.
 
@@ -228,20 +240,29 @@ class Simulator:
     def capture_frame(self) -> SensorFrame:
         """The camera frame of now (the physics stepped to the camera instant with
         :meth:`advance_until`): rendered; the next one is due a camera period later."""
-        self._next_camera_ns += self.camera_period_ns
-        return self.render()
+        return self.develop(self.expose())
 
-    def render(self) -> SensorFrame:
+    def expose(self) -> Exposure:
+        """The camera's instant (now): the scene posed for it (the robot, the people where
+        they have walked to) and what its frame carries besides the image; the next frame is
+        due a camera period later. The physics may go on before :meth:`develop` renders it
+        (it moves the base, not the rendered scene)."""
+        self._next_camera_ns += self.camera_period_ns
         s = self.base.state
         t_s = (self.time_ns - self.start_time_ns) * 1e-9
-        for index, walk in self.scenario.walkers:  # the people where they have walked to
+        for index, walk in self.scenario.walkers:
             self.world.move_object(index, *walk.pose_at(t_s))
         self.world.set_robot_pose(s.x, s.y, s.yaw)
+        bumper, self._bumper = self._bumper, 0
+        return Exposure(self.time_ns, (s.x, s.y, s.yaw), self._odometry_sample(), bumper)
+
+    def develop(self, exposure: Exposure) -> SensorFrame:
+        """The frame of ``exposure``: the scene as it posed it rendered (the slow part; it
+        reads only the rendered world and the image noise's generator)."""
         image = self.world.render_rgb(self.rng)
         boxes = self.world.ground_truth_boxes() if self.ground_truth else []
-        bumper, self._bumper = self._bumper, 0
-        return SensorFrame(self.time_ns, image, (s.x, s.y, s.yaw), self._odometry_sample(),
-                           boxes, bumper)
+        return SensorFrame(exposure.stamp_ns, image, exposure.true_pose, exposure.odometry,
+                           boxes, exposure.bumper)
 
     def pop_odometry(self) -> list[OdometrySample]:
         out, self.odom_samples = self.odom_samples, []
