@@ -104,7 +104,7 @@ class NodeProcesses:
         for p in self._procs.values():
             p.start()
         try:
-            for name, conn in self._conns.items():
+            for name in self._conns:
                 what = self._take(name, timeout_s)
                 if what is None:
                     raise RuntimeError(f'node process {name} did not start within '
@@ -151,7 +151,7 @@ class NodeProcesses:
         the reports by node name (``cpu_s``: its executor's threads; ``process_cpu_s``: its
         whole process since the node was built, DDS threads too; ``peak_rss_mb``; ``error``
         where one failed)."""
-        for name, conn in self._conns.items():
+        for conn in self._conns.values():
             try:
                 conn.send(('stop', None))
             except (BrokenPipeError, OSError):
