@@ -154,9 +154,8 @@ def build_node(spec: GraphSpec, name: str, context: Context | None = None, world
     cli = ['--ros-args'] + [a for k, v in remap.items() for a in ('-r', f'{k}:={v}')] \
         if remap else None
     # with the simulator, every node knows the simulated camera's mount
-    mount = mount_overrides(spec.camera_mount) if spec.camera_mount is not None else \
-        mount_overrides(load_scenario(resolve_scenario(spec.scenario)).camera.mount) \
-        if spec.sim_start is not None else {}
+    spec = with_mount(spec)
+    mount = mount_overrides(spec.camera_mount) if spec.camera_mount is not None else {}
     names = {s.name for s in param_specs(NODE_CONFIGS[name])}
     given = {k: v for k, v in mount.items() if k in names}
     given.update(_node_overrides(spec, name))

@@ -132,13 +132,17 @@ class NodeProcesses:
             self.errors.append((name, ': '.join(what)))
         return kind, what
 
+    def _await_end(self, name: str, timeout_s: float) -> None:
+        """Take ``name``'s messages until its report or error (or none for ``timeout_s``)."""
+        while name not in self.reports and name not in {e[0] for e in self.errors} and \
+                self._take(name, timeout_s) is not None:
+            pass
+
     def alive(self) -> bool:
         """True while every node's process runs; else :attr:`errors` says which ended, why."""
         dead = [n for n, p in self._procs.items() if not p.is_alive()]
         for n in dead:
-            while n not in self.reports and n not in {e[0] for e in self.errors} and \
-                    self._take(n, 0.2) is not None:
-                pass
+            self._await_end(n, 0.2)
             if n not in {e[0] for e in self.errors}:
                 why = self.reports.get(n, {}).get('error')
                 code = self._procs[n].exitcode
@@ -159,9 +163,7 @@ class NodeProcesses:
         for name, p in self._procs.items():
             if p.pid is None:
                 continue
-            while name not in self.reports and name not in {e[0] for e in self.errors} and \
-                    self._take(name, timeout_s) is not None:
-                pass
+            self._await_end(name, timeout_s)
             p.join(timeout=timeout_s)
             if p.is_alive():
                 p.terminate()
