@@ -23,6 +23,7 @@ relocalizer:
     publish_odom_tf: false      # also odom -> base_link from odom (a base that does not publish it)
     publish_camera_tf: false    # also /tf_static base_link -> camera (no robot_state_publisher)
     transform_tolerance_s: 0.1  # map -> odom is stamped this long after its pose (as AMCL)
+    map_relocalisation: background  # background (poses placed while a map is relocalised) | inline
     # the camera on the base (the same in every node's file)
     camera_forward_m: 0.10
     camera_height_m: 0.45

@@ -71,6 +71,46 @@ def test_a_pose_is_placed_with_an_earlier_frames_estimate_whatever_the_order():
     assert LocalizationStage(teach).locate(T, 300) is None  # not relocalised yet
 
 
+def test_a_map_relocalised_in_the_background_leaves_the_poses_placed_meanwhile():
+    """``submit_map``: while a live map is relocalised in its thread, poses are placed at once
+    with the estimate before it; its result, once collected, is on_map's; of the maps that
+    come meanwhile only the newest waits; a new SLAM map voids the one under way."""
+    import threading
+    teach = teach_map()
+    stage, inline = LocalizationStage(teach), LocalizationStage(teach)
+    assert stage.on_map(live_map(teach, 100, shift=0.5)).ok
+    inline.on_map(live_map(teach, 100, shift=0.5))
+    gate, done, seen = threading.Event(), threading.Event(), []
+    update = stage.relocalizer.update
+
+    def held(objects, keyframes):  # the relocalisation, held until the test lets it go
+        seen.append(len(objects.labels))
+        assert gate.wait(10.0)
+        return update(objects, keyframes)
+    stage.relocalizer.update = held  # type: ignore[method-assign]
+    stage.submit_map(live_map(teach, 200, shift=0.7), done.set)
+    stage.submit_map(live_map(teach, 300, shift=0.8), done.set)  # waits ...
+    stage.submit_map(live_map(teach, 400, shift=0.9), done.set)  # ... replaced by this one
+    assert stage.collect() == []  # under way
+    assert stage.locate(camera_at(1.0), 500)[0, 3] == pytest.approx(1.5, abs=1e-6)
+    gate.set()
+    assert done.wait(10.0)
+    (live, result), = stage.collect()  # frame 200's, and frame 400's map started
+    assert live.stamp_ns == 200
+    np.testing.assert_array_equal(result.transform.translation,
+                                  inline.on_map(live).transform.translation)
+    assert stage.locate(camera_at(1.0), 500)[0, 3] == pytest.approx(1.7, abs=1e-6)
+    stage._job[1].result(10.0)  # type: ignore[index]
+    (live, _), = stage.collect()
+    assert live.stamp_ns == 400 and stage.collect() == [] and len(seen) == 2
+    gate.clear()
+    stage.submit_map(live_map(teach, 600), done.set)
+    threading.Timer(0.2, gate.set).start()
+    assert stage.new_map(1)  # waits for the old map's relocalisation, and drops it
+    assert stage.collect() == [] and stage.result is None
+    assert stage.locate(camera_at(1.0), 700) is None
+
+
 def test_the_live_maps_objects_are_placed_in_the_teach_map_through_the_fix():
     """The live map's objects (the relocaliser's live markers) are put through the estimate
     made from that map; none while it is no fix."""

@@ -71,8 +71,10 @@ def test_relocalizer_node_drops_the_prior_on_a_new_slam_map(ros_context, tmp_pat
     teach = TeachMap(objects=tuple(MapObject(int(i), lbl, 0, tuple(p)) for i, lbl, p in zip(
         case.teach.ids, case.teach.labels, case.teach.positions)),
         keyframes=tuple(Keyframe(k, (0.1 * k, 0.0, 0.0)) for k in range(5)))
+    # its callbacks called here, unspun: each map relocalised before _on_map returns
     node = RelocalizerNode(context=ros_context, parameter_overrides=[
-        Parameter('teach_map', value=str(teach.save(tmp_path / 'teach.json')))])
+        Parameter('teach_map', value=str(teach.save(tmp_path / 'teach.json'))),
+        Parameter('map_relocalisation', value='inline')])
     try:
         objs = tuple(MapObject(int(i), lbl, 0, tuple(p)) for i, lbl, p in zip(
             case.repeat.ids, case.repeat.labels, case.repeat.positions))

@@ -182,10 +182,12 @@ def _node_overrides(spec: GraphSpec, name: str) -> dict[str, Any]:
         # in lockstep nothing runs beside the detector's inferences: they take the cores
         'detector': {'model_path': spec.model_path,
                      **({'parallel_inferences': LOCKSTEP_INFERENCES} if spec.lockstep else {})},
-        # ... and a frame's keyframe work is done before the next frame, whatever its timing
+        # ... and a frame's keyframe work and a live map's relocalisation are done before the
+        # next frame, whatever their timing
         'slam_frontend': {'keyframe_adjustment': 'inline'} if spec.lockstep else {},
         'semantic_mapper': {'mode': spec.mode, 'map_path': spec.map_path},
-        'relocalizer': {'teach_map': spec.map_path, 'method': spec.reloc_method},
+        'relocalizer': {'teach_map': spec.map_path, 'method': spec.reloc_method,
+                        **({'map_relocalisation': 'inline'} if spec.lockstep else {})},
         'path_follower': {'direction': spec.direction, 'controller': spec.controller},
     }.get(name, {})
 

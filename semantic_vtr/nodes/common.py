@@ -86,6 +86,12 @@ class GuardedCallbacks:
         return super().create_timer(  # type: ignore[misc]
             timer_period_sec, guard, *args, **kwargs)
 
+    def create_guard_condition(self, callback: Callable[..., Any], *args: Any,
+                               **kwargs: Any) -> Any:
+        guard = _Guard(self, 'guard condition ' + getattr(callback, '__name__', ''),  # type: ignore[arg-type]
+                       callback, self.on_callback_error)
+        return super().create_guard_condition(guard, *args, **kwargs)  # type: ignore[misc]
+
     def on_callback_error(self) -> None:
         """After a dropped message or tick (default: nothing more)."""
 

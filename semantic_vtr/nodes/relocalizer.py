@@ -6,7 +6,9 @@ too many teach objects it puts in view were not seen), ``slam/map_id`` (std_msgs
 latched: a new one voids the estimates so far, no pose is placed until a live map of the new
 SLAM map is relocalised, and ``vtr/relocalization`` says NOT_RELOCALISED at once),
 ``slam/pose`` (PoseStamped in ``slam_map``) and ``semantic_map`` (the mapper's live repeat map,
-JSON, transient-local).
+JSON, transient-local). A live map is relocalised in a thread of its own by default
+(``map_relocalisation``): the poses that arrive meanwhile are placed at once, with the estimate
+before it, instead of waiting for it.
 Publishes ``vtr/relocalization`` (JSON: state, reason, transform, matches, inliers, residual,
 confidence; transient-local) on each live map, ``vtr/pose`` (the camera pose in ``teach_map``,
 stamped with the SLAM pose stamp; only while RELOCALISED: placed with the newest estimate from a
@@ -103,6 +105,8 @@ class RelocalizerNode(GuardedCallbacks, Node):
                                  callback_group=group)
         self.create_subscription(Odometry, 'odom', odometry_callback(self, self._on_odometry),
                                  reliable_qos(50), callback_group=group)
+        self._relocalised = self.create_guard_condition(self._on_relocalised,
+                                                        callback_group=group)
         kf = self.teach_map.keyframes
         if self.teach_map.metric_scale:
             self.pub_scale.publish(Float64(data=float(self.teach_map.metric_scale)))
@@ -206,7 +210,17 @@ class RelocalizerNode(GuardedCallbacks, Node):
         except SchemaError as err:
             self.get_logger().error(f'dropped a semantic map: {err}', throttle_duration_sec=2.0)
             return
-        result = self.stage.on_map(live)
+        if self.config.map_relocalisation == 'inline':
+            self._publish_result(live, self.stage.on_map(live))
+        else:  # its result in _on_relocalised, the poses placed meanwhile
+            self.stage.submit_map(live, self._relocalised.trigger)
+
+    def _on_relocalised(self) -> None:
+        """A background relocalisation is done (``map_relocalisation: background``)."""
+        for live, result in self.stage.collect():
+            self._publish_result(live, result)
+
+    def _publish_result(self, live: SemanticMapMessage, result: RelocalizationResult) -> None:
         if self.stage.warning:
             self.get_logger().error(self.stage.warning, throttle_duration_sec=5.0)
         self.pub_result.publish(String(data=result.to_message(live.stamp_ns).to_json()))

@@ -8,10 +8,18 @@ pipeline and the DDS graph (where a frame's pose comes straight from SLAM and it
 through the detector and the mapper) then place every pose alike. A live map from another SLAM
 map (``extras.slam_map_id``) drops the prior; its ``extras.scale_source`` sets how far the
 repeat -> teach scale may stray from the expected one (:func:`with_scale_prior`).
+
+A live map is relocalised at once (:meth:`LocalizationStage.on_map`) or in a thread of its own
+(:meth:`~LocalizationStage.submit_map`, then :meth:`~LocalizationStage.collect`: the
+relocalizer node's ``map_relocalisation: background``), so that the SLAM poses that arrive
+meanwhile are placed without waiting for it -- with the estimate before it, as the rule above
+places a pose of a frame before that map's.
 """
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -56,6 +64,12 @@ class LocalizationStageConfig:
     transform_tolerance_s: float = field(default=0.1, metadata=param(
         "map -> odom is stamped this long after its pose's instant (AMCL's "
         'transform_tolerance): it stays valid until the next one.', 's', (0.0, 5.0)))
+    map_relocalisation: str = field(default='background', metadata=param(
+        "Where a live map's relocalisation runs: background (a thread of its own; the SLAM "
+        'poses that arrive meanwhile are placed at once with the estimate before it, a map '
+        'that arrives meanwhile waits for it and replaces any older one waiting) or inline '
+        '(before the next message: the result independent of timing, as the in-process '
+        'engine and the lockstep graph run it).', choices=('background', 'inline')))
 
 
 @dataclass(frozen=True)
@@ -95,6 +109,11 @@ class LocalizationStage:
         self.metric = MetricMap(teach.metric_scale, self.config.mount) \
             if teach.metric_scale else None
         self.odometry = OdometryHistory()
+        self._executor: ThreadPoolExecutor | None = None  # submit_map's thread, when used
+        # the map being relocalised in it, and the newest one waiting for it
+        self._job: tuple[SemanticMapMessage, Future[RelocalizationResult]] | None = None
+        self._waiting: SemanticMapMessage | None = None
+        self._done: Callable[[], None] = lambda: None
 
     def set_config(self, config: LocalizationStageConfig) -> None:
         """Live parameters (the robust estimator's thresholds); the next map uses them."""
@@ -112,6 +131,9 @@ class LocalizationStage:
         if map_id == self.slam_map_id:
             return False
         self.slam_map_id = map_id
+        if self._job is not None:  # of the old map: its result would place nothing
+            self._job[1].exception()  # (the relocalizer is reset after it is done with it)
+            self._job = None
         self.relocalizer.reset()
         self.result = None
         self._results.clear()
@@ -120,6 +142,45 @@ class LocalizationStage:
 
     def on_map(self, live: SemanticMapMessage) -> RelocalizationResult:
         """Relocalise the live map (and keep the result for the poses of later frames)."""
+        result = self.relocalizer.update(*self._prepare(live))
+        self._keep(live, result)
+        return result
+
+    def submit_map(self, live: SemanticMapMessage, done: Callable[[], None]) -> None:
+        """Relocalise the live map in a thread of its own, as :meth:`on_map` would; ``done``
+        is called from that thread once there is a result to :meth:`collect`. A map submitted
+        while another is relocalised waits for it, replacing any map waiting before it.
+        Every other method is for the caller's thread alone."""
+        if self._executor is None:
+            self._executor = ThreadPoolExecutor(1, thread_name_prefix='relocalizer')
+        self._waiting, self._done = live, done
+        self._start_waiting()
+
+    def collect(self) -> list[tuple[SemanticMapMessage, RelocalizationResult]]:
+        """The map relocalised in the background and its result, once done (kept as
+        :meth:`on_map` keeps it; a relocalisation that raised raises here); the waiting map,
+        if any, started."""
+        out = []
+        if self._job is not None and self._job[1].done():
+            (live, job), self._job = self._job, None
+            result = job.result()
+            self._keep(live, result)
+            out.append((live, result))
+        self._start_waiting()
+        return out
+
+    def _start_waiting(self) -> None:
+        if self._job is not None or self._waiting is None or self._executor is None:
+            return
+        live, self._waiting = self._waiting, None
+        job = self._executor.submit(self.relocalizer.update, *self._prepare(live))
+        self._job = (live, job)
+        done = self._done
+        job.add_done_callback(lambda _: done())
+
+    def _prepare(self, live: SemanticMapMessage
+                 ) -> tuple[ObjectSet, NDArray[np.float64] | None]:
+        """What the relocalizer is given for ``live`` (its map id, the scale prior set)."""
         self.new_map(live.extras.get('slam_map_id', 0))  # started anew: the prior is void
         source, scale = live.extras.get('scale_source') or 'odometry', live.metric_scale
         self.warning = ''
@@ -128,10 +189,11 @@ class LocalizationStage:
             source, scale = 'odometry', None
         self.relocalizer.config = with_scale_prior(self.config.robust, scale, source,
                                                    self.teach.metric_scale)
-        result = self.relocalizer.update(ObjectSet.from_objects(live.objects), self.keyframes)
+        return ObjectSet.from_objects(live.objects), self.keyframes
+
+    def _keep(self, live: SemanticMapMessage, result: RelocalizationResult) -> None:
         self.result = result
         self._results.append((live.stamp_ns, result))
-        return result
 
     def placed_objects(self, live: SemanticMapMessage) -> NDArray[np.float64] | None:
         """The live map's objects ``(N, 3)`` put in the teach map by the newest estimate (made

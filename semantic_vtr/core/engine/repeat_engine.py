@@ -77,7 +77,8 @@ class RepeatEngine:
         # a frame's work, a keyframe's included, is done before the next (synchronous)
         self.slam = SlamStage(replace(cfg.slam, keyframe_adjustment='inline'), camera)
         self.mapping = MappingStage(cfg.mapping, camera)
-        self.localization = LocalizationStage(teach, cfg.localization)
+        self.localization = LocalizationStage(
+            teach, replace(cfg.localization, map_relocalisation='inline'))
         self.following = FollowingStage(cfg.following)
         # what the relocalizer latches for the follower: the teach scale, route and objects
         self.following.set_teach_scale(teach.metric_scale)
