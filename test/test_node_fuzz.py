@@ -111,6 +111,20 @@ NODES = ['slam_frontend', 'slam_frontend compressed', 'detector', 'detector comp
          'semantic_mapper', 'relocalizer', 'path_follower', 'turtlebot_sim']
 
 
+@pytest.mark.parametrize('name', [n for n in NODES if ' ' not in n])
+def test_publishers_carry_no_event_handlers_and_subscriptions_theirs(name, ros_context,
+                                                                     tmp_path):
+    """GuardedCallbacks: no publisher of a node has rclpy's default event handlers (gone
+    through at each wake of the node); its subscriptions keep theirs, which say when a
+    publisher of incompatible QoS or type appears."""
+    node = _make(name, ros_context, tmp_path)
+    try:
+        assert node.publishers and all(not p.event_handlers for p in node.publishers)
+        assert all(len(s.event_handlers) == 2 for s in node.subscriptions)
+    finally:
+        node.destroy_node()
+
+
 @pytest.mark.parametrize('name', NODES)
 def test_every_subscription_survives_every_malformed_message(name, ros_context, tmp_path):
     node = _make(name, ros_context, tmp_path)

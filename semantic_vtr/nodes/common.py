@@ -14,6 +14,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 import rclpy
 from rclpy.context import Context
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException, ShutdownException, \
     SingleThreadedExecutor
 from rclpy.node import Node
@@ -70,7 +71,20 @@ class GuardedCallbacks:
     and with it the node -- a malformed or latched bad message cannot kill or crash-loop it.
     The messages' own checks (``conversions``, ``core/schemas``) say what is wrong; this is the
     net under them. :meth:`on_callback_error` is the node's fail-safe after such a drop (the
-    follower publishes a zero velocity)."""
+    follower publishes a zero velocity).
+
+    Its publishers are made without rclpy's default event callbacks (unless given others):
+    two event handlers per publisher that rclpy's executor goes through at every wake of the
+    node -- 0.61 against 0.41 ms of Python per message received by a node of 15 publishers and
+    5 subscriptions (docs/benchmarks.md, session 27). What they report, a subscription of
+    incompatible QoS or type, the subscription's own side reports (ours, and by default
+    rclcpp's, RViz's, ``ros2 topic echo``'s); the subscriptions keep theirs."""
+
+    def create_publisher(self, msg_type: Any, topic: str, qos_profile: Any,
+                         **kwargs: Any) -> Any:
+        kwargs.setdefault('event_callbacks', PublisherEventCallbacks(use_default_callbacks=False))
+        return super().create_publisher(  # type: ignore[misc]
+            msg_type, topic, qos_profile, **kwargs)
 
     def create_subscription(self, msg_type: Any, topic: str, callback: Callable[..., Any],
                             *args: Any, **kwargs: Any) -> Any:
