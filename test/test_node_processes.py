@@ -3,6 +3,7 @@ bringup builds them, on the same ROS domain, talking over topics; a node that ca
 raises its error in the bringup's process; one whose process ends is reported by name."""
 from __future__ import annotations
 
+import os
 import time
 
 import pytest
@@ -70,3 +71,38 @@ def test_own_process_names_nodes_of_the_graph_that_can_run_apart(tmp_path, kwarg
     kwargs = {'mode': 'repeat', 'map_path': str(tmp_path / 'm.json'), **kwargs}
     with pytest.raises(ConfigError, match=message):
         GraphSpec(**kwargs)
+
+
+def test_the_real_time_benchmarks_graph_process_is_stopped_over_a_pipe_and_a_kill_is_named():
+    """bench repeat --graph --rtf: the graph's process hears stop on a pipe and answers with
+    its summary; one killed (the OOM killer) is named with its exit code at once, and
+    saying stop to it then does not hang (a multiprocessing.Event's lock could stay held)."""
+    import multiprocessing as mp
+    import signal
+    import sys
+    from pathlib import Path
+    from semantic_vtr.bench.graph_repeat import _send_stop, _summary_of
+    sys.path.insert(0, str(Path(__file__).parent))  # the child imports pipe_child by name
+    from pipe_child import wait_for_stop
+    spawn = mp.get_context('spawn')
+    for kill in (False, True):
+        conn, theirs = spawn.Pipe()
+        child = spawn.Process(target=wait_for_stop, args=(theirs,))
+        child.start()
+        theirs.close()
+        try:
+            if kill:
+                time.sleep(0.5)
+                os.kill(child.pid, signal.SIGKILL)
+                child.join(10.0)
+                t0 = time.monotonic()
+                _send_stop(conn)
+                with pytest.raises(RuntimeError, match='exit code -9'):
+                    _summary_of(conn, child, 30.0)
+                assert time.monotonic() - t0 < 5.0
+            else:
+                _send_stop(conn)
+                assert _summary_of(conn, child, 30.0) == {'graph': {'stopped': True}}
+        finally:
+            child.join(10.0)
+            conn.close()

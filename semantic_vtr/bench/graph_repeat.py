@@ -102,19 +102,63 @@ def use_large_data_profile() -> None:
                           str(config_path('fastdds_large_data.xml')))
 
 
-def _graph_process(spec: GraphSpec, domain_id: int, stop: Any, out: Any) -> None:
-    """The graph's process: the bringup until ``stop`` is set or the repeat is over."""
+class _PipeStop:
+    """``run_graph``'s ``stop`` on a pipe's end: set once the other end has sent anything
+    (or closed). A pipe, not a ``multiprocessing.Event``: a process killed while it read an
+    Event left the Event's lock held, and the other side's ``set()`` hung."""
+
+    def __init__(self, conn: Any) -> None:
+        self._conn, self._set = conn, False
+
+    def is_set(self) -> bool:
+        self._set = self._set or self._conn.poll()
+        return self._set
+
+
+def _graph_process(spec: GraphSpec, domain_id: int, conn: Any) -> None:
+    """The graph's process: the bringup until the parent says stop on ``conn`` or the repeat
+    is over; its summary (or the error that ended it) sent back on ``conn``."""
     import rclpy
     from rclpy.context import Context
     from semantic_vtr.bringup.graph import run_graph
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id)
     try:
-        out.put(run_graph(spec, context=ctx, log=lambda m: None, stop=stop))
+        summary = run_graph(spec, context=ctx, log=lambda m: None, stop=_PipeStop(conn))
     except Exception as err:  # the parent reports it
-        out.put({'error': f'{type(err).__name__}: {err}'})
+        summary = {'error': f'{type(err).__name__}: {err}'}
     finally:
         ctx.try_shutdown()
+    conn.send(summary)
+
+
+def _send_stop(conn: Any) -> None:
+    try:
+        conn.send('stop')
+    except (BrokenPipeError, OSError):  # the graph's process is gone already
+        pass
+
+
+def _summary_of(conn: Any, child: Any, timeout_s: float) -> dict[str, Any]:
+    """The graph process's summary; RuntimeError when it ends without one or takes longer
+    than ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            if conn.poll(0.1):
+                return dict(conn.recv())
+        except (EOFError, OSError):  # its end closed, or reset by its death
+            break
+        if not child.is_alive():
+            try:
+                if not conn.poll():
+                    break
+            except (EOFError, OSError):
+                break
+    child.join(timeout=1.0)
+    raise RuntimeError('the graph process ended without its summary (exit code '
+                       f'{child.exitcode})' if child.exitcode is not None else
+                       f'the graph process sent no summary in {timeout_s:.0f} s')
 
 
 def _percentiles(values: list[float]) -> dict[str, float] | None:
@@ -219,10 +263,11 @@ def realtime_repeat(teach_path: str, spec: RunSpec, system: str,
                     camera_mount=scenario.camera.mount)
     domain = unique_domain_id()
     spawn = mp.get_context('spawn')
-    stop, out = spawn.Event(), spawn.Queue()
+    conn, theirs = spawn.Pipe()
     # not a daemon: the bringup starts the own_process nodes' processes (stopped by ``stop``)
-    child = spawn.Process(target=_graph_process, args=(gspec, domain, stop, out))
+    child = spawn.Process(target=_graph_process, args=(gspec, domain, theirs))
     child.start()
+    theirs.close()  # the child's end: EOF here once the child is gone
     with isolated_context(domain) as ctx:
         observer = GraphObserver(keep_series=True, context=ctx)
         sim_node = TurtlebotSim(start_thread=False, context=ctx,
@@ -255,8 +300,8 @@ def realtime_repeat(teach_path: str, spec: RunSpec, system: str,
             assert sim is not None, 'the simulator did not start'
             sim_node._stop.set()  # noqa: SLF001 (the simulation thread ends here)
             sim_node._thread.join(timeout=10.0)  # noqa: SLF001
-            stop.set()
-            summary = out.get(timeout=60.0)
+            _send_stop(conn)
+            summary = _summary_of(conn, child, 60.0)
             child.join(timeout=30.0)
             if 'error' in summary:
                 raise RuntimeError(f'the graph process failed: {summary["error"]}')
@@ -270,9 +315,10 @@ def realtime_repeat(teach_path: str, spec: RunSpec, system: str,
                           seen.relocalisation, list(sim_node.trajectory), [])
             return res, _graph_block(sim_node, seen, summary, wall, float(control_hz), sim_s)
         finally:
-            stop.set()
+            _send_stop(conn)
             threads.shutdown(timeout_s=2.0)
             observer.destroy_node()
             sim_node.destroy_node()
             if child.is_alive():
                 child.terminate()
+            conn.close()

@@ -102,8 +102,8 @@ class GuardedCallbacks:
 
     def create_guard_condition(self, callback: Callable[..., Any], *args: Any,
                                **kwargs: Any) -> Any:
-        guard = _Guard(self, 'guard condition ' + getattr(callback, '__name__', ''),  # type: ignore[arg-type]
-                       callback, self.on_callback_error)
+        what = 'guard condition ' + getattr(callback, '__name__', '')
+        guard = _Guard(self, what, callback, self.on_callback_error)  # type: ignore[arg-type]
         return super().create_guard_condition(guard, *args, **kwargs)  # type: ignore[misc]
 
     def on_callback_error(self) -> None:
