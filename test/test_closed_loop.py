@@ -71,6 +71,24 @@ def test_short_closed_loop_repeat_ends_at_the_goal(scenario, teach):
     assert res.relocalised_after_s is not None and res.relocalised_after_s < 20.0
 
 
+@pytest.mark.parametrize('system', ['odometry', 'orb_images'])
+def test_the_baselines_run_the_closed_loop(scenario, teach, system):
+    """`bench repeat --systems odometry|orb_images`: a baseline drives the follower from its
+    own poses and its run is scored as the others are (sessions 23-26 crashed here on the
+    engine's SLAM step, which a baseline has not)."""
+    from semantic_vtr.core.follower import FollowerState
+    from semantic_vtr.core.image_relocalization import ImageRelocalizer
+    from semantic_vtr.io.bag_sources import BagStreams
+    goal = taught_route_goals(teach.teach_map.metadata)
+    spec = {r.name: r for r in plan_runs(scenario)}['fwd04']
+    reloc = ImageRelocalizer(BagStreams(TEACH_BAG).camera, teach.image_keyframes)
+    res = run_repeat(scenario, teach.teach_map, make_detector(), spec.start, goal['forward'],
+                     'forward', system=system, max_time_s=3.0, image_reloc=reloc)
+    assert res.duration_s == pytest.approx(3.0, abs=0.2) and res.repeat_map_id == 0
+    assert res.final_state in {s.value for s in FollowerState}, res.to_dict()
+    assert len(res.trajectory) >= 25
+
+
 def test_live_repeat_graph_over_dds_arrives(teach, tmp_path):
     """The bringup, as a user runs it (`semantic-vtr repeat --sim --lockstep`, in a process of
     its own on a private ROS domain): turtlebot_sim + slam_frontend + detector +
@@ -174,6 +192,7 @@ def test_image_relocalisation_baseline_locates_taught_views(teach):
     """The ORB + PnP baseline finds the teach frames' own views again (pose vs the SLAM's)."""
     import cv2
     import numpy as np
+    from semantic_vtr.core.follower import FollowerState
     from semantic_vtr.core.image_relocalization import ImageRelocalizer
     from semantic_vtr.io.bag_sources import BagStreams
     streams = BagStreams(TEACH_BAG)

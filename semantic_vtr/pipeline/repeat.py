@@ -229,6 +229,13 @@ class Loop(Protocol):
     def step(self, now_s: float) -> Command: ...
 
 
+def _slam_map_id(loop: Any) -> int:
+    """The SLAM map of the loop's last frame (0: none yet, or a baseline, which has no SLAM
+    step)."""
+    last = getattr(loop, 'last', None)
+    return 0 if last is None else int(last.map_id)
+
+
 def _hand_on_odometry(sim: Simulator, loop: Loop) -> None:
     for sample in sim.pop_odometry():
         loop.on_odometry(sample.stamp_ns, *sample.pose)
@@ -311,8 +318,7 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
             T = None if loop.last is None else loop.last.frame.T_map_cam
             events.append(RelocalisationEvent(frame.stamp_ns / 1e9 - t0, result,
                                               None if T is None else T.copy(),
-                                              frame.true_pose,
-                                              0 if loop.last is None else loop.last.map_id,
+                                              frame.true_pose, _slam_map_id(loop),
                                               loop.live, loop.localization.keyframes))
         last_result = result
         if cmd.state in (FollowerState.ARRIVED, FollowerState.GAVE_UP):
@@ -331,5 +337,5 @@ def run_repeat(scenario: Scenario, teach: TeachMap, detector: Detector,
                         frame_ms, sim.contact_events, closest,
                         contacts_away_from_start=sim.contacts_beyond(start[:2], NEAR_START_M),
                         relocalisations=events, repeat_map=repeat_map,
-                        repeat_map_id=0 if loop.last is None else loop.last.map_id,
+                        repeat_map_id=_slam_map_id(loop),
                         localization=cfg.localization if trace else None)
