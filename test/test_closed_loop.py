@@ -192,7 +192,6 @@ def test_image_relocalisation_baseline_locates_taught_views(teach):
     """The ORB + PnP baseline finds the teach frames' own views again (pose vs the SLAM's)."""
     import cv2
     import numpy as np
-    from semantic_vtr.core.follower import FollowerState
     from semantic_vtr.core.image_relocalization import ImageRelocalizer
     from semantic_vtr.io.bag_sources import BagStreams
     streams = BagStreams(TEACH_BAG)
