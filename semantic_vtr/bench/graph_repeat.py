@@ -147,14 +147,10 @@ def _summary_of(conn: Any, child: Any, timeout_s: float) -> dict[str, Any]:
         try:
             if conn.poll(0.1):
                 return dict(conn.recv())
+            if not child.is_alive() and not conn.poll():
+                break
         except (EOFError, OSError):  # its end closed, or reset by its death
             break
-        if not child.is_alive():
-            try:
-                if not conn.poll():
-                    break
-            except (EOFError, OSError):
-                break
     child.join(timeout=1.0)
     raise RuntimeError('the graph process ended without its summary (exit code '
                        f'{child.exitcode})' if child.exitcode is not None else
