@@ -27,6 +27,7 @@ path_follower:
     bump_max: 8                 # at this many presses the repeat ends (GAVE_UP: blocked)
     object_clearance_m: 0.6     # the pursuit passes the teach map's objects (vtr/teach_objects) this far from their centres (0: off)
     control_hz: 20.0
+    wait_for_tick: false        # true: what arrives at the last step's clock reading waits for the next tick (lockstep)
     min_confidence: 0.5         # a RELOCALISED fix of lower confidence (vtr/relocalization) is not acted on
     # the camera on the base (the same in every node's file)
     camera_forward_m: 0.10

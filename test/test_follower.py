@@ -288,6 +288,52 @@ def test_node_publishes_zero_until_relocalised_and_on_stop(ros_context):
                     FollowerState.STOPPED]
 
 
+@pytest.mark.parametrize('wait_for_tick', [False, True])
+def test_node_on_simulated_time_acts_at_the_clocks_next_step(ros_context, wait_for_tick):
+    """Simulated time moves in physics steps: a stop that arrives at the clock reading of the
+    last step is acted on at the clock's next step, not at the next control tick (with
+    wait_for_tick, as lockstep runs it, at the tick alone)."""
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Bool
+
+    from semantic_vtr import conversions as cv
+    from semantic_vtr.nodes.path_follower import PathFollowerNode
+    from semantic_vtr.testing import GraphRunner, TopicCollector
+    with GraphRunner(ros_context) as runner:
+        node = runner.add(PathFollowerNode(context=ros_context, parameter_overrides=[
+            Parameter('use_sim_time', value=True),
+            Parameter('wait_for_tick', value=wait_for_tick)]))
+        out = runner.add(TopicCollector({'cmd_vel': 'geometry_msgs/msg/Twist'},
+                                        context=ros_context))
+        clock = runner.add(Node('clock_source', context=ros_context))
+        pub = clock.create_publisher(Clock, '/clock', 10)
+
+        def clock_to(t_s: float) -> None:
+            pub.publish(Clock(clock=cv.ns_to_stamp(int(t_s * 1e9))))
+            assert runner.spin_until(
+                lambda: node.get_clock().now().nanoseconds == int(t_s * 1e9), 5.0)
+        node.timer.cancel()  # no control ticks: the steps below are the only ones
+        _give_l_path(node)
+        clock_to(1.0)
+        node.tick()  # a step at 1.0 s
+        assert runner.spin_until(lambda: out.count('cmd_vel') == 1, 5.0)
+        node._on_stop(Bool(data=True))  # at the same clock reading: not a new step yet
+        runner.spin_for(0.2)
+        assert out.count('cmd_vel') == 1 and node.core.state != FollowerState.STOPPED
+        clock_to(1.01)
+        if wait_for_tick:
+            runner.spin_for(0.2)
+            assert out.count('cmd_vel') == 1  # the next tick acts on it
+        else:
+            assert runner.spin_until(lambda: out.count('cmd_vel') == 2, 5.0)
+            assert node.core.state == FollowerState.STOPPED
+            clock_to(1.02)
+            runner.spin_for(0.2)
+            assert out.count('cmd_vel') == 2  # once: nothing waited at 1.01 s
+
+
 def _give_l_path(node) -> None:
     """The L route on ``vtr/teach_path``, as the relocaliser sends it."""
     from semantic_vtr import conversions as cv

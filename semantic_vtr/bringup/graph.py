@@ -188,7 +188,9 @@ def _node_overrides(spec: GraphSpec, name: str) -> dict[str, Any]:
         'semantic_mapper': {'mode': spec.mode, 'map_path': spec.map_path},
         'relocalizer': {'teach_map': spec.map_path, 'method': spec.reloc_method,
                         **({'map_relocalisation': 'inline'} if spec.lockstep else {})},
-        'path_follower': {'direction': spec.direction, 'controller': spec.controller},
+        # ... and the follower acts at its ticks alone, as the in-process engine
+        'path_follower': {'direction': spec.direction, 'controller': spec.controller,
+                          **({'wait_for_tick': True} if spec.lockstep else {})},
     }.get(name, {})
 
 

@@ -17,8 +17,8 @@ kobuki_ros's ``sensors/core`` has them: 1 right, 2 centre, 4 left; a press makes
 and turn away), ``odom`` (nav_msgs/Odometry: each control step carries the pose from its image's
 instant to its own by the wheel odometry since) and ``vtr/stop`` (std_msgs/Bool, an operator's
 stop). A ``control_hz`` timer on the node clock (sim time with ``use_sim_time``), and each new
-pose, relocalisation state or stop at once (where the clock has moved since the last step),
-publish ``cmd_vel`` (geometry_msgs/Twist; remap to ``commands/velocity`` for kobuki_ros),
+pose, relocalisation state or stop at once (where the clock has moved since the last step; else
+at its next step, or with ``wait_for_tick`` at the next tick), publish ``cmd_vel`` (geometry_msgs/Twist; remap to ``commands/velocity`` for kobuki_ros),
 ``vtr/goal`` (PoseStamped) and ``vtr/status`` (DiagnosticArray with the state and the reason).
 Zero velocity whenever the pose is stale or stamped in the future, an input is NaN or cannot be
 read (until the next good pose), or the stop is set; SLAM not tracking or the relocalisation not
@@ -33,6 +33,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseArray, PoseStamped, Twist
 from nav_msgs.msg import Odometry, Path
 import numpy as np
+from rclpy.clock import JumpThreshold
+from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import Range
 from std_msgs.msg import Bool, Float64, String, UInt8
@@ -81,6 +83,12 @@ class PathFollowerNode(GuardedCallbacks, Node):
         self.create_subscription(UInt8, 'bumper', self._on_bumper, reliable_qos())
         self.create_subscription(Bool, 'vtr/stop', self._on_stop, reliable_qos())
         self.timer = self.create_timer(1.0 / self.config.control_hz, self.tick)
+        # on simulated time: what came at the clock reading of the last step, at the next one
+        self._waiting = False
+        self._clock_steps = None if self.config.wait_for_tick else \
+            self.get_clock().create_jump_callback(
+                JumpThreshold(min_forward=Duration(nanoseconds=1), min_backward=None,
+                              on_clock_change=False), post_callback=self._on_clock_step)
 
     @property
     def core(self) -> Any:
@@ -155,8 +163,16 @@ class PathFollowerNode(GuardedCallbacks, Node):
 
     def _act_now(self) -> None:
         """A new pose, relocalisation state or stop is acted on at once, not at the next
-        tick, when the clock has moved since the last step (FollowingStage.due)."""
+        tick, when the clock has moved since the last step (FollowingStage.due); else at the
+        clock's next step (or with ``wait_for_tick`` at the next tick)."""
         if self.stage.due(self.get_clock().now().nanoseconds / 1e9):
+            self.tick()
+        else:
+            self._waiting = self._clock_steps is not None
+
+    def _on_clock_step(self, _jump: Any) -> None:
+        """The clock moved (simulated time: a /clock message)."""
+        if self._waiting:
             self.tick()
 
     def on_callback_error(self) -> None:
@@ -166,6 +182,7 @@ class PathFollowerNode(GuardedCallbacks, Node):
         self.pub_cmd.publish(Twist())
 
     def tick(self) -> None:
+        self._waiting = False
         now = self.get_clock().now()
         c = self.stage.step(now.nanoseconds / 1e9)
         twist = Twist()

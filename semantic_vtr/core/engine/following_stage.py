@@ -44,6 +44,14 @@ class FollowingStageConfig:
     control_hz: float = field(default=20.0, metadata=param(
         'Control rate (cmd_vel, on the node clock: simulated time with use_sim_time).', 'Hz',
         (1.0, 100.0)))
+    # simulated time moves in physics steps (10 ms): at real time one pose in eight reached
+    # the node at the clock reading of its last step and waited for the next tick, 36 ms on
+    # median (fwd04, session 28)
+    wait_for_tick: bool = field(default=False, metadata=param(
+        'A pose, relocalisation state or stop that arrives at the clock reading of the last '
+        'step (simulated time moves in steps) waits for the next control tick (true: the '
+        'lockstep graph, whose clock stands while a frame is consumed, as the in-process '
+        "engine) or is acted on at the clock's next step (false)."))
     min_confidence: float = field(default=0.5, metadata=param(
         "A RELOCALISED fix whose confidence (vtr/relocalization: the probability that no chance "
         'alignment explains its objects) is below this is not acted on: the follower stops and '
