@@ -18,10 +18,11 @@ and turn away), ``odom`` (nav_msgs/Odometry: each control step carries the pose 
 instant to its own by the wheel odometry since) and ``vtr/stop`` (std_msgs/Bool, an operator's
 stop). A ``control_hz`` timer on the node clock (sim time with ``use_sim_time``), and each new
 pose, relocalisation state or stop at once (where the clock has moved since the last step; else
-at its next step, or with ``wait_for_tick`` at the next tick), publish ``cmd_vel`` (geometry_msgs/Twist; remap to ``commands/velocity`` for kobuki_ros),
-``vtr/goal`` (PoseStamped) and ``vtr/status`` (DiagnosticArray with the state and the reason).
-Zero velocity whenever the pose is stale or stamped in the future, an input is NaN or cannot be
-read (until the next good pose), or the stop is set; SLAM not tracking or the relocalisation not
+at its next step, or with ``wait_for_tick`` at the next tick), publish ``cmd_vel``
+(geometry_msgs/Twist; remap to ``commands/velocity`` for kobuki_ros), ``vtr/goal`` (PoseStamped)
+and ``vtr/status`` (DiagnosticArray with the state and the reason). Zero velocity whenever the
+pose is stale or stamped in the future, an input is NaN or cannot be read (until the next good
+pose), or the stop is set; SLAM not tracking or the relocalisation not
 RELOCALISED stop it at once, then the bounded slow search. Speed and turn limits, tolerances and
 thresholds may be set while it runs (``ros2 param set``); the others are fixed at start-up.
 """
