@@ -332,6 +332,11 @@ def test_node_on_simulated_time_acts_at_the_clocks_next_step(ros_context, wait_f
             clock_to(1.02)
             runner.spin_for(0.2)
             assert out.count('cmd_vel') == 2  # once: nothing waited at 1.01 s
+            # a clock step callback that raises is guarded as any callback: the robot stops
+            handle = node.create_clock_step_callback(lambda _jump: 1 / 0)
+            clock_to(1.03)
+            assert runner.spin_until(lambda: out.count('cmd_vel') == 3, 5.0)
+            assert out.on('cmd_vel')[-1].linear.x == 0.0 and handle is not None
 
 
 def _give_l_path(node) -> None:

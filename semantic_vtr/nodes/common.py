@@ -13,7 +13,9 @@ from typing import Any, TypeVar
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
+from rclpy.clock import JumpThreshold
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException, ShutdownException, \
     SingleThreadedExecutor
@@ -66,12 +68,12 @@ class _Guard:
 
 class GuardedCallbacks:
     """Mixed into a node class before ``Node`` (or ``LifecycleNode``): every subscription
-    callback and timer it creates is wrapped so that an exception drops that message (or that
-    tick) with a throttled error line naming the topic, instead of ending the executor's spin
-    and with it the node -- a malformed or latched bad message cannot kill or crash-loop it.
-    The messages' own checks (``conversions``, ``core/schemas``) say what is wrong; this is the
-    net under them. :meth:`on_callback_error` is the node's fail-safe after such a drop (the
-    follower publishes a zero velocity).
+    callback, timer, guard condition and clock step callback it creates is wrapped so that an
+    exception drops that message (or that tick) with a throttled error line naming the topic,
+    instead of ending the executor's spin and with it the node -- a malformed or latched bad
+    message cannot kill or crash-loop it. The messages' own checks (``conversions``,
+    ``core/schemas``) say what is wrong; this is the net under them. :meth:`on_callback_error`
+    is the node's fail-safe after such a drop (the follower publishes a zero velocity).
 
     Its publishers are made without rclpy's default event callbacks (unless given others):
     two event handlers per publisher that rclpy's executor goes through at every wake of the
@@ -105,6 +107,16 @@ class GuardedCallbacks:
         what = 'guard condition ' + getattr(callback, '__name__', '')
         guard = _Guard(self, what, callback, self.on_callback_error)  # type: ignore[arg-type]
         return super().create_guard_condition(guard, *args, **kwargs)  # type: ignore[misc]
+
+    def create_clock_step_callback(self, callback: Callable[[Any], None]) -> Any:
+        """``callback(jump)`` at each forward step of the node's clock (simulated time: each
+        ``/clock`` message; the system clock makes none), guarded as the others; keep the
+        handle it returns (the callback goes with it)."""
+        what = 'clock step ' + getattr(callback, '__name__', '')
+        guard = _Guard(self, what, callback, self.on_callback_error)  # type: ignore[arg-type]
+        return self.get_clock().create_jump_callback(  # type: ignore[attr-defined]
+            JumpThreshold(min_forward=Duration(nanoseconds=1), min_backward=None,
+                          on_clock_change=False), post_callback=guard)
 
     def on_callback_error(self) -> None:
         """After a dropped message or tick (default: nothing more)."""

@@ -34,8 +34,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseArray, PoseStamped, Twist
 from nav_msgs.msg import Odometry, Path
 import numpy as np
-from rclpy.clock import JumpThreshold
-from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import Range
 from std_msgs.msg import Bool, Float64, String, UInt8
@@ -87,9 +85,7 @@ class PathFollowerNode(GuardedCallbacks, Node):
         # on simulated time: what came at the clock reading of the last step, at the next one
         self._waiting = False
         self._clock_steps = None if self.config.wait_for_tick else \
-            self.get_clock().create_jump_callback(
-                JumpThreshold(min_forward=Duration(nanoseconds=1), min_backward=None,
-                              on_clock_change=False), post_callback=self._on_clock_step)
+            self.create_clock_step_callback(self._on_clock_step)
 
     @property
     def core(self) -> Any:
