@@ -22,9 +22,9 @@ at its next step, or with ``wait_for_tick`` at the next tick), publish ``cmd_vel
 (geometry_msgs/Twist; remap to ``commands/velocity`` for kobuki_ros), ``vtr/goal`` (PoseStamped)
 and ``vtr/status`` (DiagnosticArray with the state and the reason). Zero velocity whenever the
 pose is stale or stamped in the future, an input is NaN or cannot be read (until the next good
-pose), or the stop is set; SLAM not tracking or the relocalisation not
-RELOCALISED stop it at once, then the bounded slow search. Speed and turn limits, tolerances and
-thresholds may be set while it runs (``ros2 param set``); the others are fixed at start-up.
+pose), or the stop is set; SLAM not tracking or the relocalisation not RELOCALISED stop it at
+once, then the bounded slow search. Speed and turn limits, tolerances and thresholds may be set
+while it runs (``ros2 param set``); the others are fixed at start-up.
 """
 from __future__ import annotations
 
