@@ -73,6 +73,26 @@ def test_own_process_names_nodes_of_the_graph_that_can_run_apart(tmp_path, kwarg
         GraphSpec(**kwargs)
 
 
+def test_slam_runs_apart_by_default_where_the_graph_runs_free(tmp_path):
+    """The bringup's default (DEFAULT_OWN_PROCESS): SLAM in a process of its own in a
+    free-running graph, teach or repeat, robot or simulator; every node in one process in
+    lockstep or where the spec says so (``--own-process`` with no node); ``--help`` names it."""
+    import argparse
+    from semantic_vtr.bringup.graph import DEFAULT_OWN_PROCESS
+    from semantic_vtr.cli.teach_cmd import add_own_process_argument
+    m = str(tmp_path / 'm.json')
+    assert DEFAULT_OWN_PROCESS == ('slam_frontend',)
+    assert GraphSpec('repeat', m).own_process == DEFAULT_OWN_PROCESS
+    assert GraphSpec('teach', m, sim_start='teach').own_process == DEFAULT_OWN_PROCESS
+    assert GraphSpec('repeat', m, sim_start='fwd04', lockstep=True).own_process == ()
+    assert GraphSpec('repeat', m, own_process=()).own_process == ()
+    parser = argparse.ArgumentParser()
+    add_own_process_argument(parser)
+    assert parser.parse_args([]).own_process is None
+    assert parser.parse_args(['--own-process']).own_process == []
+    assert all(n in parser.format_help() for n in DEFAULT_OWN_PROCESS)
+
+
 def test_the_real_time_benchmarks_graph_process_is_stopped_over_a_pipe_and_a_kill_is_named():
     """bench repeat --graph --rtf: the graph's process hears stop on a pipe and answers with
     its summary; one killed (the OOM killer) is named with its exit code at once, and

@@ -34,7 +34,7 @@ GRAPH_SYSTEMS = tuple(REPEAT_SYSTEMS)  # the systems the node graph runs
 
 def graph_spec(teach_path: str, spec: RunSpec, system: str, scenario: str,
                lockstep: bool, real_time_factor: float = 1.0,
-               own_process: tuple[str, ...] = ()) -> GraphSpec:
+               own_process: tuple[str, ...] | None = None) -> GraphSpec:
     """The bringup's repeat graph for one protocol run of ``system`` (``own_process``: these
     nodes each in a process of its own)."""
     if system not in REPEAT_SYSTEMS:
@@ -241,7 +241,7 @@ def _graph_block(sim: Any, seen: Any, child: dict[str, Any], wall_s: float, cont
 
 def realtime_repeat(teach_path: str, spec: RunSpec, system: str,
                     goal: tuple[float, float, float], scenario: Any, rtf: float = 1.0,
-                    max_time_s: float = 120.0, own_process: tuple[str, ...] = ()
+                    max_time_s: float = 120.0, own_process: tuple[str, ...] | None = None
                     ) -> tuple[RepeatResult, dict[str, Any]]:
     """One repeat with the graph in a process of its own (the bringup's; ``own_process``:
     these nodes each in one more) and the simulator free-running here at ``rtf`` x real time;

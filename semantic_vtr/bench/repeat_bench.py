@@ -123,7 +123,7 @@ def _graph_summary(blocks: list[dict[str, Any]]) -> dict[str, Any]:
 def repeat_systems(sc: Scenario, teach_run: TeachRun, teach_bag: Path,
                    specs: Iterable[RunSpec], systems: Iterable[str], max_time_s: float,
                    graph: str | None = None, teach_path: str = '', rtf: float = 1.0,
-                   trace: bool = False, own_process: tuple[str, ...] = ()
+                   trace: bool = False, own_process: tuple[str, ...] | None = None
                    ) -> Iterator[tuple[RunSpec, str, RepeatResult]]:
     """Closed-loop repeats of each system from each start against the teach run of
     ``teach_bag`` (built with ``image_features_every`` for the image baseline), yielded one by
@@ -259,7 +259,7 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
         log: Any = None, graph: str | None = None, rtf: float = 1.0,
         against: dict[str, Any] | None = None, teach_tiles: int | None = None,
         trace: bool = False, record_reloc: str | None = None,
-        own_process: tuple[str, ...] = ()) -> dict[str, Any]:
+        own_process: tuple[str, ...] | None = None) -> dict[str, Any]:
     """Closed-loop repeats of every system from the protocol's starts (``full``), the given
     ``starts``, or by default one forward and one backward start; each run for at most
     ``max_time_s`` of simulated time (default :func:`repeat_time_limit_s`); the teach map

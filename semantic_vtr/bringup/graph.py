@@ -68,6 +68,13 @@ def mount_overrides(mount: CameraMount) -> dict[str, Any]:
     return ros_values(mount)
 
 
+# the nodes a free-running graph runs each in a process of its own unless its spec names
+# others: SLAM's frame callback, sharing one process's GIL with the detector, the mapper and
+# the relocaliser, took ten times its time alone there; apart, its p99 from the image halved
+# and image -> cmd_vel's with it, for ~140 MB (docs/benchmarks.md, sessions 28 and 29)
+DEFAULT_OWN_PROCESS = ('slam_frontend',)
+
+
 @dataclass
 class GraphSpec:
     mode: str  # 'teach' | 'repeat'
@@ -90,8 +97,9 @@ class GraphSpec:
     record: str = ''  # an .mcap file: bag_recorder records the graph's topics into it
     params_file: str = ''  # a ROS 2 parameters file over config/<node>.yaml (every node)
     # nodes that run each in a process of their own (bringup/processes.py), the others in the
-    # bringup's; not the simulator, not in lockstep (one thread steps the graph there)
-    own_process: tuple[str, ...] = ()
+    # bringup's; not the simulator, not in lockstep (one thread steps the graph there).
+    # None: DEFAULT_OWN_PROCESS where the graph has them and runs free, () in lockstep
+    own_process: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in ('teach', 'repeat'):
@@ -101,11 +109,14 @@ class GraphSpec:
                               f'{self.direction!r}')
         if self.lockstep and self.sim_start is None:
             raise ConfigError('lockstep needs the simulator (a sim start)')
+        separable = set(graph_nodes(self)) - {'turtlebot_sim'}
+        if self.own_process is None:
+            self.own_process = () if self.lockstep else \
+                tuple(n for n in DEFAULT_OWN_PROCESS if n in separable)
         self.own_process = tuple(self.own_process)
         if self.own_process and self.lockstep:
             raise ConfigError('in lockstep every node runs in the bringup\'s process '
                               '(own_process must be empty)')
-        separable = set(graph_nodes(self)) - {'turtlebot_sim'}
         unknown = sorted(set(self.own_process) - separable)
         if unknown:
             raise ConfigError(f'own_process: {unknown} is no node of the {self.mode} graph '

@@ -10,7 +10,7 @@ import sys
 from typing import Any, Callable
 
 from semantic_vtr.cli.argtypes import positive_float
-from semantic_vtr.cli.teach_cmd import add_own_process_argument
+from semantic_vtr.cli.teach_cmd import add_own_process_argument, own_process_of
 
 BENCHES: dict[str, str] = {
     'sim': 'render rates and the real detector recall on rendered views',
@@ -147,12 +147,12 @@ def _repeat(args: argparse.Namespace) -> dict[str, Any]:
                                        rtf=args.rtf or 1.0, teach_tiles=args.teach_tiles,
                                        changes=tuple(c for c in args.changes.split(',') if c),
                                        trace=args.trace, record_reloc=args.record_reloc,
-                                       own_process=tuple(args.own_process))
+                                       own_process=own_process_of(args))
     return repeat_bench.run(load_scenario(resolve_scenario(args.scenario)), full=args.full,
                             systems=systems, starts=args.starts, log=log, graph=graph,
                             rtf=args.rtf or 1.0, against=_load_json(args.against),
                             teach_tiles=args.teach_tiles, trace=args.trace,
-                            record_reloc=args.record_reloc, own_process=tuple(args.own_process))
+                            record_reloc=args.record_reloc, own_process=own_process_of(args))
 
 
 def _load_json(path: str | None) -> dict[str, Any] | None:

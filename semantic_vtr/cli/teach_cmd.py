@@ -63,10 +63,17 @@ def add_live_arguments(parser: argparse.ArgumentParser) -> None:
 def add_own_process_argument(parser: argparse._ActionsContainer) -> None:
     """``--own-process NODE...``: these nodes each in a process of its own (checked by
     ``GraphSpec``: a ConfigError names a node the graph has not)."""
-    parser.add_argument('--own-process', nargs='*', default=[], metavar='NODE',
+    parser.add_argument('--own-process', nargs='*', default=None, metavar='NODE',
                         help='run these nodes each in a process of its own beside the '
                              "bringup's (not in lockstep), e.g. path_follower slam_frontend: "
-                             'a node alone waits for no other\'s Python')
+                             "a node alone waits for no other's Python (default: the "
+                             "bringup's DEFAULT_OWN_PROCESS, slam_frontend; with no NODE, "
+                             "every node in the bringup's process)")
+
+
+def own_process_of(args: argparse.Namespace) -> tuple[str, ...] | None:
+    """``--own-process``'s nodes (None: not given, the bringup's default)."""
+    return None if args.own_process is None else tuple(args.own_process)
 
 
 def remappings(items: list[str]) -> dict[str, str]:
@@ -100,7 +107,7 @@ def run_live(args: argparse.Namespace, spec_kwargs: dict[str, object]) -> int:
                      model_path=args.model or '', cmd_vel_topic=args.cmd_vel,
                      remap=remappings(args.remap), lockstep=args.lockstep,
                      params_file=args.params_file, record=args.record,
-                     own_process=tuple(args.own_process),
+                     own_process=own_process_of(args),
                      **spec_kwargs)  # type: ignore[arg-type]
     rclpy.init()
     try:
