@@ -105,3 +105,63 @@ def test_a_nodes_cpu_time_counts_the_threads_named_after_it(ros_context):
         busy.destroy_node()
         idle.destroy_node()
     assert set(cpu) == {'busy', 'idle'} and cpu['busy'] >= 0.2 > cpu['idle'], cpu
+
+
+# a node's main() as ``ros2 run`` starts it (run_node), in a process of its own: an idle
+# node, or one whose timer fails; ``NO_WAKE``: rclpy's signal handlers left out, so that no
+# guard condition wakes a wait on SIGINT (the lost wake seen once under load)
+_MAIN = '''
+import functools, sys, rclpy
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from semantic_vtr.nodes.common import run_node
+if sys.argv[1] == 'NO_WAKE':
+    rclpy.init = functools.partial(rclpy.init, signal_handler_options=SignalHandlerOptions.NO)
+
+def make():
+    node = Node('main_under_test')
+    if sys.argv[2] == 'fail':
+        node.create_timer(0.05, lambda: 1 / 0)
+    print('up', flush=True)
+    return node
+
+run_node(make)
+'''
+
+
+def _main(how: str, node: str, env: dict[str, str]):
+    import subprocess
+    import sys
+    return subprocess.Popen([sys.executable, '-c', _MAIN, how, node], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+@pytest.mark.parametrize('how', ['rclpy_handlers', 'NO_WAKE'])
+def test_a_nodes_main_ends_at_once_on_sigint_whatever_wakes_its_wait(how):
+    """An idle node (nothing ever wakes its executor): SIGINT ends its main() within
+    seconds, exit 0, also where rclpy's signal handling wakes nothing."""
+    import os
+    import signal
+    from semantic_vtr.bringup.replay import unique_domain_id
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id())}
+    proc = _main(how, 'idle', env)
+    try:
+        assert proc.stdout.readline().strip() == 'up'
+        time.sleep(1.0)  # spinning, in the executor's wait
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=15)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, out
+
+
+def test_a_nodes_main_exits_1_when_a_callback_fails():
+    import os
+    from semantic_vtr.bringup.replay import unique_domain_id
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id())}
+    proc = _main('rclpy_handlers', 'fail', env)
+    try:
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 1 and 'ZeroDivisionError' in out, out

@@ -363,7 +363,13 @@ class NodeThreads:
 
 
 def run_node(factory: Callable[[], Node | Sequence[Node]], args: list[str] | None = None) -> None:
-    """The Jazzy ``main()`` body: init, spin until Ctrl-C or shutdown, clean up."""
+    """The Jazzy ``main()`` body: init, spin until Ctrl-C or shutdown, clean up; exit 1 when
+    the nodes cannot be made or a callback failed.
+
+    The nodes spin on threads of their own while the main thread waits in Python, so that
+    Ctrl-C's KeyboardInterrupt is raised at once: a main thread in ``rclpy.spin`` blocks in
+    rcl's wait, which only rclpy's signal guard condition wakes -- once, under load, that
+    wake was lost and the detector ran on until a second SIGINT."""
     from semantic_vtr.errors import SemanticVtrError
     rclpy.init(args=args)
     nodes: list[Node] = []
@@ -375,12 +381,8 @@ def run_node(factory: Callable[[], Node | Sequence[Node]], args: list[str] | Non
             rclpy.logging.get_logger('semantic_vtr').fatal(str(err))
             raise SystemExit(1) from err
         nodes = list(made) if isinstance(made, Sequence) else [made]
-        if len(nodes) > 1:
-            threads = NodeThreads(nodes).start()
-            threads.wait()
-        else:
-            apply_niceness(nodes[0])
-            rclpy.spin(nodes[0])
+        threads = NodeThreads(nodes).start()
+        threads.wait()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -389,3 +391,5 @@ def run_node(factory: Callable[[], Node | Sequence[Node]], args: list[str] | Non
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
+    if threads is not None and threads.errors:
+        raise SystemExit(1)  # the failed callback is logged by its thread
