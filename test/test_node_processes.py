@@ -126,3 +126,26 @@ def test_the_real_time_benchmarks_graph_process_is_stopped_over_a_pipe_and_a_kil
         finally:
             child.join(10.0)
             conn.close()
+
+
+def test_camera_images_reach_a_node_in_its_own_process():
+    """The bringup's process prepared as `semantic-vtr teach|repeat` prepares it (the Fast DDS
+    profile for large data, before rclpy.init): 640x360 bgr8 images, larger than Fast DDS's
+    default shared-memory segment, reach a node apart (without it, over UDP, most were lost:
+    a live teach run with SLAM apart kept 3 keyframes of 50)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+    from semantic_vtr.bringup.processes import PROFILE_VARIABLE
+    from semantic_vtr.bringup.replay import unique_domain_id
+    from semantic_vtr.core.detector import default_model_path
+    model = default_model_path()
+    if not model.is_file():
+        pytest.skip(f'detector model {model} not present (../shared/models)')
+    env = {k: v for k, v in os.environ.items() if k != PROFILE_VARIABLE}
+    env['ROS_DOMAIN_ID'] = str(unique_domain_id())
+    child = Path(__file__).parent / 'images_apart_child.py'
+    out = subprocess.run([sys.executable, str(child), str(model), '20'], env=env,
+                         capture_output=True, text=True, timeout=240)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert int(out.stdout.split()[-1]) >= 18, out.stdout + out.stderr[-2000:]

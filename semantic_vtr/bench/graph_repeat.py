@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from semantic_vtr.bringup.graph import GraphSpec
+from semantic_vtr.bringup.processes import use_large_data_profile
 from semantic_vtr.bringup.lockstep import LockstepGraph
 from semantic_vtr.bringup.replay import isolated_context
 from semantic_vtr.core.engine import REPEAT_SYSTEMS
@@ -26,8 +27,7 @@ from semantic_vtr.core.geometry import wrap_angle
 from semantic_vtr.io.sim_recorder import RunSpec
 from semantic_vtr.pipeline.repeat import NEAR_START_M, RepeatResult
 
-__all__ = ['GRAPH_SYSTEMS', 'graph_spec', 'lockstep_repeat', 'realtime_repeat',
-           'use_large_data_profile']
+__all__ = ['GRAPH_SYSTEMS', 'graph_spec', 'lockstep_repeat', 'realtime_repeat']
 
 GRAPH_SYSTEMS = tuple(REPEAT_SYSTEMS)  # the systems the node graph runs
 
@@ -90,16 +90,6 @@ def lockstep_repeat(teach_path: str, spec: RunSpec, system: str, goal: tuple[flo
                            seen.relocalisation, traj, frame_ms)
         finally:
             graph.close()
-
-
-def use_large_data_profile() -> None:
-    """Camera images between this process and the graph's in shared memory (Fast DDS reads
-    the profile when the process's first participant is made): ``config/fastdds_large_data.xml``
-    unless a profile is set already."""
-    import os
-    from semantic_vtr.share import config_path
-    os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE',
-                          str(config_path('fastdds_large_data.xml')))
 
 
 class _PipeStop:

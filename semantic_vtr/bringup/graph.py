@@ -34,7 +34,7 @@ from semantic_vtr.errors import ConfigError, MapFormatError
 from semantic_vtr.io.playback import PlaybackConfig
 from semantic_vtr.io.recording import RecordConfig
 from semantic_vtr.bringup.observer import GraphObserver, Observed
-from semantic_vtr.bringup.processes import domain_of, NodeProcesses
+from semantic_vtr.bringup.processes import domain_of, large_data_profile_set, NodeProcesses
 from semantic_vtr.nodes.common import NodeThreads
 from semantic_vtr.sim.scenario import load_scenario, resolve_scenario, taught_route_goals
 from semantic_vtr.sim.simulator import SimNodeConfig
@@ -323,6 +323,10 @@ def start_recorder(spec: GraphSpec, context: Context | None, log: Callable[[str]
 def _run_free(spec: GraphSpec, timeout_s: float | None, context: Context | None,
               log: Callable[[str], None], stop: Any) -> dict[str, Any]:
     spec = with_mount(spec)
+    if spec.own_process and not large_data_profile_set():
+        log(f'warning: {", ".join(spec.own_process)} in processes of their own without a Fast '
+            'DDS profile for large data: camera images between processes go over UDP and are '
+            'mostly lost (processes.use_large_data_profile before rclpy.init)')
     apart = NodeProcesses(spec, spec.own_process, domain_of(context)).start() \
         if spec.own_process else None
     try:

@@ -19,7 +19,11 @@ from rclpy.context import Context
 
 from semantic_vtr import errors as vtr_errors
 
-__all__ = ['NodeProcesses', 'domain_of']
+__all__ = ['NodeProcesses', 'domain_of', 'use_large_data_profile', 'large_data_profile_set']
+
+# the variable through which Fast DDS reads an XML profile when a process's first
+# participant is made (rclpy.init of its first context)
+PROFILE_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 
 # how long a node's process may take to start and build its node (imports, model loading) [s]
 START_TIMEOUT_S = 120.0
@@ -29,6 +33,22 @@ def domain_of(context: Context | None) -> int:
     """The ROS domain of ``context`` (None: rclpy's default context)."""
     from rclpy.utilities import get_default_context
     return (context or get_default_context()).get_domain_id()
+
+
+def use_large_data_profile() -> None:
+    """Camera images between this process and others in shared memory: Fast DDS's default
+    segment (512 KB) is smaller than a 640x360 bgr8 image, which then goes over UDP in
+    fragments and is mostly lost (``config/fastdds_large_data.xml`` says how much). Sets
+    ``config/fastdds_large_data.xml`` as the profile unless one is set already; call it before
+    this process's first ``rclpy.init`` -- the node processes started later inherit it."""
+    from semantic_vtr.share import config_path
+    os.environ.setdefault(PROFILE_VARIABLE, str(config_path('fastdds_large_data.xml')))
+
+
+def large_data_profile_set() -> bool:
+    """Whether this process has a Fast DDS profile (or another RMW than Fast DDS)."""
+    rmw = os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    return bool(os.environ.get(PROFILE_VARIABLE)) or not rmw.startswith('rmw_fastrtps')
 
 
 def _error_of(err: BaseException) -> tuple[str, str]:

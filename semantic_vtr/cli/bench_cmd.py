@@ -130,7 +130,7 @@ def _repeat(args: argparse.Namespace) -> dict[str, Any]:
     if args.own_process and graph != 'realtime':
         raise ConfigError('--own-process goes with --graph --rtf (the free-running graph)')
     if graph == 'realtime':
-        from semantic_vtr.bench.graph_repeat import use_large_data_profile
+        from semantic_vtr.bringup.processes import use_large_data_profile
         use_large_data_profile()  # before this process's first DDS participant
     systems = tuple(args.systems) if args.systems else GRAPH_SYSTEMS if graph else SYSTEMS
     unknown = set(systems) - set(SYSTEMS)

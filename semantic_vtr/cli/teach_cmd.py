@@ -11,6 +11,7 @@ import argparse
 from collections import Counter
 import json
 import sys
+from typing import Any
 
 from semantic_vtr.cli.argtypes import positive_float
 
@@ -98,6 +99,16 @@ def remappings(items: list[str]) -> dict[str, str]:
     return out
 
 
+def prepare_process(spec: Any) -> None:
+    """What this process needs before its ``rclpy.init`` to run ``spec`` (a GraphSpec): where
+    nodes run apart, the Fast DDS profile that carries camera images between processes in
+    shared memory (without it, over UDP, SLAM apart lost most frames: a live teach run kept 3
+    keyframes where it keeps 50)."""
+    if spec.own_process:
+        from semantic_vtr.bringup.processes import use_large_data_profile
+        use_large_data_profile()
+
+
 def run_live(args: argparse.Namespace, spec_kwargs: dict[str, object]) -> int:
     """Run the live graph with rclpy's default context (ROS_DOMAIN_ID, visible to RViz)."""
     import rclpy
@@ -109,6 +120,7 @@ def run_live(args: argparse.Namespace, spec_kwargs: dict[str, object]) -> int:
                      params_file=args.params_file, record=args.record,
                      own_process=own_process_of(args),
                      **spec_kwargs)  # type: ignore[arg-type]
+    prepare_process(spec)
     rclpy.init()
     try:
         summary = run_graph(spec, args.timeout, log=lambda m: sys.stdout.write(m + '\n'))
