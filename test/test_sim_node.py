@@ -142,3 +142,59 @@ def test_the_real_time_latency_is_from_the_image_to_the_first_command_after_its_
     assert stages['image_to_slam_pose']['p50'] == pytest.approx(40.0)  # 30 and 50 ms
     assert stages['slam_pose_to_vtr_pose']['p50'] == pytest.approx(10.0)  # 10 and 10 ms
     assert stages['vtr_pose_to_cmd_vel'] == {'p50': 10.0, 'p99': 10.0, 'n': 1}
+
+
+@pytest.mark.parametrize('skip', [False, True])
+def test_a_render_longer_than_the_camera_period_stops_the_clock_unless_frames_are_skipped(
+        ros_context, monkeypatch, skip):
+    """A renderer taking 1.5 camera periods (0.6 s at a quarter of real time): by default the
+    clock waits at the next camera instant for it (every instant a frame); with
+    ``skip_late_frames`` the clock goes on through the render and the instants passed are
+    skipped (frames on the camera's grid, with gaps), as a camera that drops a frame."""
+    import threading
+    import time
+    from rosgraph_msgs.msg import Clock
+    from semantic_vtr.sim.simulator import Simulator
+    renders: list[tuple[int, float, float]] = []
+    develop = Simulator.develop
+
+    def slow_develop(self, exposure):
+        a = time.monotonic()
+        time.sleep(0.6)
+        frame = develop(self, exposure)
+        renders.append((exposure.stamp_ns, a, time.monotonic()))
+        return frame
+    monkeypatch.setattr(Simulator, 'develop', slow_develop)
+    clock: list[tuple[float, int]] = []
+    lock = threading.Lock()
+    with GraphRunner(ros_context, threaded=True) as runner:
+        listener = runner.add(Node('clock_listener', context=ros_context))
+
+        def on_clock(m: Clock) -> None:
+            with lock:
+                clock.append((time.monotonic(), cv.stamp_to_ns(m.clock)))
+        listener.create_subscription(Clock, '/clock', on_clock, reliable_qos(1000))
+        out = runner.add(TopicCollector({'ground_truth/pose': 'geometry_msgs/msg/PoseStamped'},
+                                        context=ros_context, qos=sensor_qos(100)))
+        sim = runner.add(TurtlebotSim(start_thread=False, context=ros_context,
+                                      parameter_overrides=[
+                                          Parameter('scenario', value='short'),
+                                          Parameter('start', value='0.0,0.0,90.0'),
+                                          Parameter('real_time_factor', value=0.25),
+                                          Parameter('skip_late_frames', value=skip)]))
+        assert runner.spin_until(lambda: sim.pub_clock.get_subscription_count() >= 1 and
+                                 sim.count_subscribers('ground_truth/pose') >= 1, 10.0)
+        sim.start_thread()
+        assert runner.spin_until(lambda: out.count('ground_truth/pose') >= 5, 60.0)
+    with lock:
+        seen = list(clock)
+    frames = [cv.stamp_to_ns(m.header.stamp) for m in out.on('ground_truth/pose')]
+    gaps = [b - a for a, b in zip(frames, frames[1:])]
+    assert all(g % 100_000_000 == 0 for g in gaps), frames
+    for stamp, a, b in renders[1:4]:
+        during = max(s for t, s in seen if a < t < b)
+        if skip:  # 0.6 s of wall time: 150 ms of sim time, past the next instant
+            assert during >= stamp + 120_000_000, (stamp, during)
+        else:  # the clock stands just short of the next instant
+            assert during < stamp + 100_000_000, (stamp, during)
+    assert (max(gaps) >= 200_000_000) == skip, gaps

@@ -241,13 +241,17 @@ class TurtlebotSim(GuardedCallbacks, Node):
                 with self._lock:
                     exposure = sim.expose()
                 failed: list[BaseException] = []
+                rendered = threading.Event()
                 between = threading.Thread(target=self._between_frames,
-                                           args=(sim, pace, failed),
+                                           args=(sim, pace, failed, rendered),
                                            name='turtlebot_sim_physics', daemon=True)
                 between.start()
                 try:
-                    self.publish_frame(sim.develop(exposure))
+                    frame = sim.develop(exposure)
+                    rendered.set()
+                    self.publish_frame(frame)
                 finally:
+                    rendered.set()
                     between.join()
                 if failed:
                     raise failed[0]
@@ -258,14 +262,19 @@ class TurtlebotSim(GuardedCallbacks, Node):
                 self.get_logger().error(f'simulation failed: {type(err).__name__}: {err}')
 
     def _between_frames(self, sim: Simulator, pace: Callable[[], None],
-                        failed: list[BaseException]) -> None:
+                        failed: list[BaseException], rendered: threading.Event) -> None:
         """Between two frames the physics step by step, the clock with each step (a timer on
         sim time fires within a step of its time) and the odometry at its own rate, as a
-        base's driver has it, paced to the real-time factor; what raised, into ``failed``."""
+        base's driver has it, paced to the real-time factor; with ``skip_late_frames``, on
+        past the next camera instant until the frame is ``rendered``; what raised, into
+        ``failed``."""
+        skip = self.config.skip_late_frames
         try:
-            while not self._stop.is_set() and sim.time_ns + sim.dt_ns < sim.next_frame_ns:
+            while not self._stop.is_set() and (
+                    sim.time_ns + sim.dt_ns < sim.next_frame_ns or
+                    (skip and not rendered.is_set())):
                 with self._lock:
-                    sim.advance_until(sim.time_ns + sim.dt_ns)
+                    sim.advance_until(sim.time_ns + sim.dt_ns, past_frames=skip)
                 self.publish_clock(sim.time_ns)
                 self.publish_odometry()
                 pace()

@@ -57,6 +57,10 @@ class SimNodeConfig:
     lockstep: bool = field(default=False, metadata=param(
         'No timing thread: whoever runs the graph steps the simulation (bringup.lockstep), '
         'one frame when the graph has answered the last.'))
+    skip_late_frames: bool = field(default=False, metadata=param(
+        'Free running: while a frame renders for longer than the camera period, the physics '
+        'and the clock go on past the next camera instant, which is skipped (a camera that '
+        'drops a frame); false: they wait at it for the renderer (the clock stands).'))
 
 
 @dataclass(frozen=True)
@@ -133,6 +137,7 @@ class Simulator:
         self.start_time_ns = start_time_ns
         self.time_ns = start_time_ns
         self._next_camera_ns = start_time_ns
+        self.skipped_frames = 0  # camera instants passed while a render was late
         # the odometry reports from the start: its origin at the start time, then each period
         self._next_odom_ns = start_time_ns + self.odom_period_ns
         self.odom_samples: list[OdometrySample] = [self._odometry_sample()]
@@ -222,15 +227,19 @@ class Simulator:
         """When the next camera frame is due."""
         return self._next_camera_ns
 
-    def advance_until(self, time_ns: int) -> None:
+    def advance_until(self, time_ns: int, past_frames: bool = False) -> None:
         """Step the physics until ``time_ns`` (at most the next camera instant), collecting
-        odometry on the way."""
-        end = min(time_ns, self._next_camera_ns)
+        odometry on the way; ``past_frames``: beyond camera instants, each passed one skipped
+        (counted in :attr:`skipped_frames`; the next frame is due at the next instant)."""
+        end = time_ns if past_frames else min(time_ns, self._next_camera_ns)
         while self.time_ns < end:
             self.step()
             if self.time_ns >= self._next_odom_ns:
                 self.odom_samples.append(self._odometry_sample())
                 self._next_odom_ns += self.odom_period_ns
+            while self._next_camera_ns < self.time_ns:
+                self._next_camera_ns += self.camera_period_ns
+                self.skipped_frames += 1
 
     def advance_to_next_frame(self) -> SensorFrame:
         """Step until the next camera instant, collecting odometry on the way, and render."""
