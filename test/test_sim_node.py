@@ -91,7 +91,9 @@ def test_the_clock_goes_on_while_a_frame_renders(ros_context, monkeypatch):
                                       parameter_overrides=[
                                           Parameter('scenario', value='short'),
                                           Parameter('start', value='0.0,0.0,90.0'),
-                                          Parameter('real_time_factor', value=0.25)]))
+                                          Parameter('real_time_factor', value=0.25),
+                                          # every camera instant a frame, however loaded
+                                          Parameter('skip_late_frames', value=False)]))
         assert runner.spin_until(lambda: sim.pub_clock.get_subscription_count() >= 1 and
                                  sim.count_subscribers('ground_truth/pose') >= 1, 10.0)
         sim.start_thread()

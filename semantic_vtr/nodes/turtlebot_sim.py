@@ -268,7 +268,7 @@ class TurtlebotSim(GuardedCallbacks, Node):
         base's driver has it, paced to the real-time factor; with ``skip_late_frames``, on
         past the next camera instant until the frame is ``rendered``; what raised, into
         ``failed``."""
-        skip = self.config.skip_late_frames
+        skip = self.config.skip_late_frames and self.rtf > 0  # as fast as possible: all
         try:
             while not self._stop.is_set() and (
                     sim.time_ns + sim.dt_ns < sim.next_frame_ns or

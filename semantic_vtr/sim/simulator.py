@@ -57,10 +57,11 @@ class SimNodeConfig:
     lockstep: bool = field(default=False, metadata=param(
         'No timing thread: whoever runs the graph steps the simulation (bringup.lockstep), '
         'one frame when the graph has answered the last.'))
-    skip_late_frames: bool = field(default=False, metadata=param(
-        'Free running: while a frame renders for longer than the camera period, the physics '
-        'and the clock go on past the next camera instant, which is skipped (a camera that '
-        'drops a frame); false: they wait at it for the renderer (the clock stands).'))
+    skip_late_frames: bool = field(default=True, metadata=param(
+        'Free running at a real-time factor (> 0): while a frame renders for longer than the '
+        'camera period, the physics and the clock go on past the next camera instant, which '
+        'is skipped (a camera that drops a frame), and the simulation keeps its pace; false: '
+        'they wait at it for the renderer (the clock stands, the simulation falls behind).'))
 
 
 @dataclass(frozen=True)
