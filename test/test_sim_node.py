@@ -193,10 +193,11 @@ def test_a_render_longer_than_the_camera_period_stops_the_clock_unless_frames_ar
     frames = [cv.stamp_to_ns(m.header.stamp) for m in out.on('ground_truth/pose')]
     gaps = [b - a for a, b in zip(frames, frames[1:])]
     assert all(g % 100_000_000 == 0 for g in gaps), frames
-    for stamp, a, b in renders[1:4]:
-        during = max(s for t, s in seen if a < t < b)
+    for stamp, _, b in renders[1:4]:
+        # the clock's last reading heard before the render ended
+        before = max(s for t, s in seen if t < b)
         if skip:  # 0.6 s of wall time: 150 ms of sim time, past the next instant
-            assert during >= stamp + 120_000_000, (stamp, during)
+            assert before >= stamp + 120_000_000, (stamp, before)
         else:  # the clock stands just short of the next instant
-            assert during < stamp + 100_000_000, (stamp, during)
+            assert stamp <= before < stamp + 100_000_000, (stamp, before)
     assert (max(gaps) >= 200_000_000) == skip, gaps
