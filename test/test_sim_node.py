@@ -57,11 +57,11 @@ def test_sim_node_drives_and_publishes(ros_context):
     assert any(d.detections for d in dets)
 
 
-def test_the_clock_goes_on_while_a_frame_renders(ros_context, monkeypatch):
-    """Free running, the physics, odometry and /clock go on while the camera's frame renders
-    (a node on sim time then waits for no renderer): with a renderer taking 3/4 of the camera
-    period (0.3 s of 0.4 s at a quarter of real time), the clock moves on, paced, through the
-    render, and the frames keep the instant they were exposed at."""
+def _run_with_a_slow_renderer(ros_context, monkeypatch, render_s: float, skip: bool):
+    """``turtlebot_sim`` at a quarter of real time with a renderer taking ``render_s`` of wall
+    time a frame (``skip_late_frames``: ``skip``), until 5 frames: each render's (exposure
+    stamp, start, end) on the wall clock, the /clock readings heard (wall time, stamp) and the
+    frames' stamps."""
     import threading
     import time
     from rosgraph_msgs.msg import Clock
@@ -71,7 +71,7 @@ def test_the_clock_goes_on_while_a_frame_renders(ros_context, monkeypatch):
 
     def slow_develop(self, exposure):  # a slow renderer
         a = time.monotonic()
-        time.sleep(0.3)
+        time.sleep(render_s)
         frame = develop(self, exposure)
         renders.append((exposure.stamp_ns, a, time.monotonic()))
         return frame
@@ -92,15 +92,23 @@ def test_the_clock_goes_on_while_a_frame_renders(ros_context, monkeypatch):
                                           Parameter('scenario', value='short'),
                                           Parameter('start', value='0.0,0.0,90.0'),
                                           Parameter('real_time_factor', value=0.25),
-                                          # every camera instant a frame, however loaded
-                                          Parameter('skip_late_frames', value=False)]))
+                                          Parameter('skip_late_frames', value=skip)]))
         assert runner.spin_until(lambda: sim.pub_clock.get_subscription_count() >= 1 and
                                  sim.count_subscribers('ground_truth/pose') >= 1, 10.0)
         sim.start_thread()
         assert runner.spin_until(lambda: out.count('ground_truth/pose') >= 5, 60.0)
     with lock:
         seen = list(clock)
-    frames = [cv.stamp_to_ns(m.header.stamp) for m in out.on('ground_truth/pose')]
+    return renders, seen, [cv.stamp_to_ns(m.header.stamp) for m in out.on('ground_truth/pose')]
+
+
+def test_the_clock_goes_on_while_a_frame_renders(ros_context, monkeypatch):
+    """Free running, the physics, odometry and /clock go on while the camera's frame renders
+    (a node on sim time then waits for no renderer): with a renderer taking 3/4 of the camera
+    period (0.3 s of 0.4 s at a quarter of real time), the clock moves on, paced, through the
+    render, and the frames keep the instant they were exposed at."""
+    # every camera instant a frame, however loaded
+    renders, seen, frames = _run_with_a_slow_renderer(ros_context, monkeypatch, 0.3, False)
     assert all(b - a == 100_000_000 for a, b in zip(frames, frames[1:])), frames
     for stamp, a, b in renders[:4]:
         during = [s for t, s in seen if a < t < b]
@@ -149,48 +157,11 @@ def test_the_real_time_latency_is_from_the_image_to_the_first_command_after_its_
 @pytest.mark.parametrize('skip', [False, True])
 def test_a_render_longer_than_the_camera_period_stops_the_clock_unless_frames_are_skipped(
         ros_context, monkeypatch, skip):
-    """A renderer taking 1.5 camera periods (0.6 s at a quarter of real time): by default the
+    """A renderer taking 1.5 camera periods (0.6 s at a quarter of real time): without skipping the
     clock waits at the next camera instant for it (every instant a frame); with
     ``skip_late_frames`` the clock goes on through the render and the instants passed are
     skipped (frames on the camera's grid, with gaps), as a camera that drops a frame."""
-    import threading
-    import time
-    from rosgraph_msgs.msg import Clock
-    from semantic_vtr.sim.simulator import Simulator
-    renders: list[tuple[int, float, float]] = []
-    develop = Simulator.develop
-
-    def slow_develop(self, exposure):
-        a = time.monotonic()
-        time.sleep(0.6)
-        frame = develop(self, exposure)
-        renders.append((exposure.stamp_ns, a, time.monotonic()))
-        return frame
-    monkeypatch.setattr(Simulator, 'develop', slow_develop)
-    clock: list[tuple[float, int]] = []
-    lock = threading.Lock()
-    with GraphRunner(ros_context, threaded=True) as runner:
-        listener = runner.add(Node('clock_listener', context=ros_context))
-
-        def on_clock(m: Clock) -> None:
-            with lock:
-                clock.append((time.monotonic(), cv.stamp_to_ns(m.clock)))
-        listener.create_subscription(Clock, '/clock', on_clock, reliable_qos(1000))
-        out = runner.add(TopicCollector({'ground_truth/pose': 'geometry_msgs/msg/PoseStamped'},
-                                        context=ros_context, qos=sensor_qos(100)))
-        sim = runner.add(TurtlebotSim(start_thread=False, context=ros_context,
-                                      parameter_overrides=[
-                                          Parameter('scenario', value='short'),
-                                          Parameter('start', value='0.0,0.0,90.0'),
-                                          Parameter('real_time_factor', value=0.25),
-                                          Parameter('skip_late_frames', value=skip)]))
-        assert runner.spin_until(lambda: sim.pub_clock.get_subscription_count() >= 1 and
-                                 sim.count_subscribers('ground_truth/pose') >= 1, 10.0)
-        sim.start_thread()
-        assert runner.spin_until(lambda: out.count('ground_truth/pose') >= 5, 60.0)
-    with lock:
-        seen = list(clock)
-    frames = [cv.stamp_to_ns(m.header.stamp) for m in out.on('ground_truth/pose')]
+    renders, seen, frames = _run_with_a_slow_renderer(ros_context, monkeypatch, 0.6, skip)
     gaps = [b - a for a, b in zip(frames, frames[1:])]
     assert all(g % 100_000_000 == 0 for g in gaps), frames
     for stamp, _, b in renders[1:4]:
