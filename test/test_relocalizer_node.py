@@ -81,10 +81,18 @@ def test_relocalizer_node_drops_the_prior_on_a_new_slam_map(ros_context, tmp_pat
         node._on_map(cv.semantic_map_to_msg(SemanticMapMessage(1, 'slam_map', objs)))
         assert node.result.ok and node.stage.relocalizer.last is not None
         assert node.stage.locate(np.eye(4), 10**12) is not None
+        node._on_pose(cv.pose_stamped(np.eye(4), 5_000_000_000, 'slam_map'))
+        sent: list[String] = []
+        node.pub_result.publish = sent.append
         # slam/map_id: SLAM started map 1; before any live map of it, no pose of the new
-        # map's frame is placed with the old map's estimate
+        # map's frame is placed with the old map's estimate, and the node says so at once,
+        # stamped with the newest stamp it took (it reads no clock: the bringup keeps it off
+        # /clock)
         node._on_map_id(UInt32(data=1))
         assert node.stage.slam_map_id == 1 and node.stage.locate(np.eye(4), 10**12) is None
+        said = RelocalizationMessage.from_json(sent[-1].data)
+        assert said.state == 'NOT_RELOCALISED' and said.stamp_ns == 5_000_000_000
+        del node.pub_result.publish
         assert node.stage.relocalizer.last is None and node.stage.result is None
         # the mapper's map of it is empty; the old prior must not survive
         node._on_map(cv.semantic_map_to_msg(SemanticMapMessage(

@@ -133,7 +133,7 @@ def uses_sim_time(spec: GraphSpec) -> bool:
 # on sim time, as a node on it takes every /clock message (the simulator's 100 Hz cost each
 # such node about 6 % of a core in rclpy's Python, and took the GIL from the nodes beside it:
 # docs/benchmarks.md, session 25); test_layering checks that they read no clock
-CLOCK_NODES = frozenset({'relocalizer', 'path_follower', 'bag_recorder'})
+CLOCK_NODES = frozenset({'path_follower', 'bag_recorder'})
 
 
 def sim_time_parameters(spec: GraphSpec, name: str) -> list[Parameter]:

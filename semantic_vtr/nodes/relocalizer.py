@@ -4,7 +4,8 @@ thin adapter around :class:`~semantic_vtr.core.engine.LocalizationStage`).
 Subscribes ``slam/keyframes`` (the repeat keyframes, for the view check: a fix is refused when
 too many teach objects it puts in view were not seen), ``slam/map_id`` (std_msgs/UInt32,
 latched: a new one voids the estimates so far, no pose is placed until a live map of the new
-SLAM map is relocalised, and ``vtr/relocalization`` says NOT_RELOCALISED at once),
+SLAM map is relocalised, and ``vtr/relocalization`` says NOT_RELOCALISED at once, stamped with
+the newest input stamp: the node reads no clock),
 ``slam/pose`` (PoseStamped in ``slam_map``) and ``semantic_map`` (the mapper's live repeat map,
 JSON, transient-local). A live map is relocalised in a thread of its own by default
 (``map_relocalisation``): the poses that arrive meanwhile are placed at once, with the estimate
@@ -107,6 +108,9 @@ class RelocalizerNode(GuardedCallbacks, Node):
                                  reliable_qos(50), callback_group=group)
         self._relocalised = self.create_guard_condition(self._on_relocalised,
                                                         callback_group=group)
+        # the newest stamp of a pose, live map or odometry sample taken: what a message of
+        # the node's own making is stamped with (it reads no clock: off /clock in the bringup)
+        self._newest_ns = 0
         kf = self.teach_map.keyframes
         if self.teach_map.metric_scale:
             self.pub_scale.publish(Float64(data=float(self.teach_map.metric_scale)))
@@ -173,6 +177,7 @@ class RelocalizerNode(GuardedCallbacks, Node):
         (only a sample the stage took: finite and in order)."""
         if not self.stage.on_odometry(stamp_ns, x, y, yaw):
             return False
+        self._newest_ns = max(self._newest_ns, stamp_ns)
         if self.config.publish_odom_tf:
             f = self.config.frames
             self.pub_tf.publish(sm.planar_tf(x, y, yaw, stamp_ns, f.odom_frame, f.base_frame))
@@ -210,6 +215,7 @@ class RelocalizerNode(GuardedCallbacks, Node):
         except SchemaError as err:
             self.get_logger().error(f'dropped a semantic map: {err}', throttle_duration_sec=2.0)
             return
+        self._newest_ns = max(self._newest_ns, live.stamp_ns)
         if self.config.map_relocalisation == 'inline':
             self._publish_result(live, self.stage.on_map(live))
         else:  # its result in _on_relocalised, the poses placed meanwhile
@@ -236,7 +242,7 @@ class RelocalizerNode(GuardedCallbacks, Node):
         self.get_logger().warning(why)
         self.pub_result.publish(String(data=RelocalizationResult(
             RelocState.NOT_RELOCALISED, why, method=self.config.method).to_message(
-                self.get_clock().now().nanoseconds).to_json()))
+                self._newest_ns).to_json()))
 
     def _on_keyframes(self, msg: Path) -> None:
         try:
@@ -252,6 +258,7 @@ class RelocalizerNode(GuardedCallbacks, Node):
             self.get_logger().error(f'dropped a SLAM pose: {err}', throttle_duration_sec=2.0)
             return
         stamp = cv.stamp_to_ns(msg.header.stamp)
+        self._newest_ns = max(self._newest_ns, stamp)
         T_teach = self.stage.locate(T, stamp)
         if T_teach is not None:
             self.pub_pose.publish(cv.pose_stamped(T_teach, stamp, self.config.teach_frame_id))
