@@ -12,4 +12,4 @@ turtlebot_sim:
     publish_tf: true           # /tf odom -> base_link, /tf_static base_link -> camera_frame_id
     drive_teach_route: false   # true: a scripted operator drives the teach route (cmd_vel ignored)
     lockstep: false            # true: the bringup's lockstep driver steps it (no timing thread)
-    skip_late_frames: true     # at a real-time factor: the clock goes on past a camera instant while a render is late (that frame is skipped); false: the clock waits for the renderer
+    max_skipped_frames: 1      # at a real-time factor: the clock goes on past up to this many camera instants in a row while a render is late (those frames skipped), then waits for the renderer; 0: it always waits

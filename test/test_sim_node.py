@@ -57,9 +57,9 @@ def test_sim_node_drives_and_publishes(ros_context):
     assert any(d.detections for d in dets)
 
 
-def _run_with_a_slow_renderer(ros_context, monkeypatch, render_s: float, skip: bool):
+def _run_with_a_slow_renderer(ros_context, monkeypatch, render_s: float, skip: int):
     """``turtlebot_sim`` at a quarter of real time with a renderer taking ``render_s`` of wall
-    time a frame (``skip_late_frames``: ``skip``), until 5 frames: each render's (exposure
+    time a frame (``max_skipped_frames``: ``skip``), until 5 frames: each render's (exposure
     stamp, start, end) on the wall clock, the /clock readings heard (wall time, stamp) and the
     frames' stamps."""
     import threading
@@ -92,7 +92,7 @@ def _run_with_a_slow_renderer(ros_context, monkeypatch, render_s: float, skip: b
                                           Parameter('scenario', value='short'),
                                           Parameter('start', value='0.0,0.0,90.0'),
                                           Parameter('real_time_factor', value=0.25),
-                                          Parameter('skip_late_frames', value=skip)]))
+                                          Parameter('max_skipped_frames', value=skip)]))
         assert runner.spin_until(lambda: sim.pub_clock.get_subscription_count() >= 1 and
                                  sim.count_subscribers('ground_truth/pose') >= 1, 10.0)
         sim.start_thread()
@@ -108,7 +108,7 @@ def test_the_clock_goes_on_while_a_frame_renders(ros_context, monkeypatch):
     period (0.3 s of 0.4 s at a quarter of real time), the clock moves on, paced, through the
     render, and the frames keep the instant they were exposed at."""
     # every camera instant a frame, however loaded
-    renders, seen, frames = _run_with_a_slow_renderer(ros_context, monkeypatch, 0.3, False)
+    renders, seen, frames = _run_with_a_slow_renderer(ros_context, monkeypatch, 0.3, 0)
     assert all(b - a == 100_000_000 for a, b in zip(frames, frames[1:])), frames
     for stamp, a, b in renders[:4]:
         during = [s for t, s in seen if a < t < b]
@@ -154,21 +154,26 @@ def test_the_real_time_latency_is_from_the_image_to_the_first_command_after_its_
     assert stages['vtr_pose_to_cmd_vel'] == {'p50': 10.0, 'p99': 10.0, 'n': 1}
 
 
-@pytest.mark.parametrize('skip', [False, True])
+@pytest.mark.parametrize('render_periods, skip', [(1.5, 0), (1.5, 1), (2.5, 1)])
 def test_a_render_longer_than_the_camera_period_stops_the_clock_unless_frames_are_skipped(
-        ros_context, monkeypatch, skip):
-    """A renderer taking 1.5 camera periods (0.6 s at a quarter of real time): without skipping the
-    clock waits at the next camera instant for it (every instant a frame); with
-    ``skip_late_frames`` the clock goes on through the render and the instants passed are
-    skipped (frames on the camera's grid, with gaps), as a camera that drops a frame."""
-    renders, seen, frames = _run_with_a_slow_renderer(ros_context, monkeypatch, 0.6, skip)
+        ros_context, monkeypatch, render_periods, skip):
+    """A renderer taking 1.5 or 2.5 camera periods (at a quarter of real time): without skipping
+    (``max_skipped_frames`` 0) the clock waits at the next camera instant for it (every instant
+    a frame); with 1 the clock goes on through the render past one instant, which is skipped
+    (frames on the camera's grid, with gaps, as a camera that drops a frame), and then waits
+    at the next: never two skipped in a row."""
+    period_ns = 100_000_000
+    renders, seen, frames = _run_with_a_slow_renderer(ros_context, monkeypatch,
+                                                      0.4 * render_periods, skip)
     gaps = [b - a for a, b in zip(frames, frames[1:])]
-    assert all(g % 100_000_000 == 0 for g in gaps), frames
+    assert all(g % period_ns == 0 for g in gaps), frames
+    stands = render_periods > 1 + skip  # the render outlasts the instants it may pass
     for stamp, _, b in renders[1:4]:
         # the clock's last reading heard before the render ended
         before = max(s for t, s in seen if t < b)
-        if skip:  # 0.6 s of wall time: 150 ms of sim time, past the next instant
-            assert before >= stamp + 120_000_000, (stamp, before)
-        else:  # the clock stands just short of the next instant
-            assert stamp <= before < stamp + 100_000_000, (stamp, before)
-    assert (max(gaps) >= 200_000_000) == skip, gaps
+        if stands:  # just short of the instant after the skipped ones
+            assert stamp + (skip + 0.7) * period_ns <= before < stamp + (skip + 1) * period_ns, \
+                (stamp, before)
+        else:  # on through the whole render
+            assert before >= stamp + (render_periods - 0.3) * period_ns, (stamp, before)
+    assert max(gaps) == (1 + skip) * period_ns, gaps

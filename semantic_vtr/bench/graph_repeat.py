@@ -222,7 +222,7 @@ def _graph_block(sim: Any, seen: Any, child: dict[str, Any], wall_s: float, cont
         'latency_ms': stage_latencies_ms(sim.published_ns, seen.slam_poses, seen.poses,
                                          seen.cmd_vel),
         'graph_peak_rss_mb': child.get('graph', {}).get('peak_rss_mb'),
-        # camera instants the simulator passed while a render was late (skip_late_frames)
+        # camera instants the simulator passed while a render was late (max_skipped_frames)
         'camera_frames_skipped': getattr(getattr(sim, 'sim', None), 'skipped_frames', None),
         # the bringup's process and each node run apart (--own-process): CPU share, peak RSS
         'processes': {name: {'cpu_share': round(s / wall_s, 3) if wall_s > 0 else None,

@@ -265,14 +265,17 @@ class TurtlebotSim(GuardedCallbacks, Node):
                         failed: list[BaseException], rendered: threading.Event) -> None:
         """Between two frames the physics step by step, the clock with each step (a timer on
         sim time fires within a step of its time) and the odometry at its own rate, as a
-        base's driver has it, paced to the real-time factor; with ``skip_late_frames``, on
-        past the next camera instant until the frame is ``rendered``; what raised, into
+        base's driver has it, paced to the real-time factor; until the frame is ``rendered``,
+        on past up to ``max_skipped_frames`` camera instants (skipped); what raised, into
         ``failed``."""
-        skip = self.config.skip_late_frames and self.rtf > 0  # as fast as possible: all
+        # as fast as possible (rtf 0) every instant is rendered
+        limit = self.config.max_skipped_frames if self.rtf > 0 else 0
+        first = sim.skipped_frames
         try:
-            while not self._stop.is_set() and (
-                    sim.time_ns + sim.dt_ns < sim.next_frame_ns or
-                    (skip and not rendered.is_set())):
+            while not self._stop.is_set():
+                skip = not rendered.is_set() and sim.skipped_frames - first < limit
+                if not (skip or sim.time_ns + sim.dt_ns < sim.next_frame_ns):
+                    break
                 with self._lock:
                     sim.advance_until(sim.time_ns + sim.dt_ns, past_frames=skip)
                 self.publish_clock(sim.time_ns)

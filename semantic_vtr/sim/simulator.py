@@ -57,11 +57,13 @@ class SimNodeConfig:
     lockstep: bool = field(default=False, metadata=param(
         'No timing thread: whoever runs the graph steps the simulation (bringup.lockstep), '
         'one frame when the graph has answered the last.'))
-    skip_late_frames: bool = field(default=True, metadata=param(
+    max_skipped_frames: int = field(default=1, metadata=param(
         'Free running at a real-time factor (> 0): while a frame renders for longer than the '
-        'camera period, the physics and the clock go on past the next camera instant, which '
-        'is skipped (a camera that drops a frame), and the simulation keeps its pace; false: '
-        'they wait at it for the renderer (the clock stands, the simulation falls behind).'))
+        'camera period, the physics and the clock go on past up to this many camera instants '
+        'in a row, which are skipped (a camera that drops a frame), and the simulation keeps '
+        'its pace; past them they wait at the next instant for the renderer (the clock '
+        'stands, the simulation falls behind), so that the camera never delivers fewer than '
+        '1 / (1 + this) of its frames. 0: never skip.', 'frames', (0, 100)))
 
 
 @dataclass(frozen=True)
