@@ -10,8 +10,8 @@ drive into walls, props or objects), ``ground_truth/pose`` (PoseStamped of base_
 frame's instant before its image is rendered). ``real_time_factor`` paces the simulation: the
 physics, the odometry and the clock go on on a thread of their own while a frame renders, as
 time goes on while a camera exposes and sends an image (a node on sim time waits for no
-renderer); a machine that renders slower than a camera period runs slower than real time
-instead of dropping frames.
+renderer); a render that outlasts the camera period skips the instants it passes, up to
+``max_skipped_frames`` in a row, beyond which the simulation runs slower than real time.
 """
 from __future__ import annotations
 
