@@ -132,8 +132,10 @@ run_node(make)
 def _main(how: str, node: str, env: dict[str, str]):
     import subprocess
     import sys
-    return subprocess.Popen([sys.executable, '-c', _MAIN, how, node], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    # faulthandler: a SIGABRT dumps every thread's stack (where a main() that does not end
+    # is waiting)
+    return subprocess.Popen([sys.executable, '-X', 'faulthandler', '-c', _MAIN, how, node],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
 @pytest.mark.parametrize('how', ['rclpy_handlers', 'NO_WAKE'])
@@ -142,6 +144,7 @@ def test_a_nodes_main_ends_at_once_on_sigint_whatever_wakes_its_wait(how):
     seconds, exit 0, also where rclpy's signal handling wakes nothing."""
     import os
     import signal
+    import subprocess
     from semantic_vtr.bringup.replay import unique_domain_id
     env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id())}
     proc = _main(how, 'idle', env)
@@ -149,7 +152,12 @@ def test_a_nodes_main_ends_at_once_on_sigint_whatever_wakes_its_wait(how):
         assert proc.stdout.readline().strip() == 'up'
         time.sleep(1.0)  # spinning, in the executor's wait
         proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=15)
+        try:
+            out, _ = proc.communicate(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGABRT)
+            pytest.fail('main() still running 15 s after SIGINT; its threads:\n' +
+                        proc.communicate(timeout=10)[0])
     finally:
         proc.kill()
     assert proc.returncode == 0, out
