@@ -109,8 +109,13 @@ def test_a_nodes_cpu_time_counts_the_threads_named_after_it(ros_context):
 
 # a node's main() as ``ros2 run`` starts it (run_node), in a process of its own: an idle
 # node, or one whose timer fails; ``NO_WAKE``: rclpy's signal handlers left out, so that no
-# guard condition wakes a wait on SIGINT (the lost wake seen once under load)
+# guard condition wakes a wait on SIGINT (the lost wake seen once under load). SIGINT is
+# given Python's handler first, as a terminal's Ctrl-C finds it: a test run started in the
+# background by a shell (``make test &``) hands its children SIGINT ignored, and a process
+# that ignores SIGINT rightly does not end on it (two clean-clone runs failed so)
 _MAIN = '''
+import signal
+signal.signal(signal.SIGINT, signal.default_int_handler)
 import functools, sys, rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
