@@ -18,6 +18,6 @@ from semantic_vtr_launch_common import camera_nodes  # noqa: E402
 def generate_launch_description() -> LaunchDescription:
     args = [DeclareLaunchArgument('map_path', description='teach-map file to write (JSON)'),
             DeclareLaunchArgument('params_file', default_value='',
-                                  description='a parameters file over config/<node>.yaml'),
-            DeclareLaunchArgument('use_sim_time', default_value='false')]
+                                  description='a parameters file over config/<node>.yaml')]
+    # no use_sim_time: the teach graph's nodes act on their messages' stamps, none reads a clock
     return LaunchDescription(args + camera_nodes('teach', LaunchConfiguration('map_path')))
