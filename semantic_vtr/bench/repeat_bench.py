@@ -16,6 +16,7 @@ from typing import Any, Iterable, Iterator
 import numpy as np
 
 from semantic_vtr.core.coverage import route_coverage
+from semantic_vtr.core.detector import Detector
 from semantic_vtr.core.image_relocalization import ImageRelocalizer
 from semantic_vtr.io.bag_sources import BagStreams
 from semantic_vtr.core.engine.detection_stage import make_detector
@@ -248,6 +249,19 @@ def plot_world_runs(sc: Scenario, runs: list[dict[str, Any]], out: Path,
                          f'{sc.name}: {system} {n_ok}/{len(poses)} within 0.15 m / 5 deg')
 
 
+def record_teach(sc: Scenario, bag: Path, detector: Detector | None = None) -> TeachRun:
+    """The scenario's teach drive recorded into ``bag`` and its teach run (with the image
+    baseline's keyframe features, every 5th tracked frame), its objects found by ``detector``
+    (default: the detector node's, :func:`make_detector`)."""
+    world = SimWorld(sc)
+    try:
+        record_run(sc, plan_runs(sc)[0], bag, world=world)
+    finally:
+        world.close()
+    return teach_from_bag(bag, detector or make_detector(), image_features_every=5,
+                          mount=sc.camera.mount)
+
+
 def repeat_time_limit_s(sc: Scenario) -> float:
     """How long a repeat may take: a minute to relocalise and twice the route at the teach
     speed (at least two minutes; the lab's 9.2 m route: about two)."""
@@ -283,15 +297,9 @@ def run(sc: Scenario, full: bool = False, max_time_s: float | None = None,
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / 'teach.mcap'
-        world = SimWorld(sc)
-        try:
-            record_run(sc, runs[0], bag, world=world)
-        finally:
-            world.close()
         teach_detector = make_detector(**({} if teach_tiles is None else
                                           {'tiles': teach_tiles}))
-        teach_run = teach_from_bag(bag, teach_detector, image_features_every=5,
-                                   mount=sc.camera.mount)
+        teach_run = record_teach(sc, bag, teach_detector)
         teach = teach_run.teach_map
         teach_path = str(teach.save(Path(tmp) / 'teach.json'))
         coverage = route_coverage(teach)

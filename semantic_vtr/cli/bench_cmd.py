@@ -21,7 +21,10 @@ BENCHES: dict[str, str] = {
     'mapping': 'teach map vs the scenario ground truth, both lifting methods',
     'repeat': 'closed-loop repeats of four systems in the simulator (--full: the whole '
               'protocol, about 1 h)',
+    'image-views': 'where the teach keyframes\' image features place the camera near the route '
+                   'and anywhere in the room, against the truth (--worlds N: generated worlds)',
 }
+HEAVY = ('repeat', 'image-views')  # not in ``all``
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,14 +50,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='repeat: another bench repeat result (e.g. the in-process run): '
                              'the per-run differences of the end errors beside the runs')
     parser.add_argument('--worlds', type=int, default=None, metavar='N',
-                        help='repeat: the whole protocol in N generated worlds (semantic-vtr '
-                             'sim generate: seeds --seed .. --seed+N-1) instead of --scenario')
-    parser.add_argument('--seed', type=int, default=1, help='repeat --worlds: the first seed')
+                        help='repeat, image-views: N generated worlds (semantic-vtr sim '
+                             'generate: seeds --seed .. --seed+N-1) instead of --scenario '
+                             '(repeat: the whole protocol in each)')
+    parser.add_argument('--seed', type=int, default=1, help='--worlds: the first seed')
     parser.add_argument('--changes', default='', metavar='lighting,pictures,people',
-                        help='repeat --worlds: these changes between teach and repeat in every '
-                             'world (sim generate --changes)')
+                        help='--worlds: these changes between teach and repeat in every world '
+                             '(sim generate --changes)')
     parser.add_argument('--out', default='out/worlds', metavar='DIR',
-                        help='repeat --worlds: where the worlds and their plots are written')
+                        help='--worlds: where the worlds (and their plots) are written')
     parser.add_argument('--teach-tiles', type=int, default=None, metavar='N',
                         help='repeat: build the teach map with the detector also on N square '
                              'crops of each image (semantic-vtr teach --tiles; default: the '
@@ -155,6 +159,23 @@ def _repeat(args: argparse.Namespace) -> dict[str, Any]:
                             record_reloc=args.record_reloc, own_process=own_process_of(args))
 
 
+def _image_views(args: argparse.Namespace) -> dict[str, Any]:
+    from pathlib import Path
+    from semantic_vtr.bench import image_views_bench
+    from semantic_vtr.errors import ConfigError
+    from semantic_vtr.sim.scenario import load_scenario, resolve_scenario
+    views = 10 if args.quick else 30
+    log = (lambda m: sys.stderr.write(m + '\n'))  # noqa: E731
+    if args.worlds is None:
+        return image_views_bench.run(load_scenario(resolve_scenario(args.scenario)), views,
+                                     args.seed, log)
+    if args.worlds < 1:
+        raise ConfigError('--worlds N needs N >= 1')
+    return image_views_bench.run_worlds(range(args.seed, args.seed + args.worlds),
+                                        Path(args.out), tuple(c for c in args.changes.split(',')
+                                                              if c), views, log)
+
+
 def _load_json(path: str | None) -> dict[str, Any] | None:
     if path is None:
         return None
@@ -170,12 +191,12 @@ def _load_json(path: str | None) -> dict[str, Any] | None:
 
 RUNNERS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
     'sim': _sim, 'detector': _detector, 'reloc': _reloc, 'slam': _slam, 'mapping': _mapping,
-    'repeat': _repeat,
+    'repeat': _repeat, 'image-views': _image_views,
 }
 
 
 def run(args: argparse.Namespace) -> int:
-    names = sorted(n for n in RUNNERS if n != 'repeat') if args.name == 'all' else [args.name]
+    names = sorted(n for n in RUNNERS if n not in HEAVY) if args.name == 'all' else [args.name]
     result = {n: RUNNERS[n](args) for n in names}
     doc = result[names[0]] if len(names) == 1 else result
     json.dump(doc, sys.stdout, indent=1)
