@@ -6,7 +6,8 @@ import math
 
 import numpy as np
 
-from semantic_vtr.bench.image_views_bench import room_views, route_views, score_views
+from semantic_vtr.bench.image_views_bench import route_views, score_views
+from semantic_vtr.bench.sim_bench import sample_free_poses
 from semantic_vtr.core.geometry import camera_position_from_base
 from semantic_vtr.sim.scenario import load_scenario, resolve_scenario
 
@@ -19,7 +20,7 @@ def _distance_to_route(wp: np.ndarray, x: float, y: float) -> float:
     return best
 
 
-def test_route_views_lie_within_their_offset_of_the_route_and_room_views_keep_clear():
+def test_route_views_lie_within_their_offset_of_the_route_and_free_poses_keep_clear():
     sc = load_scenario(resolve_scenario('lab'))
     wp = np.asarray(sc.teach_waypoints, dtype=np.float64)
     rng = np.random.default_rng(3)
@@ -29,7 +30,7 @@ def test_route_views_lie_within_their_offset_of_the_route_and_room_views_keep_cl
     exact = route_views(sc, 10, 0.0, 0.0, rng)
     assert max(_distance_to_route(wp, x, y) for x, y, _ in exact) < 1e-9
     clearance = lambda x, y: 1.0 if x > 0 else 0.0  # noqa: E731 (free where x > 0)
-    room = room_views(sc, clearance, 25, rng)
+    room = sample_free_poses(sc, 25, seed=3, free=clearance)
     assert len(room) == 25 and all(x > 0 for x, _, _ in room)
 
 

@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 
 from semantic_vtr.bench.repeat_bench import record_teach
+from semantic_vtr.bench.sim_bench import sample_free_poses
 from semantic_vtr.core.geometry import camera_position_from_base, wrap_angle
 from semantic_vtr.core.image_relocalization import ImageRelocalizer
 from semantic_vtr.io.bag_sources import BagStreams
@@ -28,7 +29,7 @@ from semantic_vtr.sim.contacts import Footprints
 from semantic_vtr.sim.scenario import Scenario
 from semantic_vtr.sim.world import SimWorld
 
-__all__ = ['ROUTE_OFFSETS', 'route_views', 'room_views', 'score_views', 'run', 'run_worlds']
+__all__ = ['ROUTE_OFFSETS', 'route_views', 'score_views', 'run', 'run_worlds']
 
 Pose = tuple[float, float, float]  # base x, y [m], yaw [rad] in the world
 
@@ -54,19 +55,6 @@ def route_views(sc: Scenario, n: int, offset_m: float, offset_deg: float,
         r, d = rng.uniform(0.0, offset_m), rng.uniform(-math.pi, math.pi)
         views.append((x + r * math.cos(d), y + r * math.sin(d),
                       h + math.radians(rng.uniform(-offset_deg, offset_deg))))
-    return views
-
-
-def room_views(sc: Scenario, free: Callable[[float, float], float], n: int,
-               rng: np.random.Generator, clearance_m: float = 0.6) -> list[Pose]:
-    """``n`` base poses anywhere in the room ``clearance_m`` from every wall, prop and object
-    (``free(x, y)``: the distance to the nearest), at any heading."""
-    sx, sy = sc.room_size
-    views: list[Pose] = []
-    while len(views) < n:
-        x, y = rng.uniform(-sx / 2, sx / 2), rng.uniform(-sy / 2, sy / 2)
-        if free(x, y) >= clearance_m:
-            views.append((x, y, rng.uniform(-math.pi, math.pi)))
     return views
 
 
@@ -99,7 +87,8 @@ def score_views(world: SimWorld, reloc: ImageRelocalizer, slam_to_world: tuple[A
 def run(sc: Scenario, views: int = 30, seed: int = 1,
         log: Callable[[str], None] | None = None) -> dict[str, Any]:
     """The teach run of ``sc`` (recorded and built as ``bench repeat`` does), then ``views``
-    route views per :data:`ROUTE_OFFSETS` and ``views`` room views, rendered in the repeat's
+    route views per :data:`ROUTE_OFFSETS` and ``views`` room views (0.6 m from every wall,
+    prop and object footprint), rendered in the repeat's
     world (``sc.for_repeat()``: its changes between teach and repeat)."""
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / 'teach.mcap'
@@ -124,7 +113,7 @@ def run(sc: Scenario, views: int = 30, seed: int = 1,
             if log is not None:
                 log(f'{sc.name} route +-{key}: {out["route"][key]}')
         out['room'] = score_views(world, reloc, aligned, mount.forward_m,
-                                  room_views(repeat, free, views, rng))
+                                  sample_free_poses(repeat, views, seed, free=free))
         if log is not None:
             log(f'{sc.name} room: {out["room"]}')
     finally:

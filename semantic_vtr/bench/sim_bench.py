@@ -5,7 +5,7 @@ from collections import defaultdict
 import math
 import statistics
 import time
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -17,19 +17,25 @@ from semantic_vtr.sim.world import GroundTruthBox, SimWorld
 __all__ = ['sample_free_poses', 'render_rates', 'clean_views', 'detector_recall']
 
 
-def sample_free_poses(scenario: Scenario, n: int, seed: int = 0, clearance_m: float = 0.6
+def sample_free_poses(scenario: Scenario, n: int, seed: int = 0, clearance_m: float = 0.6,
+                      free: Callable[[float, float], float] | None = None
                       ) -> list[tuple[float, float, float]]:
-    """Random robot poses inside the room, at least ``clearance_m`` from walls and objects."""
+    """Random robot poses inside the room, at any heading, at least ``clearance_m`` from the
+    walls and from what ``free(x, y)`` measures the distance to (default: the objects' centres;
+    ``Footprints.clearance`` for props, inner walls and the objects' footprints)."""
     rng = np.random.default_rng(seed)
     sx, sy = scenario.room_size
-    objs = np.array([[o.x, o.y] for o in scenario.objects])
+    objs = np.array([[o.x, o.y] for o in scenario.objects]).reshape(-1, 2)
+    if free is None:
+        def free(x: float, y: float) -> float:
+            return float(np.min(np.hypot(objs[:, 0] - x, objs[:, 1] - y))) if len(objs) \
+                else math.inf
     poses: list[tuple[float, float, float]] = []
     while len(poses) < n:
         x = rng.uniform(-sx / 2 + clearance_m, sx / 2 - clearance_m)
         y = rng.uniform(-sy / 2 + clearance_m, sy / 2 - clearance_m)
-        if len(objs) and np.min(np.hypot(objs[:, 0] - x, objs[:, 1] - y)) < clearance_m:
-            continue
-        poses.append((x, y, rng.uniform(-math.pi, math.pi)))
+        if free(x, y) >= clearance_m:
+            poses.append((x, y, rng.uniform(-math.pi, math.pi)))
     return poses
 
 
