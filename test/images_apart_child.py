@@ -1,6 +1,7 @@
 """A stand-in for ``semantic-vtr teach|repeat``'s process (run as a script by
 test_node_processes): the bringup's preparation, then the detector in a process of its own fed
-640x360 bgr8 images from here; prints how many images it answered."""
+640x360 bgr8 images from here, each once the last was answered or 5 s went by; prints how many
+images it answered."""
 import sys
 import time
 
@@ -36,8 +37,12 @@ def main(model: str, n_images: int) -> None:
                         data=img.tobytes())
             msg.header.stamp.sec, msg.header.frame_id = 1 + i, 'camera'
             pub.publish(msg)
-            time.sleep(0.4)  # slow enough for the detector on a loaded machine
-        time.sleep(2.0)
+            # the next image once this one is answered (or lost): what is counted is what
+            # the transport delivers, not how fast the detector is on a loaded machine
+            wait = time.monotonic() + 5.0
+            while len(answers) <= i and time.monotonic() < wait:
+                time.sleep(0.01)
+        time.sleep(0.5)
     finally:
         threads.shutdown(timeout_s=2.0)
         procs.stop()
