@@ -180,6 +180,8 @@ def test_bad_arguments_are_usage_errors(tmp_path, capsys):
                  ['relocalize', 'a.json', 'b.json', '--min-inliers', '-3'],
                  ['bench', 'repeat', '--starts', 'nosuch'],
                  ['bench', 'repeat', '--graph', '--own-process', 'path_follower'],
+                 ['bench', 'image-views', '--worlds', '0'],
+                 ['bench', 'image-views', '--scenario', str(tmp_path / 'nosuch.yaml')],
                  ['repeat', '--map', 'x.json', '--sim', '--own-process', 'nosuch'],
                  ['sim', 'record', 'lab', '--out', str(tmp_path / 'r'), '--runs', 'nosuch']):
         rc, err = _run(argv, capsys)
