@@ -143,10 +143,14 @@ def _main(how: str, node: str, env: dict[str, str]):
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
-@pytest.mark.parametrize('how', ['rclpy_handlers', 'NO_WAKE'])
-def test_a_nodes_main_ends_at_once_on_sigint_whatever_wakes_its_wait(how):
-    """An idle node (nothing ever wakes its executor): SIGINT ends its main() within
-    seconds, exit 0, also where rclpy's signal handling wakes nothing."""
+@pytest.mark.parametrize('how, signame', [('rclpy_handlers', 'SIGINT'), ('NO_WAKE', 'SIGINT'),
+                                           ('rclpy_handlers', 'SIGTERM')])
+def test_a_nodes_main_ends_at_once_on_sigint_whatever_wakes_its_wait(how, signame):
+    """An idle node (nothing ever wakes its executor): SIGINT (or SIGTERM, as ros2 launch
+    sends after it) ends its main() within seconds, exit 0, also where rclpy's signal handling
+    wakes nothing -- run_node installs none of rclpy's handlers (init_owning_signals): the
+    nodes are destroyed before the context shuts down, where once, with rclpy's handler
+    shutting the context down from its own thread, destroy_node crashed (SIGSEGV, CI)."""
     import os
     import signal
     import subprocess
@@ -156,7 +160,7 @@ def test_a_nodes_main_ends_at_once_on_sigint_whatever_wakes_its_wait(how):
     try:
         assert proc.stdout.readline().strip() == 'up'
         time.sleep(1.0)  # spinning, in the executor's wait
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(getattr(signal, signame))
         try:
             out, _ = proc.communicate(timeout=15)
         except subprocess.TimeoutExpired:

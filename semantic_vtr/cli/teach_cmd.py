@@ -114,6 +114,7 @@ def run_live(args: argparse.Namespace, spec_kwargs: dict[str, object]) -> int:
     import rclpy
 
     from semantic_vtr.bringup import GraphSpec, run_graph
+    from semantic_vtr.nodes.common import init_owning_signals
     spec = GraphSpec(scenario=args.scenario, real_time_factor=args.rtf,
                      model_path=args.model or '', cmd_vel_topic=args.cmd_vel,
                      remap=remappings(args.remap), lockstep=args.lockstep,
@@ -121,7 +122,7 @@ def run_live(args: argparse.Namespace, spec_kwargs: dict[str, object]) -> int:
                      own_process=own_process_of(args),
                      **spec_kwargs)  # type: ignore[arg-type]
     prepare_process(spec)
-    rclpy.init()
+    init_owning_signals()  # the graph's nodes destroyed before the context shuts down
     try:
         summary = run_graph(spec, args.timeout, log=lambda m: sys.stdout.write(m + '\n'))
     finally:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Sequence
 import math
 import os
+import signal
 import sys
 import threading
 import time
@@ -21,6 +22,7 @@ from rclpy.executors import ExternalShutdownException, ShutdownException, \
     SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
 
@@ -362,6 +364,25 @@ class NodeThreads:
                 t.join(timeout=timeout_s)
 
 
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt(f'signal {signum}')
+
+
+def init_owning_signals(args: list[str] | None = None) -> None:
+    """``rclpy.init`` without rclpy's signal handlers, for a process whose main thread waits
+    in Python and cleans up itself: SIGINT stays Python's (KeyboardInterrupt in the main
+    thread; ignored where the process was started ignoring it) and SIGTERM, where nothing
+    handles it, does the same. The nodes are then destroyed -- a teach map written, the
+    follower's zero velocity sent -- before the context is shut down: rclpy's handler shuts
+    the context down from a thread of its own while the main thread destroys the nodes, and
+    one such destroy_node crashed the process (SIGSEGV in the type-description service's
+    destroy, a CI run of test_node_threads)."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    if threading.current_thread() is threading.main_thread() and \
+            signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, _interrupt)
+
+
 def run_node(factory: Callable[[], Node | Sequence[Node]], args: list[str] | None = None) -> None:
     """The Jazzy ``main()`` body: init, spin until Ctrl-C or shutdown, clean up; exit 1 when
     the nodes cannot be made or a callback failed.
@@ -371,7 +392,7 @@ def run_node(factory: Callable[[], Node | Sequence[Node]], args: list[str] | Non
     rcl's wait, which only rclpy's signal guard condition wakes -- once, under load, that
     wake was lost and the detector ran on until a second SIGINT."""
     from semantic_vtr.errors import SemanticVtrError
-    rclpy.init(args=args)
+    init_owning_signals(args)
     nodes: list[Node] = []
     threads: NodeThreads | None = None
     try:
