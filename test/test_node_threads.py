@@ -143,8 +143,8 @@ def _main(how: str, node: str, env: dict[str, str]):
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
-@pytest.mark.parametrize('how, signame', [('rclpy_handlers', 'SIGINT'), ('NO_WAKE', 'SIGINT'),
-                                           ('rclpy_handlers', 'SIGTERM')])
+@pytest.mark.parametrize('how, signame', [
+    ('rclpy_handlers', 'SIGINT'), ('NO_WAKE', 'SIGINT'), ('rclpy_handlers', 'SIGTERM')])
 def test_a_nodes_main_ends_at_once_on_sigint_whatever_wakes_its_wait(how, signame):
     """An idle node (nothing ever wakes its executor): SIGINT (or SIGTERM, as ros2 launch
     sends after it) ends its main() within seconds, exit 0, also where rclpy's signal handling
