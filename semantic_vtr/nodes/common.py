@@ -370,16 +370,22 @@ def _interrupt(signum: int, frame: Any) -> None:
 
 def init_owning_signals(args: list[str] | None = None) -> None:
     """``rclpy.init`` without rclpy's signal handlers, for a process whose main thread waits
-    in Python and cleans up itself: SIGINT stays Python's (KeyboardInterrupt in the main
-    thread; ignored where the process was started ignoring it) and SIGTERM, where nothing
-    handles it, does the same. The nodes are then destroyed -- a teach map written, the
-    follower's zero velocity sent -- before the context is shut down: rclpy's handler shuts
+    in Python and cleans up itself: SIGINT and SIGTERM, where no Python handler is set (also
+    where they were inherited ignored), raise KeyboardInterrupt in the main thread. The nodes
+    are then destroyed -- a teach map written, the follower's zero velocity sent -- before
+    the context is shut down: rclpy's handler shuts
     the context down from a thread of its own while the main thread destroys the nodes, and
     one such destroy_node crashed the process (SIGSEGV in the type-description service's
     destroy, a CI run of test_node_threads)."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    if threading.current_thread() is threading.main_thread() and \
-            signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+    if threading.current_thread() is not threading.main_thread():
+        return
+    # over SIG_IGN too, as rclpy's own handler would be: a node started by a shell's
+    # background job inherits SIGINT ignored, and ros2 launch stops its nodes with SIGINT
+    unset = (signal.SIG_DFL, signal.SIG_IGN, None)
+    if signal.getsignal(signal.SIGINT) in unset:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if signal.getsignal(signal.SIGTERM) in unset:
         signal.signal(signal.SIGTERM, _interrupt)
 
 
