@@ -149,7 +149,7 @@ def _repeat(args: argparse.Namespace) -> dict[str, Any]:
         return repeat_bench.run_worlds(range(args.seed, args.seed + args.worlds),
                                        Path(args.out), log=log, systems=systems, graph=graph,
                                        rtf=args.rtf or 1.0, teach_tiles=args.teach_tiles,
-                                       changes=tuple(c for c in args.changes.split(',') if c),
+                                       changes=_changes(args),
                                        trace=args.trace, record_reloc=args.record_reloc,
                                        own_process=own_process_of(args))
     return repeat_bench.run(load_scenario(resolve_scenario(args.scenario)), full=args.full,
@@ -157,6 +157,11 @@ def _repeat(args: argparse.Namespace) -> dict[str, Any]:
                             rtf=args.rtf or 1.0, against=_load_json(args.against),
                             teach_tiles=args.teach_tiles, trace=args.trace,
                             record_reloc=args.record_reloc, own_process=own_process_of(args))
+
+
+def _changes(args: argparse.Namespace) -> tuple[str, ...]:
+    """``--changes lighting,pictures`` as a tuple (empty: none)."""
+    return tuple(c for c in args.changes.split(',') if c)
 
 
 def _image_views(args: argparse.Namespace) -> dict[str, Any]:
@@ -172,8 +177,7 @@ def _image_views(args: argparse.Namespace) -> dict[str, Any]:
     if args.worlds < 1:
         raise ConfigError('--worlds N needs N >= 1')
     return image_views_bench.run_worlds(range(args.seed, args.seed + args.worlds),
-                                        Path(args.out), tuple(c for c in args.changes.split(',')
-                                                              if c), views, log)
+                                        Path(args.out), _changes(args), views, log)
 
 
 def _load_json(path: str | None) -> dict[str, Any] | None:
