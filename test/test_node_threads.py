@@ -108,20 +108,17 @@ def test_a_nodes_cpu_time_counts_the_threads_named_after_it(ros_context):
 
 
 # a node's main() as ``ros2 run`` starts it (run_node), in a process of its own: an idle
-# node, or one whose timer fails; ``NO_WAKE``: rclpy's signal handlers left out, so that no
-# guard condition wakes a wait on SIGINT (the lost wake seen once under load). SIGINT is
-# given Python's handler first, as a terminal's Ctrl-C finds it: a test run started in the
-# background by a shell (``make test &``) hands its children SIGINT ignored, and a process
-# that ignores SIGINT rightly does not end on it (two clean-clone runs failed so)
+# node, or one whose timer fails. run_node installs none of rclpy's signal handlers, so no
+# guard condition wakes its wait on SIGINT (the lost wake seen once under load). SIGINT as
+# the process finds it: ``python`` (Python's handler, as from a terminal) or ``ignored`` (as
+# a shell's background job, ``make test &``, hands it to its children; rclpy's handler took
+# it over, and so must run_node)
 _MAIN = '''
-import signal
-signal.signal(signal.SIGINT, signal.default_int_handler)
-import functools, sys, rclpy
+import signal, sys
+signal.signal(signal.SIGINT, signal.SIG_IGN if sys.argv[1] == 'ignored' else
+              signal.default_int_handler)
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from semantic_vtr.nodes.common import run_node
-if sys.argv[1] == 'NO_WAKE':
-    rclpy.init = functools.partial(rclpy.init, signal_handler_options=SignalHandlerOptions.NO)
 
 def make():
     node = Node('main_under_test')
@@ -144,13 +141,13 @@ def _main(how: str, node: str, env: dict[str, str]):
 
 
 @pytest.mark.parametrize('how, signame', [
-    ('rclpy_handlers', 'SIGINT'), ('NO_WAKE', 'SIGINT'), ('rclpy_handlers', 'SIGTERM')])
+    ('python', 'SIGINT'), ('ignored', 'SIGINT'), ('python', 'SIGTERM')])
 def test_a_nodes_main_ends_at_once_on_sigint_whatever_wakes_its_wait(how, signame):
     """An idle node (nothing ever wakes its executor): SIGINT (or SIGTERM, as ros2 launch
-    sends after it) ends its main() within seconds, exit 0, also where rclpy's signal handling
-    wakes nothing -- run_node installs none of rclpy's handlers (init_owning_signals): the
-    nodes are destroyed before the context shuts down, where once, with rclpy's handler
-    shutting the context down from its own thread, destroy_node crashed (SIGSEGV, CI)."""
+    sends after it) ends its main() within seconds, exit 0, also where SIGINT was inherited
+    ignored -- run_node installs none of rclpy's handlers (init_owning_signals): the nodes are
+    destroyed before the context shuts down, where once, with rclpy's handler shutting the
+    context down from its own thread, destroy_node crashed (SIGSEGV, CI)."""
     import os
     import signal
     import subprocess
@@ -165,7 +162,7 @@ def test_a_nodes_main_ends_at_once_on_sigint_whatever_wakes_its_wait(how, signam
             out, _ = proc.communicate(timeout=15)
         except subprocess.TimeoutExpired:
             proc.send_signal(signal.SIGABRT)
-            pytest.fail('main() still running 15 s after SIGINT; its threads:\n' +
+            pytest.fail(f'main() still running 15 s after {signame}; its threads:\n' +
                         proc.communicate(timeout=10)[0])
     finally:
         proc.kill()
@@ -176,7 +173,7 @@ def test_a_nodes_main_exits_1_when_a_callback_fails():
     import os
     from semantic_vtr.bringup.replay import unique_domain_id
     env = {**os.environ, 'ROS_DOMAIN_ID': str(unique_domain_id())}
-    proc = _main('rclpy_handlers', 'fail', env)
+    proc = _main('python', 'fail', env)
     try:
         out, _ = proc.communicate(timeout=30)
     finally:

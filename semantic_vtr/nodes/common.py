@@ -373,10 +373,9 @@ def init_owning_signals(args: list[str] | None = None) -> None:
     in Python and cleans up itself: SIGINT and SIGTERM, where no Python handler is set (also
     where they were inherited ignored), raise KeyboardInterrupt in the main thread. The nodes
     are then destroyed -- a teach map written, the follower's zero velocity sent -- before
-    the context is shut down: rclpy's handler shuts
-    the context down from a thread of its own while the main thread destroys the nodes, and
-    one such destroy_node crashed the process (SIGSEGV in the type-description service's
-    destroy, a CI run of test_node_threads)."""
+    the context is shut down: rclpy's handler shuts the context down from a thread of its own
+    while the main thread destroys the nodes, and one such destroy_node crashed the process
+    (SIGSEGV in the type-description service's destroy, a CI run of test_node_threads)."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     if threading.current_thread() is not threading.main_thread():
         return
